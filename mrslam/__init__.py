@@ -1,0 +1,33 @@
+"""mrslam: multi-robot hierarchical SLAM with an incremental minimum cycle basis.
+
+Layers (each depends only on those before it):
+
+- :mod:`mrslam.mcb` -- the incremental minimum cycle basis (pure graph algorithm).
+- :mod:`mrslam.datasets`, :mod:`mrslam.localmap`, :mod:`mrslam.protocol` -- local maps from data.
+- :mod:`mrslam.backend`, :mod:`mrslam.manager` -- the GTSAM back end and the central manager.
+- :mod:`mrslam.viz` -- the rerun viewer bridge (imported lazily).
+- :mod:`mrslam.cli` -- the ``mrslam`` command.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__", "replay", "MapManager", "load_config", "default_config"]
+
+
+def __getattr__(name: str):
+    # Lazy: importing mrslam must not pull in gtsam or rerun.
+    if name == "replay":
+        from .runner import replay
+
+        return replay
+    if name == "MapManager":
+        from .manager import MapManager
+
+        return MapManager
+    if name in ("load_config", "default_config"):
+        from . import config
+
+        return getattr(config, name)
+    raise AttributeError(f"module 'mrslam' has no attribute {name!r}")

@@ -1,0 +1,45 @@
+"""The mrslam exception hierarchy.
+
+Every error mrslam raises on purpose is a :class:`MrslamError` (or, where the
+API promises one, a standard ``KeyError``/``ValueError``; the subclasses below
+inherit from both so either ``except`` works). The CLI maps each of them to a
+one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "MrslamError",
+    "ConfigError",
+    "DataError",
+    "GraphError",
+    "UnknownKeyError",
+    "SubmitError",
+]
+
+
+class MrslamError(Exception):
+    """Base class of every error mrslam raises on purpose."""
+
+
+class ConfigError(MrslamError, ValueError):
+    """A configuration file or value is malformed (unknown key, wrong type, bad value)."""
+
+
+class DataError(MrslamError, ValueError):
+    """A data file is malformed; the message names the file and the line."""
+
+
+class GraphError(MrslamError, ValueError):
+    """An operation on the map graph / cycle basis is invalid (the state is unchanged)."""
+
+
+class UnknownKeyError(MrslamError, KeyError):
+    """A node key is not in the graph."""
+
+    def __str__(self) -> str:  # KeyError quotes its argument; keep the message readable
+        return str(self.args[0]) if self.args else ""
+
+
+class SubmitError(MrslamError, ValueError):
+    """A local map submitted to the manager is invalid (the manager is unchanged)."""

@@ -1,0 +1,210 @@
+"""Value types the manager returns: step reports, the global map, regional maps.
+
+These frozen dataclasses are the contract between :mod:`mrslam.manager` (which
+fills them), the viewer (:mod:`mrslam.viz`, fed one :class:`StepReport` per
+submitted map) and the CLI (which prints and serialises them with
+:func:`to_jsonable`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, is_dataclass
+from typing import Any, Hashable, Literal, Mapping
+
+import numpy as np
+
+__all__ = [
+    "FusionCandidate",
+    "GraphFusion",
+    "StepReport",
+    "GlobalMap",
+    "RegionalMap",
+    "ReplayResult",
+    "to_jsonable",
+]
+
+
+@dataclass(frozen=True)
+class FusionCandidate:
+    """Two local maps that share enough trees to be tested for fusion.
+
+    ``kind`` is ``"same-graph"`` or ``"cross-graph"``. ``chi2`` is the test
+    statistic of the alignment against the current estimate (``None`` when no
+    test could be made, e.g. a cross-graph pair still waiting for partners),
+    ``threshold`` the χ² bound at the configured confidence. ``decision`` is one
+    of ``"accepted"``, ``"rejected"``, ``"pending"`` (cross-graph pair waiting for
+    ``min_paired_nodes``) or ``"redundant"`` (already the same node).
+    """
+
+    a: Hashable
+    b: Hashable
+    kind: Literal["same-graph", "cross-graph"]
+    shared_trees: int
+    shared_ratio: float
+    chi2: float | None
+    threshold: float | None
+    decision: Literal["accepted", "rejected", "pending", "redundant"]
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class GraphFusion:
+    """Two robots' graphs merged: ``kept_root`` survives, ``absorbed_root`` is re-expressed."""
+
+    kept_root: Hashable
+    absorbed_root: Hashable
+    pairs: tuple[tuple[Hashable, Hashable], ...]
+    chi2: float
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What one ``MapManager.submit`` did.
+
+    Attributes
+    ----------
+    submission : int
+        0-based count of submissions so far (this one included minus one).
+    step : int
+        The protocol step (0-based) the map belongs to, or -1 outside a protocol.
+    robot, index : int
+        Which map was submitted.
+    key : Hashable
+        Its key (``MapKey``).
+    node : Hashable
+        The basis node the map ended up in (``key`` unless it was fused into another).
+    candidates : tuple[FusionCandidate, ...]
+        Every fusion candidate examined.
+    fusions : tuple[tuple[Hashable, Hashable, Hashable], ...]
+        Accepted node fusions ``(u, v, survivor)`` in the order applied.
+    graph_fusions : tuple[GraphFusion, ...]
+        Graph (robot) fusions made in this step.
+    cycles_before, cycles_after : int
+        Number of basis cycles before and after.
+    basis_weight : float
+        Total basis weight after the step.
+    cycles_added, cycles_removed : tuple[tuple[Hashable, ...], ...]
+        Node sequences of basis cycles that entered / left the basis.
+    basis_stats : Mapping[str, int]
+        ``CycleBasis.stats`` summed over the step's basis operations.
+    timings : Mapping[str, float]
+        Seconds spent per phase: ``"match"``, ``"basis"``, ``"solve"``, ``"total"``.
+    """
+
+    submission: int
+    step: int
+    robot: int
+    index: int
+    key: Hashable
+    node: Hashable
+    candidates: tuple[FusionCandidate, ...]
+    fusions: tuple[tuple[Hashable, Hashable, Hashable], ...]
+    graph_fusions: tuple[GraphFusion, ...]
+    cycles_before: int
+    cycles_after: int
+    basis_weight: float
+    cycles_added: tuple[tuple[Hashable, ...], ...] = ()
+    cycles_removed: tuple[tuple[Hashable, ...], ...] = ()
+    basis_stats: Mapping[str, int] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def accepted(self) -> int:
+        return sum(c.decision == "accepted" for c in self.candidates)
+
+    @property
+    def rejected(self) -> int:
+        return sum(c.decision == "rejected" for c in self.candidates)
+
+
+@dataclass(frozen=True, eq=False)
+class GlobalMap:
+    """The current global map.
+
+    Attributes
+    ----------
+    poses : Mapping[Hashable, gtsam.Pose2]
+        Every local-map reference (every submitted map key, fused or not), in
+        the frame of its graph's root.
+    landmarks : Mapping[int, numpy.ndarray]
+        Tree id -> position (2,) in the frame of the graph it was seen in
+        (per graph: see ``graph_of``).
+    graph_of : Mapping[Hashable, Hashable]
+        Map key -> root key of the graph it belongs to.
+    landmark_graph : Mapping[int, Hashable]
+        Tree id -> root key of its graph.
+    """
+
+    poses: Mapping[Hashable, Any]
+    landmarks: Mapping[int, np.ndarray]
+    graph_of: Mapping[Hashable, Hashable]
+    landmark_graph: Mapping[int, Hashable] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class RegionalMap:
+    """A regional map: part of the world solved from the basis cycles local to it.
+
+    Attributes
+    ----------
+    center : Hashable
+        The centre node.
+    nodes : tuple[Hashable, ...]
+        Basis nodes in the region.
+    poses : Mapping[Hashable, gtsam.Pose2]
+        Map references solved in the region, in the frame of the centre's graph.
+    landmarks : Mapping[int, numpy.ndarray]
+        Trees of the region's maps, same frame.
+    cycles : tuple[tuple[Hashable, ...], ...]
+        Node sequences of the basis cycles used.
+    covariances : Mapping[Hashable, numpy.ndarray]
+        Marginal 3x3 covariance of each pose.
+    seconds : float
+        Wall time of the solve.
+    """
+
+    center: Hashable
+    nodes: tuple[Hashable, ...]
+    poses: Mapping[Hashable, Any]
+    landmarks: Mapping[int, np.ndarray]
+    cycles: tuple[tuple[Hashable, ...], ...]
+    covariances: Mapping[Hashable, np.ndarray]
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class ReplayResult:
+    """Result of :func:`mrslam.replay`: ``summary`` dict, every ``StepReport``, the ``manager``."""
+
+    summary: Mapping[str, Any]
+    steps: tuple[StepReport, ...]
+    manager: Any
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert reports (dataclasses, numpy arrays, gtsam poses, keys) to JSON-ready data.
+
+    Examples
+    --------
+    >>> to_jsonable({"a": (1, 2.5)})
+    {'a': [1, 2.5]}
+    """
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else str(obj)
+    if isinstance(obj, np.generic):
+        return to_jsonable(obj.item())
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if is_dataclass(obj) and not isinstance(obj, type):
+        if type(obj).__name__ == "MapKey":
+            return str(obj)
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [to_jsonable(v) for v in obj]
+    if hasattr(obj, "x") and hasattr(obj, "theta"):  # gtsam.Pose2
+        return [float(obj.x()), float(obj.y()), float(obj.theta())]
+    return str(obj)
