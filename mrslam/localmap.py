@@ -5,20 +5,33 @@ own reference frame (the first pose of its segment, at the origin). Its
 ``to_next`` transform carries that reference to the next map's reference (the
 last pose of the segment), which is what becomes a branch of the map graph.
 
-``build_local_maps`` (this module) turns a data set into local maps; the
-datasets live in :mod:`mrslam.datasets`, the multi-robot dealing in
+:func:`build_local_maps` (this module) turns a data set into local maps: it
+cuts the run by distance travelled and solves each segment as its own small
+SLAM problem with gtsam (this module is gtsam's adapter for the lower level).
+The datasets live in :mod:`mrslam.datasets`, the multi-robot dealing in
 :mod:`mrslam.protocol`.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import DataError
 from .keys import MapKey
 
-__all__ = ["LocalMap"]
+if TYPE_CHECKING:  # pragma: no cover
+    from .datasets import Dataset
+
+__all__ = ["LocalMap", "Segment", "segment_run", "build_local_maps", "REFERENCE_PRIOR_SIGMA"]
+
+#: Standard deviation (m, m, rad) of the prior that pins a segment's first pose
+#: to the origin: tight, so the map's covariances are relative to its reference.
+REFERENCE_PRIOR_SIGMA = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,3 +75,258 @@ class LocalMap:
     trajectory: np.ndarray
     distance: float
     pose_ids: tuple[int, int] = field(default=(-1, -1))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A stretch of a run: poses ``start..end`` (indices into the data set, inclusive).
+
+    Consecutive segments share their boundary pose (``end`` of one is
+    ``start`` of the next). ``full`` is False for the short remainder at the
+    end of a run.
+    """
+
+    start: int
+    end: int
+    distance: float
+    full: bool
+
+
+def segment_run(data: "Dataset", segment_length: float = 40.0) -> list[Segment]:
+    """Cut a run into segments of ``segment_length`` metres of travel.
+
+    A segment ends at the first pose whose distance travelled since the
+    segment's first pose is at least ``segment_length`` (paper, section V:
+    "the distance travelled by the vehicle is 40 m"). What is left at the end
+    (shorter, at least one odometry step) is a last segment with ``full=False``.
+
+    Parameters
+    ----------
+    data : Dataset
+    segment_length : float
+        Metres of travel per segment, > 0.
+
+    Returns
+    -------
+    list[Segment]
+
+    Examples
+    --------
+    >>> from mrslam.datasets import Dataset, make_observations
+    >>> d = Dataset("line", "doctest", list(range(6)), [[1.0, 0, 0]] * 5,
+    ...             np.tile(np.eye(3), (5, 1, 1)), make_observations([], [], [], [], [], []))
+    >>> [(s.start, s.end, s.full) for s in segment_run(d, 2.0)]
+    [(0, 2, True), (2, 4, True), (4, 5, False)]
+    """
+    if not (isinstance(segment_length, (int, float)) and math.isfinite(segment_length) and segment_length > 0):
+        raise ValueError(f"segment_length must be a positive number of metres, got {segment_length!r}")
+    cum = data.cumulative_distance()
+    n = len(cum)
+    segments: list[Segment] = []
+    start = 0
+    while start < n - 1:
+        end = int(np.searchsorted(cum, cum[start] + segment_length, side="left"))
+        if end >= n:
+            segments.append(Segment(start, n - 1, float(cum[-1] - cum[start]), False))
+            break
+        end = max(end, start + 1)
+        segments.append(Segment(start, end, float(cum[end] - cum[start]), True))
+        start = end
+    return segments
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _symmetric(c: np.ndarray) -> np.ndarray:
+    return 0.5 * (c + c.T)
+
+
+class _NoiseCache:
+    """Share noise models between factors with the same sigmas (most of them)."""
+
+    def __init__(self, gtsam):
+        self._gtsam = gtsam
+        self._models: dict = {}
+
+    def pose(self, cov: np.ndarray):
+        key = cov.tobytes()
+        model = self._models.get(key)
+        if model is None:
+            if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:
+                model = self._gtsam.noiseModel.Diagonal.Variances(np.diag(cov).copy())
+            else:
+                model = self._gtsam.noiseModel.Gaussian.Covariance(np.array(cov))
+            self._models[key] = model
+        return model
+
+    def bearing_range(self, bearing_sigma: float, range_sigma: float):
+        key = (bearing_sigma, range_sigma)
+        model = self._models.get(key)
+        if model is None:
+            model = self._gtsam.noiseModel.Diagonal.Sigmas(np.array([bearing_sigma, range_sigma]))
+            self._models[key] = model
+        return model
+
+
+def _solve_segment(gtsam, data: "Dataset", seg: Segment, obs: np.ndarray, noise: _NoiseCache, robot: int, index: int):
+    """Solve one segment as its own SLAM problem; return its :class:`LocalMap`."""
+    X = lambda i: gtsam.symbol("x", i)  # noqa: E731  (local pose index within the segment)
+    L = lambda t: gtsam.symbol("l", t)  # noqa: E731  (data-set tree id)
+    p = seg.end - seg.start + 1
+    steps = data.odometry[seg.start : seg.end]
+    graph = gtsam.NonlinearFactorGraph()
+    initial = gtsam.Values()
+
+    graph.add(
+        gtsam.PriorFactorPose2(X(0), gtsam.Pose2(), gtsam.noiseModel.Isotropic.Sigma(3, REFERENCE_PRIOR_SIGMA))
+    )
+    from .datasets import se2  # pure numpy
+
+    guess = se2.dead_reckon(steps)  # a good initial guess: LM converges in a few iterations
+    for j in range(p - 1):
+        graph.add(
+            gtsam.BetweenFactorPose2(
+                X(j), X(j + 1), gtsam.Pose2(*steps[j]), noise.pose(data.odometry_covariances[seg.start + j])
+            )
+        )
+    for j in range(p):
+        initial.insert(X(j), gtsam.Pose2(*guess[j]))
+
+    seen: dict[int, tuple[float, float]] = {}
+    for o in obs:
+        j = int(o["pose"]) - seg.start
+        tree = int(o["tree"])
+        b, r = float(o["bearing"]), float(o["range"])
+        graph.add(
+            gtsam.BearingRangeFactor2D(
+                X(j), L(tree), gtsam.Rot2(b), r, noise.bearing_range(float(o["bearing_sigma"]), float(o["range_sigma"]))
+            )
+        )
+        if tree not in seen:
+            x, y, th = guess[j]
+            seen[tree] = (x + r * math.cos(th + b), y + r * math.sin(th + b))
+    tree_ids = np.array(sorted(seen), dtype=np.int64)
+    for t in tree_ids:
+        initial.insert(L(int(t)), gtsam.Point2(*seen[int(t)]))
+
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(50)
+    params.setRelativeErrorTol(1e-10)
+    params.setAbsoluteErrorTol(1e-10)
+    try:
+        result = gtsam.LevenbergMarquardtOptimizer(graph, initial, params).optimize()
+        marginals = gtsam.Marginals(graph, result)
+        last_cov = marginals.marginalCovariance(X(p - 1))
+        tree_covs = [marginals.marginalCovariance(L(int(t))) for t in tree_ids]
+    except RuntimeError as exc:  # gtsam reports an indeterminate system this way
+        raise DataError(
+            f"{data.name}: local map {index} (poses {int(data.pose_ids[seg.start])}.."
+            f"{int(data.pose_ids[seg.end])}) cannot be solved: {exc}"
+        ) from None
+
+    ref = result.atPose2(X(0))  # at the origin up to the prior's 1e-6
+    to_next = ref.between(result.atPose2(X(p - 1)))
+    trajectory = np.empty((p, 3))
+    for j in range(p):
+        q = ref.between(result.atPose2(X(j)))
+        trajectory[j] = (q.x(), q.y(), q.theta())
+    trees = np.empty((len(tree_ids), 2))
+    for i, t in enumerate(tree_ids):
+        trees[i] = ref.transformTo(result.atPoint2(L(int(t))))
+    tree_ids.setflags(write=False)
+    return LocalMap(
+        robot=robot,
+        index=index,
+        key=MapKey(robot, index),
+        to_next=to_next,
+        to_next_covariance=_readonly(_symmetric(np.asarray(last_cov))),
+        trees=_readonly(trees.reshape(-1, 2)),
+        tree_covariances=_readonly(np.array([_symmetric(np.asarray(c)) for c in tree_covs]).reshape(-1, 2, 2)),
+        tree_ids=tree_ids,
+        trajectory=_readonly(trajectory),
+        distance=float(seg.distance),
+        pose_ids=(int(data.pose_ids[seg.start]), int(data.pose_ids[seg.end])),
+    )
+
+
+def build_local_maps(
+    data: "Dataset",
+    segment_length: float = 40.0,
+    robot: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    keep_remainder: bool = True,
+) -> list[LocalMap]:
+    """Cut a run into local maps and solve each as its own SLAM problem.
+
+    Each segment (see :func:`segment_run`) becomes a factor graph of its poses
+    and the trees sighted from them: a tight prior puts the first pose (the
+    map's reference) at the origin, ``BetweenFactorPose2`` odometry links the
+    poses and ``BearingRangeFactor2D`` the sightings. Levenberg-Marquardt from
+    the dead-reckoned guess solves it; ``gtsam.Marginals`` gives the
+    covariances. Segments share their boundary pose but no measurement (the
+    sightings taken at a boundary pose belong to the segment it starts), so
+    the maps are statistically independent, as hierarchical SLAM requires.
+
+    Parameters
+    ----------
+    data : Dataset
+        One robot's run.
+    segment_length : float
+        Metres of travel per local map (the paper uses 40 m).
+    robot : int
+        Robot number written into each map's ``robot`` and ``key``.
+    progress : callable(done, total), optional
+        Called after each map is built.
+    keep_remainder : bool
+        Whether the short stretch left at the end of the run (less than
+        ``segment_length``) becomes a last, shorter map.
+
+    Returns
+    -------
+    list[LocalMap]
+        Maps ``index = 0, 1, ...`` in the order of the run. Arrays are read-only.
+
+    Raises
+    ------
+    DataError
+        If a segment's problem is indeterminate.
+    ValueError
+        If ``segment_length`` is not a positive number.
+
+    Notes
+    -----
+    Linear in the length of the run: each segment is solved independently,
+    in time roughly linear in its poses and sightings. Victoria Park (about
+    100 maps of 40 m) takes about a second (see ``scripts/bench_localmaps.py``).
+
+    Examples
+    --------
+    >>> from mrslam.datasets import synthetic_park
+    >>> run = synthetic_park(robots=1, seed=1, distance=85.0).runs[0]
+    >>> maps = build_local_maps(run, segment_length=40.0, keep_remainder=False)
+    >>> [str(m.key) for m in maps], [round(m.distance) for m in maps]
+    (['r1:0', 'r1:1'], [40, 40])
+    >>> maps[0].trajectory[0].round(6).tolist()
+    [0.0, 0.0, 0.0]
+    """
+    import gtsam
+
+    segments = segment_run(data, segment_length)
+    obs = data.observations
+    # Sightings at pose i go to the segment with start <= i < next start; the run's last pose to the last segment.
+    bounds = np.array([s.start for s in segments] + [data.num_poses], dtype=np.int64)
+    cut = np.searchsorted(obs["pose"], bounds, side="left")
+    parts = [(seg, obs[cut[k] : cut[k + 1]]) for k, seg in enumerate(segments) if keep_remainder or seg.full]
+    noise = _NoiseCache(gtsam)
+    maps: list[LocalMap] = []
+    total = len(parts)
+    for k, (seg, seg_obs) in enumerate(parts):
+        maps.append(_solve_segment(gtsam, data, seg, seg_obs, noise, int(robot), k))
+        if progress is not None:
+            progress(k + 1, total)
+    return maps

@@ -1,0 +1,224 @@
+"""A synthetic multi-robot park with ground truth.
+
+Victoria Park has no ground truth, so accuracy cannot be measured on it. The
+synthetic park is a bounded rectangle of trees in which several robots drive
+smooth random runs (steering back inside near the edge, so runs revisit
+places and cross each other). Each run is a :class:`~mrslam.datasets.Dataset`
+in exactly the form the Victoria Park reader produces: noisy odometry and
+noisy bearing/range tree sightings with known data association; the true
+poses and tree positions are kept alongside in one world frame.
+
+Noise follows the measurement models the local-map builder uses, so
+estimates should be consistent with their covariances: odometry is
+``true_step * Exp(n)`` with ``n ~ N(0, diag(odometry_sigmas)^2)`` (gtsam's
+``BetweenFactorPose2`` convention), bearing and range get independent
+Gaussian noise. Everything is drawn from ``numpy.random.default_rng(seed)``
+streams, so a seed fixes the park.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import se2
+from .dataset import Dataset, make_observations
+
+__all__ = ["SyntheticPark", "synthetic_park"]
+
+
+@dataclass(frozen=True, eq=False)
+class SyntheticPark:
+    """Runs of several robots in one park, with the ground truth.
+
+    Attributes
+    ----------
+    runs : tuple[Dataset, ...]
+        One run per robot; ``runs[r - 1]`` is robot ``r``'s. Pose ids are
+        ``0..n-1`` within each run; tree ids are the park's (shared by all runs).
+    true_poses : tuple[numpy.ndarray, ...]
+        ``true_poses[r - 1]`` is ``(n, 3)``: robot ``r``'s true poses in the world frame.
+    true_trees : numpy.ndarray, shape (T, 2)
+        True tree positions in the world frame, row ``i`` for ``tree_ids[i]``.
+    tree_ids : numpy.ndarray, shape (T,), int
+        Ids of the trees.
+    size : tuple[float, float]
+        Width and height of the park, metres; the world frame has its origin
+        at the park's lower-left corner.
+    seed : int
+        The seed that generated it.
+    """
+
+    runs: tuple
+    true_poses: tuple
+    true_trees: np.ndarray
+    tree_ids: np.ndarray
+    size: tuple
+    seed: int
+
+    @property
+    def robots(self) -> int:
+        """Number of robots (runs)."""
+        return len(self.runs)
+
+    def tree_positions(self) -> dict:
+        """``{tree_id: (2,) true position}`` in the world frame."""
+        return {int(t): self.true_trees[i] for i, t in enumerate(self.tree_ids)}
+
+
+def _check_positive(**values) -> None:
+    for name, v in values.items():
+        if not (np.all(np.isfinite(v)) and np.all(np.asarray(v) > 0)):
+            raise ValueError(f"synthetic_park: {name} must be positive, got {v!r}")
+
+
+def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn_sigma: float) -> np.ndarray:
+    """True relative steps of a smooth random drive that stays inside the park."""
+    width, height = size
+    centre = np.array([width / 2.0, height / 2.0])
+    pose = np.array(start, dtype=float)
+    rel = np.empty((steps, 3))
+    omega = 0.0
+    for i in range(steps):
+        omega = 0.9 * omega + rng.normal(0.0, turn_sigma)
+        x, y, th = pose
+        if x < margin or y < margin or x > width - margin or y > height - margin:
+            # Near the edge: turn towards the centre (bounded turn rate).
+            to_centre = np.arctan2(centre[1] - y, centre[0] - x)
+            omega = float(np.clip(0.3 * se2.wrap_angle(to_centre - th), -0.25, 0.25))
+        v = step_length * (1.0 + 0.1 * rng.uniform(-1.0, 1.0))
+        rel[i] = (v, 0.0, float(np.clip(omega, -0.3, 0.3)))
+        pose = se2.compose(pose, rel[i])
+    return rel
+
+
+def synthetic_park(
+    robots: int = 4,
+    seed: int = 0,
+    *,
+    trees: int = 200,
+    size: tuple[float, float] = (160.0, 120.0),
+    distance: float = 620.0,
+    step_length: float = 1.0,
+    sensor_range: float = 20.0,
+    field_of_view: float = np.pi,
+    observe_every: int = 2,
+    detection_probability: float = 0.9,
+    odometry_sigmas: tuple[float, float, float] = (0.02, 0.01, 0.004),
+    bearing_sigma: float = 0.02,
+    range_sigma: float = 0.1,
+) -> SyntheticPark:
+    """Generate a park of trees and ``robots`` noisy runs through it.
+
+    Parameters
+    ----------
+    robots : int
+        Number of robots, each with its own run from its own (unknown to it) start.
+    seed : int
+        Seed; the same arguments give the same park, bit for bit.
+    trees : int
+        Number of trees, uniform in the park.
+    size : (float, float)
+        Width and height of the park, metres.
+    distance : float
+        Approximate distance each robot drives, metres.
+    step_length : float
+        Mean distance between poses, metres (jittered by +-10 %).
+    sensor_range, field_of_view : float
+        Trees closer than ``sensor_range`` m and within ``+-field_of_view / 2``
+        of the heading can be seen.
+    observe_every : int
+        Sightings are taken at every ``observe_every``-th pose.
+    detection_probability : float
+        Chance that a visible tree is reported.
+    odometry_sigmas : (float, float, float)
+        Per-step odometry noise (x m, y m, theta rad), gtsam tangent order.
+    bearing_sigma, range_sigma : float
+        Sighting noise, radians and metres.
+
+    Returns
+    -------
+    SyntheticPark
+
+    Examples
+    --------
+    >>> park = synthetic_park(robots=2, seed=3, distance=100.0)
+    >>> park.robots, park.runs[0].num_poses > 90
+    (2, True)
+    >>> bool(np.allclose(park.runs[0].dead_reckoning()[0], 0.0))
+    True
+    """
+    if int(robots) != robots or robots < 1:
+        raise ValueError(f"synthetic_park: robots must be a positive integer, got {robots!r}")
+    if int(trees) != trees or trees < 1:
+        raise ValueError(f"synthetic_park: trees must be a positive integer, got {trees!r}")
+    if int(observe_every) != observe_every or observe_every < 1:
+        raise ValueError(f"synthetic_park: observe_every must be a positive integer, got {observe_every!r}")
+    _check_positive(
+        size=size, distance=distance, step_length=step_length, sensor_range=sensor_range,
+        field_of_view=field_of_view, odometry_sigmas=odometry_sigmas, bearing_sigma=bearing_sigma,
+        range_sigma=range_sigma, detection_probability=detection_probability,
+    )
+    if detection_probability > 1:
+        raise ValueError(f"synthetic_park: detection_probability must be in (0, 1], got {detection_probability!r}")
+    width, height = (float(size[0]), float(size[1]))
+    margin = min(15.0, width / 5.0, height / 5.0)
+    seeds = np.random.SeedSequence(int(seed)).spawn(int(robots) + 1)
+
+    world_rng = np.random.default_rng(seeds[0])
+    tree_xy = world_rng.uniform([0.0, 0.0], [width, height], size=(int(trees), 2))
+    tree_ids = np.arange(int(trees), dtype=np.int64)
+    odo_sigmas = np.asarray(odometry_sigmas, dtype=float)
+    odo_cov = np.diag(odo_sigmas**2)
+    steps = max(1, int(round(distance / step_length)))
+
+    runs, truths = [], []
+    for r in range(1, int(robots) + 1):
+        rng = np.random.default_rng(seeds[r])
+        start = (
+            rng.uniform(margin, width - margin),
+            rng.uniform(margin, height - margin),
+            rng.uniform(-np.pi, np.pi),
+        )
+        rel = _drive(rng, start, steps, step_length, (width, height), margin, turn_sigma=0.03)
+        true = se2.dead_reckon(rel, start)
+        noise = rng.normal(0.0, 1.0, size=rel.shape) * odo_sigmas
+        measured = se2.compose(rel, se2.expmap(noise))
+
+        observing = np.arange(0, len(true), int(observe_every))
+        local = se2.between(true[observing, None, :], np.concatenate([tree_xy, np.zeros((len(tree_xy), 1))], axis=1)[None])
+        rng_true = np.hypot(local[..., 0], local[..., 1])
+        bearing_true = np.arctan2(local[..., 1], local[..., 0])
+        visible = (rng_true < sensor_range) & (np.abs(bearing_true) <= field_of_view / 2.0) & (rng_true > 0.5)
+        visible &= rng.uniform(size=visible.shape) < detection_probability
+        pi, ti = np.nonzero(visible)  # row-major: sorted by pose
+        k = len(pi)
+        bearing = se2.wrap_angle(bearing_true[pi, ti] + rng.normal(0.0, bearing_sigma, size=k))
+        ranges = rng_true[pi, ti] + rng.normal(0.0, range_sigma, size=k)
+        obs = make_observations(
+            observing[pi], tree_ids[ti], bearing, ranges, np.full(k, float(bearing_sigma)), np.full(k, float(range_sigma))
+        )
+        runs.append(
+            Dataset(
+                name=f"synthetic-r{r}",
+                source=f"synthetic_park(robots={robots}, seed={seed}), robot {r}",
+                pose_ids=np.arange(len(true), dtype=np.int64),
+                odometry=measured,
+                odometry_covariances=np.broadcast_to(odo_cov, (len(rel), 3, 3)),
+                observations=obs,
+            )
+        )
+        true.setflags(write=False)
+        truths.append(true)
+
+    tree_xy.setflags(write=False)
+    tree_ids.setflags(write=False)
+    return SyntheticPark(
+        runs=tuple(runs),
+        true_poses=tuple(truths),
+        true_trees=tree_xy,
+        tree_ids=tree_ids,
+        size=(width, height),
+        seed=int(seed),
+    )

@@ -1,0 +1,219 @@
+"""Reader for gtsam's planar landmark format, and the Victoria Park data set.
+
+The gtsam wheel ships Victoria Park as ``victoria_park.txt``: a single run of
+6,969 poses with odometry, and 3,640 sightings of 151 trees with known data
+association. Two line types occur::
+
+    ODOMETRY id1 id2 dx dy dtheta  cxx cxy cxt cyy cyt ctt
+    LANDMARK pose tree  x y  vxx vxy vyy
+
+ODOMETRY is the pose of ``id2`` in the frame of ``id1`` with the upper
+triangle of its covariance. LANDMARK is the tree's position in the robot
+frame with the upper triangle of a 2x2 covariance. Pose and tree ids share one
+counter (a tree id is never a pose id).
+
+LANDMARK lines are converted exactly as ``gtsam.load2D`` does (gtsam
+``slam/dataset.cpp``), so a graph built from this reader equals gtsam's:
+bearing ``atan2(y, x)``, range ``hypot(x, y)``; if ``|vxx - vyy| < 1e-4`` the
+covariance is read as the uncertainty at 10 m, giving
+``bearing_sigma = sqrt(vxx / 10)`` and ``range_sigma = sqrt(vxx)``; otherwise
+gtsam (and this reader) fall back to unit sigmas. For Victoria Park
+(``vxx = vyy = 0.4``) that is 0.2 rad and 0.632 m.
+
+Nothing here imports gtsam except :func:`victoria_park_path`, which asks the
+installed wheel where its copy of the file is.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from .dataset import Dataset, make_observations
+
+__all__ = ["read_dataset", "victoria_park", "victoria_park_path"]
+
+_ODOMETRY_FIELDS = 12
+_LANDMARK_FIELDS = 8
+
+
+def victoria_park_path() -> Path:
+    """Path of ``victoria_park.txt`` inside the installed gtsam wheel.
+
+    Raises
+    ------
+    DataError
+        If the installed gtsam does not ship the file.
+    """
+    import gtsam  # the only reason this module touches gtsam: the wheel owns the data
+
+    try:
+        path = gtsam.findExampleDataFile("victoria_park.txt")
+    except (RuntimeError, ValueError) as exc:  # gtsam raises when the file is missing
+        raise DataError(f"gtsam does not ship victoria_park.txt: {exc}") from None
+    return Path(path)
+
+
+def victoria_park(path: str | os.PathLike | None = None) -> Dataset:
+    """The Victoria Park data set as a :class:`Dataset`.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A file in the same format; defaults to gtsam's bundled copy.
+
+    Returns
+    -------
+    Dataset
+        6,969 poses, 6,968 odometry steps (about 4,027 m), 3,640 observations
+        of 151 trees, for the bundled file.
+
+    Examples
+    --------
+    >>> vp = victoria_park()
+    >>> vp.num_poses, len(vp.tree_ids), len(vp.observations)
+    (6969, 151, 3640)
+    """
+    p = victoria_park_path() if path is None else Path(path)
+    return read_dataset(p, name="victoria_park")
+
+
+def _floats(tokens, where: str, what: str) -> list[float]:
+    try:
+        values = [float(t) for t in tokens]
+    except ValueError:
+        raise DataError(f"{where}: {what} must be numbers, got {' '.join(tokens)!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise DataError(f"{where}: {what} must be finite, got {' '.join(tokens)!r}")
+    return values
+
+
+def _ints(tokens, where: str, what: str) -> list[int]:
+    try:
+        return [int(t) for t in tokens]
+    except ValueError:
+        raise DataError(f"{where}: {what} must be integers, got {' '.join(tokens)!r}") from None
+
+
+def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
+    """Read a planar ODOMETRY/LANDMARK file (gtsam's ``load2D`` format) into a :class:`Dataset`.
+
+    The ODOMETRY lines must form one chain (each line starts at the pose the
+    previous one ended at); a LANDMARK line must refer to a pose already
+    introduced. Blank lines and lines starting with ``#`` are skipped.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+    name : str, optional
+        Name of the data set; defaults to the file's stem.
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    DataError
+        On any malformed line; the message starts with ``FILE:LINE:``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as f:
+    ...     _ = f.write("ODOMETRY 0 1 1 0 0 1e-4 0 0 1e-4 0 1e-4\\n"
+    ...                 "LANDMARK 1 2 3 4 0.4 0 0.4\\n")
+    >>> d = read_dataset(f.name)
+    >>> d.pose_ids.tolist(), float(d.observations["range"][0])
+    ([0, 1], 5.0)
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
+
+    pose_ids: list[int] = []
+    index_of: dict[int, int] = {}
+    tree_set: set[int] = set()
+    odometry: list[list[float]] = []
+    covariances: list[list[list[float]]] = []
+    odometry_lines: list[int] = []
+    obs_cols: tuple[list, ...] = ([], [], [], [], [], [])
+
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        tokens = line.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        where = f"{path}:{lineno}"
+        tag = tokens[0]
+        if tag == "ODOMETRY":
+            if len(tokens) != _ODOMETRY_FIELDS:
+                raise DataError(
+                    f"{where}: ODOMETRY needs {_ODOMETRY_FIELDS - 1} fields "
+                    f"(id1 id2 dx dy dtheta and 6 covariance entries), got {len(tokens) - 1}"
+                )
+            id1, id2 = _ints(tokens[1:3], where, "ODOMETRY ids")
+            dx, dy, dt, cxx, cxy, cxt, cyy, cyt, ctt = _floats(tokens[3:], where, "ODOMETRY values")
+            if not pose_ids:
+                pose_ids.append(id1)
+                index_of[id1] = 0
+            elif id1 != pose_ids[-1]:
+                raise DataError(
+                    f"{where}: ODOMETRY starts at pose {id1} but the chain ends at pose {pose_ids[-1]} "
+                    "(odometry must form one chain)"
+                )
+            if id2 in index_of or id2 in tree_set or id2 == id1:
+                raise DataError(f"{where}: ODOMETRY ends at id {id2}, which is already used")
+            index_of[id2] = len(pose_ids)
+            pose_ids.append(id2)
+            odometry.append([dx, dy, dt])
+            covariances.append([[cxx, cxy, cxt], [cxy, cyy, cyt], [cxt, cyt, ctt]])
+            odometry_lines.append(lineno)
+        elif tag == "LANDMARK":
+            if len(tokens) != _LANDMARK_FIELDS:
+                raise DataError(
+                    f"{where}: LANDMARK needs {_LANDMARK_FIELDS - 1} fields "
+                    f"(pose tree x y and 3 covariance entries), got {len(tokens) - 1}"
+                )
+            pose, tree = _ints(tokens[1:3], where, "LANDMARK ids")
+            x, y, vxx, vxy, vyy = _floats(tokens[3:], where, "LANDMARK values")
+            if pose not in index_of:
+                raise DataError(f"{where}: LANDMARK refers to pose {pose}, which no ODOMETRY line has introduced")
+            if tree in index_of:
+                raise DataError(f"{where}: LANDMARK tree id {tree} is also a pose id (they share one counter)")
+            if vxx <= 0.0 or vxx * vyy - vxy * vxy <= 0.0:
+                raise DataError(f"{where}: LANDMARK covariance is not positive definite")
+            rng = math.hypot(x, y)
+            if rng == 0.0:
+                raise DataError(f"{where}: LANDMARK at the robot's own position (range 0)")
+            # Same conversion as gtsam.load2D (see the module docstring).
+            if abs(vxx - vyy) < 1e-4:
+                bearing_sigma, range_sigma = math.sqrt(vxx / 10.0), math.sqrt(vxx)
+            else:
+                bearing_sigma, range_sigma = 1.0, 1.0
+            tree_set.add(tree)
+            for col, v in zip(obs_cols, (index_of[pose], tree, math.atan2(y, x), rng, bearing_sigma, range_sigma)):
+                col.append(v)
+        else:
+            raise DataError(f"{where}: unknown line type {tag!r} (expected ODOMETRY or LANDMARK)")
+
+    if len(pose_ids) < 2:
+        raise DataError(f"{path}: no ODOMETRY lines: a run needs at least 2 poses")
+    covariances = np.array(covariances, dtype=float)
+    not_pd = np.flatnonzero(np.linalg.eigvalsh(covariances)[:, 0] <= 0.0)  # checked in bulk: fast
+    if len(not_pd):
+        raise DataError(f"{path}:{odometry_lines[not_pd[0]]}: ODOMETRY covariance is not positive definite")
+    return Dataset(
+        name=name or path.stem,
+        source=str(path),
+        pose_ids=np.array(pose_ids, dtype=np.int64),
+        odometry=np.array(odometry, dtype=float),
+        odometry_covariances=covariances,
+        observations=make_observations(*obs_cols),
+    )
