@@ -1,0 +1,148 @@
+"""Which part of the map graph a regional map solves (pure graph code, networkx only).
+
+A regional map (paper section II-A: "to build an accurate regional map we
+only need to apply the Hierarchical SLAM method with the constraints
+associated to that region") is solved from
+
+- the basis cycles whose nodes all lie in the region (the loop-closure
+  constraints local to it),
+- the branches (spanning-tree edges) between region nodes, which tie those
+  cycles and the remaining region nodes together,
+
+restricted to the part connected to the centre. The manager turns the chosen
+basis edges into gtsam factors; this module only chooses them, for any cycle
+basis (the minimum one from :mod:`mrslam.mcb`, or :func:`fundamental_cycles`
+for comparison).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Hashable, Iterable, Sequence
+
+import networkx as nx
+
+__all__ = ["Region", "region_nodes", "select_region", "fundamental_cycles"]
+
+
+@dataclass(frozen=True)
+class Region:
+    """The basis nodes, edges and cycles a regional map is solved from.
+
+    ``edges`` are node pairs of the basis graph (each once, in a canonical
+    order); ``cycles`` the node sequences of the basis cycles used.
+    """
+
+    center: Hashable
+    nodes: tuple[Hashable, ...]
+    edges: tuple[tuple[Hashable, Hashable], ...]
+    cycles: tuple[tuple[Hashable, ...], ...]
+
+
+def region_nodes(
+    graph: nx.Graph,
+    center: Hashable,
+    hops: int | None = None,
+    radius: float | None = None,
+    distance: Callable[[Hashable, Hashable], float] | None = None,
+) -> set[Hashable]:
+    """Nodes within ``hops`` graph hops and/or ``radius`` metres (by ``distance``) of ``center``.
+
+    With both, a node must satisfy both; with neither, the whole component.
+
+    Examples
+    --------
+    >>> sorted(region_nodes(nx.path_graph(6), 2, hops=1))
+    [1, 2, 3]
+    """
+    if center not in graph:
+        raise KeyError(center)
+    if hops is not None:
+        if hops < 0:
+            raise ValueError(f"hops must be >= 0, got {hops}")
+        nodes = set(nx.single_source_shortest_path_length(graph, center, cutoff=int(hops)))
+    else:
+        nodes = nx.node_connected_component(graph, center)
+    if radius is not None:
+        if radius < 0 or distance is None:
+            raise ValueError("radius needs a non-negative value and a distance function")
+        nodes = {n for n in nodes if distance(center, n) <= radius}
+    return nodes
+
+
+def _canon(u: Hashable, v: Hashable) -> tuple[Hashable, Hashable]:
+    return (u, v) if repr(u) <= repr(v) else (v, u)
+
+
+def select_region(
+    graph: nx.Graph,
+    cycles: Iterable[Sequence[Hashable]],
+    center: Hashable,
+    nodes: Iterable[Hashable],
+) -> Region:
+    """The edges of the cycles inside ``nodes`` plus the branches among them, connected to ``center``.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+        The basis graph; edges carry ``kind`` = ``"branch"`` or ``"chord"``.
+    cycles : iterable of node sequences
+        The cycle basis (cyclic node order).
+    center : hashable
+        Must be in ``nodes``.
+    nodes : iterable
+        Candidate region nodes (see :func:`region_nodes`).
+
+    Examples
+    --------
+    >>> g = nx.cycle_graph(4); g.add_edge(4, 0); nx.set_edge_attributes(g, "branch", "kind")
+    >>> g[3][0]["kind"] = "chord"
+    >>> r = select_region(g, [(0, 1, 2, 3)], 0, {0, 1, 2, 3, 4})
+    >>> len(r.edges), r.cycles
+    (5, ((0, 1, 2, 3),))
+
+    Notes
+    -----
+    O(sum of cycle lengths + region edges).
+    """
+    nodes = set(nodes)
+    if center not in nodes:
+        raise ValueError(f"select_region: centre {center!r} is not among the region nodes")
+    used = []
+    edges: set[tuple[Hashable, Hashable]] = set()
+    for cyc in cycles:
+        cyc = tuple(cyc)
+        if set(cyc) <= nodes:
+            used.append(cyc)
+            edges.update(_canon(cyc[i], cyc[(i + 1) % len(cyc)]) for i in range(len(cyc)))
+    for u, v, kind in graph.subgraph(nodes).edges(data="kind"):
+        if kind == "branch":
+            edges.add(_canon(u, v))
+    sub = nx.Graph()
+    sub.add_node(center)
+    sub.add_edges_from(edges)
+    keep = nx.node_connected_component(sub, center)
+    kept_edges = tuple(sorted((e for e in edges if e[0] in keep), key=repr))
+    kept_cycles = tuple(c for c in used if c[0] in keep)
+    return Region(center=center, nodes=tuple(sorted(keep, key=repr)), edges=kept_edges, cycles=kept_cycles)
+
+
+def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
+    """Fundamental cycle basis of the spanning tree formed by the ``branch`` edges.
+
+    One cycle per chord: the chord plus the tree path between its ends.
+
+    Examples
+    --------
+    >>> g = nx.path_graph(4); nx.set_edge_attributes(g, "branch", "kind"); g.add_edge(3, 0, kind="chord")
+    >>> fundamental_cycles(g)
+    [(3, 2, 1, 0)]
+    """
+    tree = nx.Graph()
+    tree.add_nodes_from(graph)
+    tree.add_edges_from((u, v) for u, v, k in graph.edges(data="kind") if k == "branch")
+    out = []
+    for u, v, k in graph.edges(data="kind"):
+        if k != "branch":
+            out.append(tuple(nx.shortest_path(tree, v, u)))
+    return out

@@ -1,0 +1,64 @@
+"""Small SE(2) helpers in numpy, in gtsam's Pose2 conventions.
+
+A pose is an array ``(x, y, theta)``. Perturbations are on the right, as in
+gtsam: ``T ⊕ δ = T · Exp(δ)`` with ``δ = (vx, vy, omega)``, so covariances
+here mean the same thing as gtsam's Pose2 covariances. Used by the pure
+alignment code; the gtsam adapter converts to and from ``gtsam.Pose2``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["rot", "wrap_angle", "compose", "inverse", "transform_points", "expmap"]
+
+
+def wrap_angle(theta: float) -> float:
+    """Angle wrapped to (-pi, pi].
+
+    Examples
+    --------
+    >>> round(wrap_angle(3 * np.pi), 6)
+    3.141593
+    """
+    return float(np.pi - np.mod(np.pi - theta, 2.0 * np.pi))
+
+
+def rot(theta: float) -> np.ndarray:
+    """2x2 rotation matrix."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a · b`` for poses ``(x, y, theta)``.
+
+    Examples
+    --------
+    >>> compose(np.array([1.0, 0, np.pi / 2]), np.array([1.0, 0, 0])).round(6).tolist()
+    [1.0, 1.0, 1.570796]
+    """
+    t = a[:2] + rot(a[2]) @ b[:2]
+    return np.array([t[0], t[1], wrap_angle(a[2] + b[2])])
+
+
+def inverse(a: np.ndarray) -> np.ndarray:
+    """``a⁻¹``."""
+    t = -rot(a[2]).T @ a[:2]
+    return np.array([t[0], t[1], wrap_angle(-a[2])])
+
+
+def transform_points(a: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (k, 2) given in frame ``a`` expressed in ``a``'s parent frame."""
+    return np.asarray(points, float) @ rot(a[2]).T + a[:2]
+
+
+def expmap(delta: np.ndarray) -> np.ndarray:
+    """Exponential map of SE(2) (gtsam ``Pose2.Expmap``)."""
+    vx, vy, w = (float(v) for v in delta)
+    if abs(w) < 1e-10:
+        return np.array([vx, vy, w])
+    s, c = np.sin(w), np.cos(w)
+    V = np.array([[s, -(1.0 - c)], [1.0 - c, s]]) / w
+    t = V @ np.array([vx, vy])
+    return np.array([t[0], t[1], wrap_angle(w)])
