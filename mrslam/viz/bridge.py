@@ -1,0 +1,234 @@
+"""The viewer bridge: recordings, sinks, and a per-step hook for the manager.
+
+:func:`open_recording` makes a :class:`rerun.RecordingStream` with the sinks
+the CLI asked for (a spawned native viewer, a running viewer, rerun's gRPC
+server with the web viewer, an ``.rrd`` file). :class:`Viewer` is the
+``on_step(report, manager)`` hook that :func:`mrslam.replay` calls after every
+submitted map; it reads the manager through :mod:`mrslam.viz.scene`, logs
+through :mod:`mrslam.viz.log`, and never lets a logging failure reach the
+solver.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Hashable, Iterable
+
+import numpy as np
+import rerun as rr
+
+from . import layout as L
+from . import log as V
+from .scene import build_region_scene, build_scene
+
+__all__ = ["Viewer", "Sinks", "open_recording", "can_spawn", "DEFAULT_GRPC_PORT", "DEFAULT_WEB_PORT"]
+
+DEFAULT_GRPC_PORT = 9876
+DEFAULT_WEB_PORT = 9090
+
+
+def _rerun_executable() -> str | None:
+    found = shutil.which("rerun")
+    if found:
+        return found
+    beside = Path(sys.executable).with_name("rerun")  # a venv used without activating it
+    return str(beside) if beside.exists() else None
+
+
+def can_spawn() -> tuple[bool, str]:
+    """Whether a native viewer can start here, and if not, why (one short phrase)."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False, "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
+    if _rerun_executable() is None:
+        return False, "the rerun viewer executable is not on PATH"
+    return True, ""
+
+
+@dataclass
+class Sinks:
+    """Where a recording goes, and what the user should be told about it."""
+
+    recording: rr.RecordingStream
+    notes: list[str] = field(default_factory=list)
+    serving: str | None = None  # the web viewer's address when serving
+
+
+def open_recording(
+    *,
+    spawn: bool = False,
+    save: str | os.PathLike | None = None,
+    connect: str | None = None,
+    serve: bool = False,
+    grpc_port: int = DEFAULT_GRPC_PORT,
+    web_port: int = DEFAULT_WEB_PORT,
+    application_id: str = "mrslam",
+) -> Sinks:
+    """A recording stream sending to every requested sink, with :func:`layout.blueprint` as default.
+
+    Parameters
+    ----------
+    spawn : bool
+        Start a native viewer (the caller checks :func:`can_spawn` first).
+    save : path, optional
+        Also write an ``.rrd`` file (open it later with ``rerun FILE.rrd``).
+    connect : str, optional
+        A running viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy``.
+    serve : bool
+        Host rerun's gRPC server and the web viewer; ``Sinks.serving`` is the address to open.
+
+    Examples
+    --------
+    >>> sinks = open_recording()  # no sink: logging goes nowhere (and costs next to nothing)
+    >>> sinks.recording.log("world/x", rr.Points2D([[0, 0]]))
+    """
+    rec = rr.RecordingStream(application_id)
+    out = Sinks(rec)
+    sinks = []
+    if save is not None:
+        sinks.append(rr.FileSink(str(save)))
+    if connect:
+        sinks.append(rr.GrpcSink(connect))
+    if serve:
+        sinks.append(rr.GrpcServerSink(port=grpc_port))
+        grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
+        out.serving = f"http://127.0.0.1:{web_port}/?url={grpc_url}"
+        out.notes.append(f"serving: web viewer at {out.serving} (native: rerun {grpc_url})")
+    if spawn:
+        port = grpc_port + 1 if serve else grpc_port
+        rr.spawn(port=port, connect=False, executable_path=_rerun_executable())
+        sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
+    if sinks:
+        rec.set_sinks(*sinks, default_blueprint=L.blueprint())
+    return out
+
+
+def _fingerprint(*arrays) -> int:
+    parts = []
+    for a in arrays:
+        a = np.asarray(a)
+        parts.append((a.shape, a.dtype.str, a.tobytes()))
+    return hash(tuple(parts))
+
+
+class Viewer:
+    """Per-step bridge from the manager to a rerun recording.
+
+    Parameters
+    ----------
+    recording : rerun.RecordingStream
+        Where to log (see :func:`open_recording`; tests pass their own).
+    robots : iterable of int, optional
+        Robots known in advance (their colours are logged once, as static).
+    regional_hops : int, optional
+        After a step with an accepted fusion, solve the regional map this many
+        hops around the fused node and highlight it; ``None`` to skip.
+    warn : callable, optional
+        Where the single logging-failure message goes (default: stderr).
+
+    Notes
+    -----
+    Per step the bridge reads ``manager.global_map()`` and ``manager.basis``
+    once and logs only the entities whose content changed since the last step.
+    Every exception raised while logging is caught: the first is reported
+    through ``warn``, later ones only counted (``errors``).
+
+    Examples
+    --------
+    >>> viewer = Viewer(rr.RecordingStream("mrslam_doc"), robots=[1, 2])
+    >>> viewer.errors
+    0
+    """
+
+    def __init__(
+        self,
+        recording: rr.RecordingStream,
+        *,
+        robots: Iterable[int] = (),
+        regional_hops: int | None = None,
+        warn: Callable[[str], None] | None = None,
+    ) -> None:
+        self.recording = recording
+        self.regional_hops = regional_hops
+        self.errors = 0
+        self.seconds = 0.0
+        self._warn = warn or (lambda msg: print(msg, file=sys.stderr))
+        self._robots: set[int] = set(int(r) for r in robots)
+        self._members: dict[Hashable, frozenset] = {}
+        self._last: dict[str, int] = {}
+        self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
+
+    # -- the hook -------------------------------------------------------------
+    def on_step(self, report, manager) -> None:
+        """Log one submitted map's effect. Never raises."""
+        self._guard(lambda: self._log_step(report, manager), f"step {report.step}")
+
+    __call__ = on_step
+
+    def log_regional_map(self, region) -> None:
+        """Highlight a :class:`mrslam.reports.RegionalMap`. Never raises."""
+        self._guard(lambda: V.log_regional_map(self.recording, build_region_scene(region)), "regional map")
+
+    def close(self) -> None:
+        """Flush what was logged (a no-op for a recording without sinks)."""
+        self._guard(self.recording.flush, "flush")
+
+    # -- internals ------------------------------------------------------------
+    def _guard(self, fn: Callable[[], None], what: str) -> None:
+        t0 = time.perf_counter()
+        try:
+            fn()
+        except Exception as exc:  # the viewer must never stop the solver
+            self.errors += 1
+            if self.errors == 1:
+                self._warn(f"viewer: logging {what} failed ({type(exc).__name__}: {exc}); the replay goes on")
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def _changed(self, path: str, *arrays) -> bool:
+        fp = _fingerprint(*arrays)
+        if self._last.get(path) == fp:
+            return False
+        self._last[path] = fp
+        return True
+
+    def _track_members(self, report) -> None:
+        for u, v, survivor in report.fusions:
+            merged = self._members.pop(u, frozenset([u])) | self._members.pop(v, frozenset([v]))
+            self._members[survivor] = merged | self._members.get(survivor, frozenset([survivor]))
+
+    def _log_step(self, report, manager) -> None:
+        rec = self.recording
+        self._track_members(report)
+        if report.robot not in self._robots:
+            self._robots.add(int(report.robot))
+            V.log_static(rec, self._robots)
+        V.set_step(rec, report.step, report.submission)
+
+        scene = build_scene(manager.global_map(), manager.basis, self._members)
+        changed_robots = {
+            r for r, (keys, pts) in scene.trajectories.items() if self._changed(f"robot/{r}", pts)
+        }
+        if changed_robots:
+            V.log_robots(rec, scene, changed_robots)
+        if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
+            V.log_landmarks(rec, scene)
+        if self._changed("world_graph", scene.branch_segments, scene.chord_segments, scene.fused_xy):
+            V.log_world_graph(rec, scene)
+        if self._changed("cycles", *scene.cycle_strips):
+            V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
+        if self._changed(
+            "graph_view", scene.node_xy, scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)
+        ):
+            V.log_graph_view(rec, scene)
+        V.log_basis_series(rec, report.cycles_after, report.basis_weight, report.timings.get("basis"))
+        V.log_events(rec, report)
+
+        if self.regional_hops is not None and report.fusions:
+            center = report.fusions[-1][2]
+            V.log_regional_map(rec, build_region_scene(manager.regional_map(center, hops=self.regional_hops)))

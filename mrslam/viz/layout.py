@@ -1,0 +1,127 @@
+"""Where things live in the recording: timelines, entity paths, colours, the blueprint.
+
+Everything the viewer logs goes under one of the paths below, so the layout
+(:func:`blueprint`), the logging functions (:mod:`mrslam.viz.log`) and the
+tests agree on one hierarchy::
+
+    world/                      2D map view (metres, frame of each graph's root)
+      landmark/trees            tree positions, coloured by graph
+      robot/robot_<i>/trajectory     map references of robot i, in order
+      robot/robot_<i>/references     the same, as points (hover for the key)
+      graph/branches            spanning-tree edges  (thin, robot colour)
+      graph/chords              chords               (thick, orange)
+      graph/fused               fused nodes          (large, white ring)
+      basis/cycle               every basis cycle as a closed line strip
+      regional/                 the latest regional map (poses, trees, cycle)
+    graph/                      graph view of the map graph
+      branches                  nodes + directed tree edges (root -> leaves)
+      chords                    the same nodes + undirected chords
+    series/basis/               time series: size, weight, update time
+    events                      one text line per fusion / graph fusion
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "STEP_TIMELINE",
+    "SUBMISSION_TIMELINE",
+    "WORLD",
+    "LANDMARKS",
+    "ROBOTS",
+    "WORLD_BRANCHES",
+    "WORLD_CHORDS",
+    "WORLD_FUSED",
+    "CYCLES",
+    "REGIONAL",
+    "GRAPH",
+    "GRAPH_BRANCHES",
+    "GRAPH_CHORDS",
+    "SERIES",
+    "SERIES_SIZE",
+    "SERIES_WEIGHT",
+    "SERIES_UPDATE",
+    "EVENTS",
+    "robot_path",
+    "robot_color",
+    "CHORD_COLOR",
+    "FUSED_COLOR",
+    "REGIONAL_COLOR",
+    "blueprint",
+]
+
+#: The protocol step (0-based): six robots each submit one map per step.
+STEP_TIMELINE = "step"
+#: Submissions so far (0-based): one per ``MapManager.submit``.
+SUBMISSION_TIMELINE = "submission"
+
+WORLD = "world"
+LANDMARKS = "world/landmark/trees"
+ROBOTS = "world/robot"
+WORLD_BRANCHES = "world/graph/branches"
+WORLD_CHORDS = "world/graph/chords"
+WORLD_FUSED = "world/graph/fused"
+CYCLES = "world/basis/cycle"
+REGIONAL = "world/regional"
+GRAPH = "graph"
+GRAPH_BRANCHES = "graph/branches"
+GRAPH_CHORDS = "graph/chords"
+SERIES = "series/basis"
+SERIES_SIZE = "series/basis/cycles"
+SERIES_WEIGHT = "series/basis/weight"
+SERIES_UPDATE = "series/basis/update_ms"
+EVENTS = "events"
+
+# Tableau-10: distinct on both dark and light backgrounds.
+_PALETTE = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
+CHORD_COLOR = (255, 170, 0)
+FUSED_COLOR = (255, 255, 255)
+REGIONAL_COLOR = (0, 255, 200)
+
+
+def robot_path(robot: int) -> str:
+    """Entity path of one robot: ``world/robot/robot_<robot>``."""
+    return f"{ROBOTS}/robot_{int(robot)}"
+
+
+def robot_color(robot: int) -> tuple[int, int, int]:
+    """The colour of robot ``robot`` (1-based), the same in every view."""
+    return _PALETTE[(int(robot) - 1) % len(_PALETTE)]
+
+
+def blueprint():
+    """The viewer layout: the 2D map on the left, the graph and the time series on the right.
+
+    Returns
+    -------
+    rerun.blueprint.Blueprint
+    """
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=WORLD, name="Global map"),
+                rrb.TextLogView(origin=EVENTS, name="Fusions"),
+                row_shares=[5, 1],
+            ),
+            rrb.Vertical(
+                rrb.GraphView(origin=GRAPH, name="Map graph (branches ->, chords -)"),
+                rrb.TimeSeriesView(origin=SERIES, name="Cycle basis"),
+                row_shares=[3, 2],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="expanded", timeline=STEP_TIMELINE),
+        collapse_panels=False,
+    )

@@ -1,0 +1,186 @@
+"""``log_*`` functions: scenes and step reports into a rerun recording.
+
+Each function takes the :class:`rerun.RecordingStream` to write to, so tests
+and callers can pass their own; none reads the manager (that is
+:mod:`mrslam.viz.scene`). Paths and timelines come from :mod:`mrslam.viz.layout`.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+import rerun as rr
+
+from . import layout as L
+from .scene import RegionScene, Scene
+
+__all__ = [
+    "log_static",
+    "set_step",
+    "log_robots",
+    "log_landmarks",
+    "log_world_graph",
+    "log_cycles",
+    "log_graph_view",
+    "log_basis_series",
+    "log_events",
+    "log_regional_map",
+    "log_scene",
+]
+
+_BRANCH_RADIUS = 0.4
+_CHORD_RADIUS = 1.2
+_CYCLE_RADIUS = 0.8
+_TREE_RADIUS = 0.6
+
+
+def _colors(robots: np.ndarray) -> np.ndarray:
+    return np.array([L.robot_color(r) if r else (200, 200, 200) for r in robots], dtype=np.uint8).reshape(-1, 3)
+
+
+def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
+    """Log what never changes, once, as static: robot colours and names, series styles."""
+    robots = sorted(set(int(r) for r in robots))
+    rec.log(
+        L.WORLD,
+        rr.AnnotationContext(
+            [rr.AnnotationInfo(id=r, label=f"robot {r}", color=L.robot_color(r)) for r in robots]
+            + [rr.AnnotationInfo(id=0, label="unknown", color=(200, 200, 200))]
+        ),
+        static=True,
+    )
+    styles = (
+        (L.SERIES_SIZE, "basis cycles", (255, 170, 0)),
+        (L.SERIES_WEIGHT, "basis weight", (0, 200, 255)),
+        (L.SERIES_UPDATE, "basis update [ms]", (255, 80, 80)),
+    )
+    for path, name, color in styles:
+        rec.log(path, rr.SeriesLines(names=name, colors=color, widths=2), static=True)
+
+
+def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
+    """Move both timelines to this submission."""
+    rec.set_time(L.STEP_TIMELINE, sequence=int(step))
+    rec.set_time(L.SUBMISSION_TIMELINE, sequence=int(submission))
+
+
+def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | None = None) -> None:
+    """Each robot's map references: a trajectory strip and labelled points."""
+    for robot, (keys, pts) in scene.trajectories.items():
+        if robots is not None and robot not in robots:
+            continue
+        path = L.robot_path(robot)
+        rec.log(f"{path}/trajectory", rr.LineStrips2D([pts], class_ids=robot, radii=_BRANCH_RADIUS))
+        rec.log(
+            f"{path}/references",
+            rr.Points2D(pts, class_ids=robot, labels=[str(k) for k in keys], show_labels=False, radii=1.5),
+        )
+
+
+def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
+    """Trees, coloured by the robot whose graph they belong to."""
+    rec.log(
+        L.LANDMARKS,
+        rr.Points2D(
+            scene.landmark_xy,
+            class_ids=scene.landmark_robot,
+            labels=[f"tree {i}" for i in scene.landmark_ids],
+            show_labels=False,
+            radii=_TREE_RADIUS,
+        ),
+    )
+
+
+def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
+    """The map graph over the map: thin branches, thick orange chords, fused nodes ringed."""
+    rec.log(L.WORLD_BRANCHES, rr.LineStrips2D(scene.branch_segments, radii=_BRANCH_RADIUS, colors=(170, 170, 170)))
+    rec.log(L.WORLD_CHORDS, rr.LineStrips2D(scene.chord_segments, radii=_CHORD_RADIUS, colors=L.CHORD_COLOR))
+    rec.log(
+        L.WORLD_FUSED,
+        rr.Points2D(
+            scene.fused_xy, radii=3.0, colors=L.FUSED_COLOR, labels=[str(n) for n in scene.fused_nodes]
+        ),
+    )
+
+
+def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[str] | None = None) -> None:
+    """Every basis cycle as one closed line strip, all in one batch."""
+    n = len(strips)
+    colors = None
+    if n:
+        hues = np.linspace(0.0, 1.0, n, endpoint=False)
+        colors = (255 * np.stack([0.5 + 0.5 * np.cos(2 * np.pi * (hues + s)) for s in (0, 1 / 3, 2 / 3)], 1)).astype(np.uint8)
+    rec.log(
+        L.CYCLES,
+        rr.LineStrips2D(strips, radii=_CYCLE_RADIUS, colors=colors, labels=labels, show_labels=False, draw_order=5),
+    )
+
+
+def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
+    """The map graph for the graph view: directed tree branches and undirected chords.
+
+    Graph-view nodes belong to one entity, and edges carry no colour, so the
+    same nodes are logged under two entities at the same fixed positions:
+    branches (arrows from the root) and chords (plain lines) overlay exactly.
+    """
+    colors = _colors(scene.node_robot)
+    colors[scene.node_fused] = L.FUSED_COLOR
+    radii = np.where(scene.node_fused, 5.0, 3.0)
+    rec.log(
+        L.GRAPH_BRANCHES,
+        rr.GraphNodes(scene.node_ids, positions=scene.node_xy, colors=colors, labels=scene.node_labels, radii=radii),
+        rr.GraphEdges(scene.directed_branches, graph_type="directed"),
+    )
+    rec.log(
+        L.GRAPH_CHORDS,
+        rr.GraphNodes(scene.node_ids, positions=scene.node_xy, colors=colors, radii=radii, show_labels=False),
+        rr.GraphEdges(scene.chords, graph_type="undirected"),
+    )
+
+
+def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update_seconds: float | None) -> None:
+    """One point of each basis time series: size, total weight, update time."""
+    rec.log(L.SERIES_SIZE, rr.Scalars(float(cycles)))
+    rec.log(L.SERIES_WEIGHT, rr.Scalars(float(weight)))
+    if update_seconds is not None:
+        rec.log(L.SERIES_UPDATE, rr.Scalars(1e3 * float(update_seconds)))
+
+
+def log_events(rec: rr.RecordingStream, report) -> None:
+    """One text line per accepted or rejected fusion and per graph fusion of a step."""
+    for c in report.candidates:
+        if c.decision not in ("accepted", "rejected"):
+            continue
+        chi2 = "" if c.chi2 is None else f" chi2={c.chi2:.2f}"
+        thr = "" if c.threshold is None else f"/{c.threshold:.2f}"
+        level = rr.TextLogLevel.INFO if c.decision == "accepted" else rr.TextLogLevel.WARN
+        rec.log(
+            L.EVENTS,
+            rr.TextLog(f"{c.decision}: {c.a} ~ {c.b} ({c.kind}, {c.shared_trees} trees{chi2}{thr}) {c.reason}".rstrip(), level=level),
+        )
+    for g in report.graph_fusions:
+        rec.log(
+            L.EVENTS,
+            rr.TextLog(f"graph fusion: {g.absorbed_root} into {g.kept_root} ({len(g.pairs)} pairs)", level=rr.TextLogLevel.INFO),
+        )
+
+
+def log_regional_map(rec: rr.RecordingStream, region: RegionScene) -> None:
+    """The latest regional map, highlighted over the global map."""
+    rec.log(
+        f"{L.REGIONAL}/poses",
+        rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=10),
+    )
+    rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=11))
+    rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=9))
+    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=1.5, colors=L.REGIONAL_COLOR, draw_order=8))
+
+
+def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
+    """Everything of a scene: robots, landmarks, graph over the map, cycles, graph view."""
+    log_robots(rec, scene)
+    log_landmarks(rec, scene)
+    log_world_graph(rec, scene)
+    log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
+    log_graph_view(rec, scene)

@@ -1,0 +1,271 @@
+"""What the viewer shows, as plain arrays: the data half of the rerun bridge.
+
+:func:`build_scene` reads the manager once per step (global map, cycle basis)
+and returns a :class:`Scene` of numpy arrays and strings; :mod:`mrslam.viz.log`
+turns a scene into rerun archetypes. Nothing here imports rerun, so the data
+half is tested without a viewer and the logging half never touches the manager.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ..keys import MapKey
+
+__all__ = [
+    "Scene",
+    "RegionScene",
+    "robot_of",
+    "xy",
+    "positions",
+    "trajectories",
+    "split_edges",
+    "orient_branches",
+    "closed_strip",
+    "side_by_side",
+    "build_scene",
+    "build_region_scene",
+]
+
+
+def robot_of(key: Hashable) -> int:
+    """The robot (1-based) that made map ``key``; 0 when the key names no robot.
+
+    Examples
+    --------
+    >>> robot_of(MapKey(3, 1)), robot_of("r2:7"), robot_of("tree")
+    (3, 2, 0)
+    """
+    robot = getattr(key, "robot", None)
+    if robot is not None:
+        return int(robot)
+    try:
+        return MapKey.parse(str(key)).robot
+    except ValueError:
+        return 0
+
+
+def xy(pose: Any) -> np.ndarray:
+    """Position (2,) of a ``gtsam.Pose2`` (or of an ``(x, y[, theta])`` sequence)."""
+    if hasattr(pose, "x") and callable(pose.x):
+        return np.array([pose.x(), pose.y()], dtype=float)
+    return np.asarray(pose, dtype=float)[:2]
+
+
+def positions(poses: Mapping[Hashable, Any]) -> dict[Hashable, np.ndarray]:
+    """Key -> position (2,) for every pose."""
+    return {k: xy(p) for k, p in poses.items()}
+
+
+def trajectories(pos: Mapping[Hashable, np.ndarray]) -> dict[int, tuple[list, np.ndarray]]:
+    """Robot -> (keys in map order, positions (n, 2)) of that robot's map references."""
+    by_robot: dict[int, list] = {}
+    for k in pos:
+        by_robot.setdefault(robot_of(k), []).append(k)
+    out = {}
+    for robot, keys in sorted(by_robot.items()):
+        keys.sort(key=lambda k: (getattr(k, "index", 0), str(k)))
+        out[robot] = (keys, np.array([pos[k] for k in keys], dtype=float).reshape(-1, 2))
+    return out
+
+
+def split_edges(graph) -> tuple[list[tuple], list[tuple]]:
+    """``(branches, chords)`` of a map graph whose edges carry ``kind`` ("branch"/"chord")."""
+    branches, chords = [], []
+    for u, v, kind in graph.edges(data="kind", default="branch"):
+        (chords if kind == "chord" else branches).append((u, v))
+    return branches, chords
+
+
+def orient_branches(graph, root_of: Callable[[Hashable], Hashable] | None = None) -> list[tuple]:
+    """Branches as ``(parent, child)`` pairs, directed from each graph's root outwards.
+
+    The spanning tree of each graph hangs from its root (Section IV-A of the
+    paper); ``root_of(node)`` names it. Without ``root_of`` (or when it fails)
+    the smallest node of the component stands in.
+
+    Notes
+    -----
+    One breadth-first search over the branches: O(V + E).
+    """
+    adj: dict[Hashable, list] = {n: [] for n in graph.nodes}
+    for u, v in split_edges(graph)[0]:
+        adj[u].append(v)
+        adj[v].append(u)
+    seen: set = set()
+    out: list[tuple] = []
+    for start in sorted(adj, key=str):
+        if start in seen:
+            continue
+        root = start
+        if root_of is not None:
+            try:
+                r = root_of(start)
+                root = r if r in adj else start
+            except Exception:  # a foreign basis without roots: fall back
+                root = start
+        for source in (root, start):
+            if source in seen:
+                continue
+            seen.add(source)
+            queue = deque([source])
+            while queue:
+                u = queue.popleft()
+                for v in adj[u]:
+                    if v not in seen:
+                        seen.add(v)
+                        out.append((u, v))
+                        queue.append(v)
+    return out
+
+
+def closed_strip(nodes: Sequence[Hashable], pos: Mapping[Hashable, np.ndarray]) -> np.ndarray:
+    """Positions (k + 1, 2) of a cyclic node sequence, first node repeated at the end."""
+    pts = [pos[n] for n in nodes if n in pos]
+    if pts:
+        pts.append(pts[0])
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def side_by_side(
+    components: Iterable[Iterable[Hashable]], pos: Mapping[Hashable, np.ndarray], gap: float = 20.0
+) -> dict[Hashable, np.ndarray]:
+    """Shift each component so their bounding boxes sit in a row, ``gap`` apart.
+
+    Before they fuse, every robot's graph starts at the origin of its own frame;
+    drawn as is they would lie on top of each other in the graph view.
+    """
+    out: dict[Hashable, np.ndarray] = {}
+    x_next = None
+    for comp in components:
+        nodes = [n for n in comp if n in pos]
+        if not nodes:
+            continue
+        pts = np.array([pos[n] for n in nodes])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        shift = np.zeros(2) if x_next is None else np.array([x_next - lo[0], 0.0])
+        for n, p in zip(nodes, pts):
+            out[n] = p + shift
+        x_next = hi[0] + shift[0] + gap
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """One step's picture of the manager, ready to log (arrays in metres)."""
+
+    trajectories: dict[int, tuple[list, np.ndarray]]
+    landmark_ids: np.ndarray
+    landmark_xy: np.ndarray
+    landmark_robot: np.ndarray
+    branch_segments: np.ndarray  # (m, 2, 2)
+    chord_segments: np.ndarray  # (c, 2, 2)
+    fused_nodes: list
+    fused_xy: np.ndarray
+    cycle_strips: list[np.ndarray]
+    cycle_labels: list[str]
+    node_ids: list[str]
+    node_xy: np.ndarray
+    node_robot: np.ndarray
+    node_fused: np.ndarray
+    node_labels: list[str]
+    directed_branches: list[tuple[str, str]]
+    chords: list[tuple[str, str]]
+    stats: dict = field(default_factory=dict)
+
+
+def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
+    segs = [(pos[u], pos[v]) for u, v in pairs if u in pos and v in pos]
+    return np.array(segs, dtype=float).reshape(-1, 2, 2)
+
+
+def build_scene(
+    global_map, basis, members: Mapping[Hashable, frozenset] | None = None
+) -> Scene:
+    """Read the global map and the cycle basis into a :class:`Scene`.
+
+    Parameters
+    ----------
+    global_map : mrslam.reports.GlobalMap
+        ``manager.global_map()``.
+    basis : mrslam.mcb.CycleBasis
+        ``manager.basis``: ``graph()`` (edges with ``kind``), ``cycles()``, ``root(key)``.
+    members : Mapping, optional
+        Node -> every map key fused into it; nodes with more than one member are marked.
+    """
+    members = members or {}
+    pos = positions(global_map.poses)
+    graph = basis.graph()
+
+    ids = list(global_map.landmarks)
+    lxy = np.array([global_map.landmarks[i] for i in ids], dtype=float).reshape(-1, 2)
+    lgraph = getattr(global_map, "landmark_graph", {}) or {}
+    lrobot = np.array([robot_of(lgraph[i]) if i in lgraph else 0 for i in ids], dtype=np.uint16)
+
+    branches, chords = split_edges(graph)
+    root_of = getattr(basis, "root", None)
+    directed = orient_branches(graph, root_of)
+
+    fused = [n for n in graph.nodes if len(members.get(n, ())) > 1]
+    cycles = list(basis.cycles())
+
+    import networkx as nx  # already a dependency of the basis
+
+    comps = sorted(nx.connected_components(graph), key=lambda c: min(map(str, c)))
+    gpos = side_by_side(comps, pos)
+    nodes = [n for n in graph.nodes if n in gpos]
+    fused_set = set(fused)
+    return Scene(
+        trajectories=trajectories(pos),
+        landmark_ids=np.array(ids, dtype=np.int64),
+        landmark_xy=lxy,
+        landmark_robot=lrobot,
+        branch_segments=_segments(branches, pos),
+        chord_segments=_segments(chords, pos),
+        fused_nodes=fused,
+        fused_xy=np.array([pos[n] for n in fused if n in pos], dtype=float).reshape(-1, 2),
+        cycle_strips=[closed_strip(c.nodes, pos) for c in cycles],
+        cycle_labels=[f"w={float(c.weight):g}" for c in cycles],
+        node_ids=[str(n) for n in nodes],
+        node_xy=np.array([gpos[n] for n in nodes], dtype=float).reshape(-1, 2),
+        node_robot=np.array([robot_of(n) for n in nodes], dtype=np.uint16),
+        node_fused=np.array([n in fused_set for n in nodes], dtype=bool),
+        node_labels=[
+            f"{n} +{len(members[n]) - 1}" if n in fused_set else str(n) for n in nodes
+        ],
+        directed_branches=[(str(u), str(v)) for u, v in directed if u in gpos and v in gpos],
+        chords=[(str(u), str(v)) for u, v in chords if u in gpos and v in gpos],
+        stats={"nodes": graph.number_of_nodes(), "cycles": len(cycles)},
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class RegionScene:
+    """A regional map as arrays: its poses, trees, cycles and centre."""
+
+    center: str
+    center_xy: np.ndarray
+    pose_keys: list[str]
+    pose_xy: np.ndarray
+    landmark_xy: np.ndarray
+    cycle_strips: list[np.ndarray]
+
+
+def build_region_scene(region) -> RegionScene:
+    """Read a :class:`mrslam.reports.RegionalMap` into a :class:`RegionScene`."""
+    pos = positions(region.poses)
+    keys = list(pos)
+    lm = region.landmarks
+    center = pos.get(region.center)
+    return RegionScene(
+        center=str(region.center),
+        center_xy=np.zeros((0, 2)) if center is None else center.reshape(1, 2),
+        pose_keys=[str(k) for k in keys],
+        pose_xy=np.array([pos[k] for k in keys], dtype=float).reshape(-1, 2),
+        landmark_xy=np.array([lm[i] for i in lm], dtype=float).reshape(-1, 2),
+        cycle_strips=[closed_strip(c, pos) for c in region.cycles],
+    )

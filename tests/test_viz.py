@@ -1,0 +1,292 @@
+"""The rerun bridge on small real inputs, read back with rerun's own reader.
+
+The scenes are built from real values (gtsam poses, a networkx map graph with
+``kind`` attributes, StepReports); recordings are written with a real
+``rr.RecordingStream`` and read back with ``python -m rerun rrd print``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+gtsam = pytest.importorskip("gtsam")
+
+from mrslam.keys import MapKey
+from mrslam.reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
+from mrslam.viz import Viewer, blueprint, build_region_scene, build_scene, log_regional_map
+from mrslam.viz import layout as L
+from mrslam.viz.scene import closed_strip, orient_branches, side_by_side, split_edges, trajectories
+
+
+# --- small real inputs --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Cycle:
+    nodes: tuple
+    weight: float
+
+    @property
+    def edges(self):
+        n = self.nodes
+        return tuple(zip(n, n[1:] + n[:1]))
+
+
+class _Basis:
+    """A cycle basis over a networkx graph, with networkx's own minimum cycle basis."""
+
+    def __init__(self, graph: nx.Graph, roots: dict):
+        self._g = graph
+        self._roots = roots
+
+    def graph(self):
+        return self._g
+
+    def cycles(self):
+        out = []
+        for nodes in nx.minimum_cycle_basis(self._g, weight="weight"):
+            sub = self._g.subgraph(nodes)
+            order = [e[0] for e in nx.find_cycle(sub)]
+            w = sum(self._g.edges[u, v]["weight"] for u, v in zip(order, order[1:] + order[:1]))
+            out.append(_Cycle(tuple(order), float(w)))
+        return out
+
+    def weight(self):
+        return sum(c.weight for c in self.cycles())
+
+    def root(self, key):
+        return self._roots[key]
+
+
+class _Manager:
+    """The manager's read side (global map, basis, regional map) over fixed values."""
+
+    def __init__(self, n1=6, n2=4, loop=True, fail=False):
+        self.fail = fail
+        g = nx.Graph()
+        poses, roots = {}, {}
+        for robot, n in ((1, n1), (2, n2)):
+            keys = [MapKey(robot, i) for i in range(n)]
+            for i, k in enumerate(keys):
+                a = 2 * math.pi * i / n
+                poses[k] = gtsam.Pose2(40 * math.cos(a) + 100 * (robot - 1), 40 * math.sin(a), a)
+                roots[k] = keys[0]
+                g.add_node(k)
+            for u, v in zip(keys, keys[1:]):
+                g.add_edge(u, v, kind="branch", weight=1.0)
+        if loop:
+            g.add_edge(MapKey(1, 0), MapKey(1, n1 - 1), kind="chord", weight=1.0)
+            g.add_edge(MapKey(1, 1), MapKey(1, 3), kind="chord", weight=1.5)
+        self.poses, self.roots, self._g = poses, roots, g
+        self.basis = _Basis(g, roots)
+        self.landmarks = {i: np.array([10.0 * i, 5.0]) for i in range(12)}
+
+    def global_map(self):
+        if self.fail:
+            raise RuntimeError("boom")
+        return GlobalMap(
+            poses=self.poses,
+            landmarks=self.landmarks,
+            graph_of=dict(self.roots),
+            landmark_graph={i: MapKey(1 + i % 2, 0) for i in self.landmarks},
+        )
+
+    def regional_map(self, center, radius=None, hops=None):
+        nodes = tuple(nx.ego_graph(self._g, center, radius=hops or 1).nodes)
+        return RegionalMap(
+            center=center,
+            nodes=nodes,
+            poses={k: self.poses[k] for k in nodes},
+            landmarks={0: np.array([0.0, 0.0])},
+            cycles=tuple(c.nodes for c in self.basis.cycles() if set(c.nodes) <= set(nodes)),
+            covariances={k: np.eye(3) for k in nodes},
+            seconds=0.01,
+        )
+
+
+def _report(submission, step, key, fusions=(), graph_fusions=(), cycles=2):
+    cand = (
+        FusionCandidate(MapKey(1, 0), MapKey(1, 5), "same-graph", 7, 0.6, 1.2, 7.8, "accepted"),
+        FusionCandidate(MapKey(1, 1), MapKey(2, 3), "cross-graph", 3, 0.2, 40.0, 7.8, "rejected", "chi2"),
+    )
+    return StepReport(
+        submission=submission,
+        step=step,
+        robot=key.robot,
+        index=key.index,
+        key=key,
+        node=key,
+        candidates=cand,
+        fusions=tuple(fusions),
+        graph_fusions=tuple(graph_fusions),
+        cycles_before=cycles,
+        cycles_after=cycles,
+        basis_weight=7.5,
+        timings={"basis": 0.002, "solve": 0.01, "total": 0.02},
+    )
+
+
+# --- reading recordings back with rerun's own reader -------------------------
+
+
+def rrd_chunks(path) -> list[dict]:
+    """Every chunk of an .rrd: entity path, rows, index (timeline) names, components."""
+    out = subprocess.run(
+        [sys.executable, "-m", "rerun", "rrd", "print", "-vv", str(path)],
+        capture_output=True, text=True, check=True, timeout=120,
+    ).stdout
+    chunks = []
+    for block in out.split("Chunk(")[1:]:
+        head = re.match(r"\S+ with (\d+) rows .*? - (/\S*) -", block)
+        if not head:
+            continue
+        chunks.append({
+            "entity": head.group(2),
+            "rows": int(head.group(1)),
+            "indexes": set(re.findall(r"index_name: (\w+)", block)) - {"log_time"},
+            "components": set(re.findall(r"component: (\w+:\w+)", block)),
+        })
+    return chunks
+
+
+def _rows(chunks, entity):
+    return sum(c["rows"] for c in chunks if c["entity"] == entity)
+
+
+# --- the data half ------------------------------------------------------------
+
+
+def test_split_and_orient_branches_from_the_root():
+    m = _Manager()
+    branches, chords = split_edges(m._g)
+    assert len(branches) == 5 + 3 and len(chords) == 2
+    directed = orient_branches(m._g, m.basis.root)
+    assert len(directed) == len(branches)
+    parents = {child: parent for parent, child in directed}
+    # every node but the two roots has exactly one parent, and roots have none
+    assert set(parents) == set(m._g.nodes) - {MapKey(1, 0), MapKey(2, 0)}
+    assert parents[MapKey(1, 1)] == MapKey(1, 0) and parents[MapKey(2, 3)] == MapKey(2, 2)
+
+
+def test_closed_strip_and_side_by_side():
+    pos = {"a": np.array([0.0, 0.0]), "b": np.array([1.0, 0.0]), "c": np.array([0.0, 1.0])}
+    strip = closed_strip(("a", "b", "c"), pos)
+    assert strip.shape == (4, 2) and np.array_equal(strip[0], strip[-1])
+    laid = side_by_side([["a", "b"], ["c"]], pos, gap=5.0)
+    assert laid["c"][0] >= laid["b"][0] + 5.0  # second component right of the first
+
+
+def test_trajectories_are_in_map_order():
+    pos = {MapKey(1, 2): np.array([2.0, 0]), MapKey(1, 0): np.array([0.0, 0]), MapKey(1, 1): np.array([1.0, 0])}
+    keys, pts = trajectories(pos)[1]
+    assert keys == [MapKey(1, 0), MapKey(1, 1), MapKey(1, 2)]
+    assert np.array_equal(pts[:, 0], [0, 1, 2])
+
+
+def test_scene_has_one_strip_per_basis_cycle_and_marks_fused_nodes():
+    m = _Manager()
+    members = {MapKey(1, 0): frozenset({MapKey(1, 0), MapKey(1, 5)})}
+    scene = build_scene(m.global_map(), m.basis, members)
+    cycles = m.basis.cycles()
+    assert len(scene.cycle_strips) == len(cycles) == m._g.number_of_edges() - m._g.number_of_nodes() + 2
+    assert all(len(s) == len(c.nodes) + 1 for s, c in zip(scene.cycle_strips, cycles))
+    assert scene.fused_nodes == [MapKey(1, 0)]
+    assert scene.node_fused.sum() == 1 and scene.branch_segments.shape == (8, 2, 2)
+    assert scene.landmark_xy.shape == (12, 2) and set(scene.landmark_robot) == {1, 2}
+
+
+# --- the logging half ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """Three steps of a small replay through the Viewer, saved and read back."""
+    path = tmp_path_factory.mktemp("viz") / "small.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path, default_blueprint=blueprint())
+    m = _Manager()
+    viewer = Viewer(rec, robots=[1, 2], regional_hops=1)
+    viewer.on_step(_report(0, 0, MapKey(1, 0)), m)
+    viewer.on_step(_report(1, 0, MapKey(2, 0)), m)  # nothing changed: most entities skipped
+    fusion = (MapKey(1, 0), MapKey(1, 5), MapKey(1, 0))
+    gf = GraphFusion(MapKey(1, 0), MapKey(2, 0), ((MapKey(1, 1), MapKey(2, 3)),), 1.0)
+    viewer.on_step(_report(2, 1, MapKey(1, 5), fusions=[fusion], graph_fusions=[gf]), m)
+    viewer.log_regional_map(m.regional_map(MapKey(1, 2), hops=2))
+    viewer.close()
+    return viewer, rrd_chunks(path)
+
+
+def test_recording_holds_the_entities_of_the_issue(recorded):
+    viewer, chunks = recorded
+    assert viewer.errors == 0
+    entities = {c["entity"] for c in chunks}
+    for word in ("cycle", "landmark", "robot", "graph", "regional", "series"):
+        assert any(word in e for e in entities), (word, sorted(entities))
+    assert "/" + L.CYCLES in entities and "/" + L.LANDMARKS in entities
+    assert "/" + L.robot_path(1) + "/trajectory" in entities and "/" + L.robot_path(2) + "/trajectory" in entities
+    assert {"/" + L.GRAPH_BRANCHES, "/" + L.GRAPH_CHORDS} <= entities
+
+
+def test_timelines_and_static_data(recorded):
+    _, chunks = recorded
+    by_entity = {}
+    for c in chunks:
+        by_entity.setdefault(c["entity"], []).append(c)
+    # robot colours and series styles: static (no timeline), logged once
+    world_static = [c for c in by_entity["/world"] if not c["indexes"]]
+    assert world_static and _rows(world_static, "/world") == 1
+    assert all(not c["indexes"] for c in by_entity["/" + L.SERIES_SIZE] if "SeriesLines:names" in c["components"])
+    # per-step data is on both timelines
+    for c in by_entity["/" + L.CYCLES]:
+        assert c["indexes"] == {L.STEP_TIMELINE, L.SUBMISSION_TIMELINE}
+
+
+def test_unchanged_entities_are_not_logged_again(recorded):
+    _, chunks = recorded
+    assert _rows(chunks, "/" + L.LANDMARKS) == 1  # same trees in all three steps
+    assert _rows(chunks, "/" + L.CYCLES) == 1
+    assert _rows(chunks, "/" + L.GRAPH_BRANCHES) == 2  # the fused node's mark changed in step 3
+    scalars = [c for c in chunks if c["entity"] == "/" + L.SERIES_SIZE and "Scalars:scalars" in c["components"]]
+    assert sum(c["rows"] for c in scalars) == 3  # the time series gets a point every step
+
+
+def test_blueprint_is_stored_with_the_recording(tmp_path):
+    path = tmp_path / "bp.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path, default_blueprint=blueprint())
+    rec.flush()
+    out = subprocess.run([sys.executable, "-m", "rerun", "rrd", "print", "-vvv", str(path)],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert "Blueprint" in out
+    # the three views the viewer opens on: the 2D map, the graph, the time series
+    for view, origin in (("2D", L.WORLD), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES)):
+        assert f"[{view}]" in out and f"[{origin}]" in out
+
+
+def test_a_logging_failure_is_reported_once_and_never_raised():
+    messages = []
+    viewer = Viewer(rr.RecordingStream("mrslam_test"), robots=[1], warn=messages.append)
+    broken = _Manager(fail=True)
+    for i in range(3):
+        viewer.on_step(_report(i, i, MapKey(1, i)), broken)  # must not raise
+    assert viewer.errors == 3
+    assert len(messages) == 1 and "boom" in messages[0] and "step 0" in messages[0]
+
+
+def test_regional_scene_closes_its_cycles():
+    m = _Manager()
+    region = m.regional_map(MapKey(1, 0), hops=3)
+    scene = build_region_scene(region)
+    assert scene.center == "r1:0" and scene.center_xy.shape == (1, 2)
+    assert len(scene.cycle_strips) == len(region.cycles) >= 1
+    rec = rr.RecordingStream("mrslam_test")
+    log_regional_map(rec, scene)  # no sink: must simply work
