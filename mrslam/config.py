@@ -1,0 +1,439 @@
+"""Configuration: TOML files read once, at the edge, into frozen dataclasses.
+
+A configuration names the data (Victoria Park or the synthetic park), how
+runs are cut into local maps, the multi-robot protocol, and the parameters of
+graph fusion, regional maps and the iSAM2 solver. Files are read with the
+standard library's :mod:`tomllib`; every section and key is checked, so an
+unknown key, a wrong type or an out-of-range value is a :class:`ConfigError`
+that names the file, the section and the key, and lists the valid keys.
+
+The default configurations (``"victoria_park"`` and ``"synthetic"``) ship
+inside the package (``mrslam/configs/*.toml``), so :func:`default_config`
+works after a plain ``pip install .`` from any folder; the copies in the
+repository's ``configs/`` folder are kept identical by a test.
+
+Example file (every key optional; these are the defaults)::
+
+    name = "victoria_park"
+
+    [data]
+    source = "victoria_park"     # or "synthetic"
+    path = ""                    # "" = the copy bundled with gtsam
+
+    [data.synthetic]             # used when source = "synthetic"
+    robots = 4
+    seed = 0
+    ...
+
+    [local_maps]
+    segment_length = 40.0
+    keep_remainder = false
+
+    [protocol]
+    maps_per_robot = [21, 14, 13, 13, 17, 21]
+    remainder = "drop"
+
+    [fusion]
+    min_shared_trees = 4
+    min_shared_ratio = 0.3
+    confidence = 0.99
+    min_paired_nodes = 2
+
+    [regional]
+    hops = 2
+
+    [solver]
+    relinearize_threshold = 0.01
+    relinearize_skip = 1
+    root_prior_sigmas = [0.001, 0.001, 0.0001]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+from .errors import ConfigError
+
+__all__ = [
+    "Config",
+    "DataConfig",
+    "SyntheticConfig",
+    "LocalMapsConfig",
+    "ProtocolConfig",
+    "FusionConfig",
+    "RegionalConfig",
+    "SolverConfig",
+    "DEFAULT_CONFIG_NAMES",
+    "DATA_SOURCES",
+    "REMAINDER_POLICIES",
+    "load_config",
+    "default_config",
+    "default_config_path",
+    "config_from_dict",
+]
+
+#: Names accepted by :func:`default_config`.
+DEFAULT_CONFIG_NAMES = ("victoria_park", "synthetic", "synthetic_large")
+#: Values of ``[data] source``.
+DATA_SOURCES = ("victoria_park", "synthetic")
+#: Values of ``[protocol] remainder``: what happens to maps beyond ``sum(maps_per_robot)``.
+#: ``drop`` discards them (the paper uses 99 maps), ``last_robot`` gives them to the
+#: last robot, ``extra_robot`` makes them one more robot's run.
+REMAINDER_POLICIES = ("drop", "last_robot", "extra_robot")
+
+
+class _Invalid(Exception):
+    """Raised by ``_check`` helpers; the loader adds file and section."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+        self.message = message
+
+
+def _require(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise _Invalid(key, message)
+
+
+@dataclass(frozen=True)
+class SyntheticConfig:
+    """Parameters of :func:`mrslam.datasets.synthetic_park` (``[data.synthetic]``).
+
+    Distances in metres, angles in radians; see ``synthetic_park`` for each.
+    """
+
+    robots: int = 4
+    seed: int = 0
+    trees: int = 200
+    size: tuple[float, float] = (160.0, 120.0)
+    distance: float = 620.0
+    step_length: float = 1.0
+    sensor_range: float = 20.0
+    field_of_view: float = math.pi
+    observe_every: int = 2
+    detection_probability: float = 0.9
+    odometry_sigmas: tuple[float, float, float] = (0.02, 0.01, 0.004)
+    bearing_sigma: float = 0.02
+    range_sigma: float = 0.1
+
+    def _validate(self) -> None:
+        for k in ("robots", "trees", "observe_every"):
+            _require(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)!r}")
+        _require(self.seed >= 0, "seed", f"must be >= 0, got {self.seed!r}")
+        _require(len(self.size) == 2 and min(self.size) > 0, "size", f"must be two positive numbers, got {list(self.size)}")
+        _require(
+            len(self.odometry_sigmas) == 3 and min(self.odometry_sigmas) > 0,
+            "odometry_sigmas",
+            f"must be three positive numbers, got {list(self.odometry_sigmas)}",
+        )
+        for k in ("distance", "step_length", "sensor_range", "field_of_view", "bearing_sigma", "range_sigma"):
+            _require(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)!r}")
+        _require(
+            0 < self.detection_probability <= 1,
+            "detection_probability",
+            f"must be in (0, 1], got {self.detection_probability!r}",
+        )
+
+    def park_arguments(self) -> dict[str, Any]:
+        """Keyword arguments for :func:`mrslam.datasets.synthetic_park`."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """``[data]``: where the runs come from."""
+
+    source: str = "victoria_park"
+    path: str = ""  # Victoria Park file; "" = gtsam's bundled copy
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+
+    def _validate(self) -> None:
+        _require(self.source in DATA_SOURCES, "source", f"must be one of {list(DATA_SOURCES)}, got {self.source!r}")
+
+
+@dataclass(frozen=True)
+class LocalMapsConfig:
+    """``[local_maps]``: how runs are cut (see :func:`mrslam.localmap.build_local_maps`)."""
+
+    segment_length: float = 40.0
+    keep_remainder: bool = False
+
+    def _validate(self) -> None:
+        _require(self.segment_length > 0, "segment_length", f"must be > 0 metres, got {self.segment_length!r}")
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """``[protocol]``: dealing maps to robots (see :mod:`mrslam.protocol`).
+
+    ``maps_per_robot`` empty means "as many as each run gives" (synthetic
+    park) or "all maps to one robot" (Victoria Park).
+    """
+
+    maps_per_robot: tuple[int, ...] = (21, 14, 13, 13, 17, 21)
+    remainder: str = "drop"
+
+    def _validate(self) -> None:
+        _require(
+            all(c >= 1 for c in self.maps_per_robot),
+            "maps_per_robot",
+            f"must be positive counts, got {list(self.maps_per_robot)}",
+        )
+        _require(
+            self.remainder in REMAINDER_POLICIES,
+            "remainder",
+            f"must be one of {list(REMAINDER_POLICIES)}, got {self.remainder!r}",
+        )
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV)."""
+
+    min_shared_trees: int = 4
+    min_shared_ratio: float = 0.3  # shared / min(trees in a, trees in b)
+    confidence: float = 0.99
+    min_paired_nodes: int = 2
+
+    def _validate(self) -> None:
+        _require(self.min_shared_trees >= 1, "min_shared_trees", f"must be >= 1, got {self.min_shared_trees!r}")
+        _require(
+            0 <= self.min_shared_ratio <= 1, "min_shared_ratio", f"must be in [0, 1], got {self.min_shared_ratio!r}"
+        )
+        _require(0 < self.confidence < 1, "confidence", f"must be in (0, 1), got {self.confidence!r}")
+        _require(self.min_paired_nodes >= 1, "min_paired_nodes", f"must be >= 1, got {self.min_paired_nodes!r}")
+
+
+@dataclass(frozen=True)
+class RegionalConfig:
+    """``[regional]``: size of a regional map, in cycle-graph hops."""
+
+    hops: int = 2
+
+    def _validate(self) -> None:
+        _require(self.hops >= 0, "hops", f"must be >= 0, got {self.hops!r}")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """``[solver]``: iSAM2 parameters and the prior that anchors each graph's root."""
+
+    relinearize_threshold: float = 0.01
+    relinearize_skip: int = 1
+    root_prior_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0001)
+
+    def _validate(self) -> None:
+        _require(
+            self.relinearize_threshold >= 0,
+            "relinearize_threshold",
+            f"must be >= 0, got {self.relinearize_threshold!r}",
+        )
+        _require(self.relinearize_skip >= 1, "relinearize_skip", f"must be >= 1, got {self.relinearize_skip!r}")
+        _require(
+            len(self.root_prior_sigmas) == 3 and min(self.root_prior_sigmas) > 0,
+            "root_prior_sigmas",
+            f"must be three positive numbers (x m, y m, theta rad), got {list(self.root_prior_sigmas)}",
+        )
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole configuration; see the module docstring for the file layout.
+
+    Examples
+    --------
+    >>> cfg = default_config("victoria_park")
+    >>> cfg.local_maps.segment_length, cfg.protocol.maps_per_robot
+    (40.0, (21, 14, 13, 13, 17, 21))
+    >>> default_config("synthetic").data.source
+    'synthetic'
+    """
+
+    name: str = "victoria_park"
+    data: DataConfig = field(default_factory=DataConfig)
+    local_maps: LocalMapsConfig = field(default_factory=LocalMapsConfig)
+    protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    regional: RegionalConfig = field(default_factory=RegionalConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+
+    def _validate(self) -> None:
+        _require(bool(self.name.strip()), "name", "must not be empty")
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+
+def _type_name(value: Any) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array", dict: "table"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    """Check ``value`` (as TOML gives it) against the annotation ``tp``; return the typed value."""
+    origin = typing.get_origin(tp)
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise _Invalid(key, f"expected a boolean, got {_type_name(value)} {value!r}")
+    if tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise _Invalid(key, f"expected an integer, got {_type_name(value)} {value!r}")
+    if tp is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise _Invalid(key, f"expected a finite number, got {value!r}")
+            return float(value)
+        raise _Invalid(key, f"expected a number, got {_type_name(value)} {value!r}")
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise _Invalid(key, f"expected a string, got {_type_name(value)} {value!r}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise _Invalid(key, f"expected an array, got {_type_name(value)} {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            item_types = [args[0]] * len(value)
+        else:
+            if len(value) != len(args):
+                raise _Invalid(key, f"expected an array of {len(args)} numbers, got {len(value)} items")
+            item_types = list(args)
+        return tuple(_convert(v, t, f"{key}[{i}]") for i, (v, t) in enumerate(zip(value, item_types)))
+    raise TypeError(f"unsupported config field type {tp!r}")  # a bug in this module, not in the file
+
+
+def _build(cls: type, table: Mapping[str, Any], source: str, section: str = "") -> Any:
+    """Build dataclass ``cls`` from a TOML table, checking every key.
+
+    ``source`` (the file) and ``section`` (``""`` for the top level, else e.g.
+    ``"data.synthetic"``) name the place in error messages.
+    """
+    where = f"{source} [{section}]" if section else str(source)
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{where}: expected a table, got {_type_name(table)} {table!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in table if k not in names]
+    if unknown:
+        kind = "section or key" if cls is Config else "key"
+        raise ConfigError(f"{where}: unknown {kind} {unknown[0]!r}; valid keys: {', '.join(names)}")
+    values: dict[str, Any] = {}
+    for name in names:
+        if name not in table:
+            continue
+        tp = hints[name]
+        if dataclasses.is_dataclass(tp):
+            values[name] = _build(tp, table[name], source, f"{section}.{name}" if section else name)
+            continue
+        try:
+            values[name] = _convert(table[name], tp, name)
+        except _Invalid as exc:
+            raise ConfigError(f"{where}: {exc.key}: {exc.message}") from None
+    obj = cls(**values)
+    try:
+        obj._validate()
+    except _Invalid as exc:
+        raise ConfigError(f"{where}: {exc.key}: {exc.message}") from None
+    return obj
+
+
+def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config:
+    """Build a :class:`Config` from a mapping shaped like the TOML file.
+
+    Parameters
+    ----------
+    table : mapping
+        Top-level key ``name`` and the sections; what is left out takes its default.
+    source : str
+        What to call the origin in error messages.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown section or key, a wrong type or an out-of-range value.
+
+    Examples
+    --------
+    >>> config_from_dict({"regional": {"hops": 3}}).regional.hops
+    3
+    >>> config_from_dict({"regional": {"hopz": 3}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [regional]: unknown key 'hopz'; valid keys: hops
+    """
+    return _build(Config, table, str(source))
+
+
+def load_config(path: str | os.PathLike) -> Config:
+    """Read a configuration file.
+
+    Parameters
+    ----------
+    path : path-like
+        A TOML file; keys it leaves out take their defaults.
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing or not TOML, or on an unknown section or key,
+        a wrong type or an out-of-range value (the message names the file,
+        the section and the key, and lists the valid keys).
+
+    Examples
+    --------
+    >>> cfg = load_config(default_config_path("synthetic"))
+    >>> cfg.data.synthetic.robots
+    4
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            table = tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: configuration file not found") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read configuration: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return config_from_dict(table, str(path))
+
+
+def default_config_path(name: str = "victoria_park"):
+    """The built-in configuration file ``name`` (a :mod:`importlib.resources` traversable)."""
+    if name not in DEFAULT_CONFIG_NAMES:
+        raise ConfigError(f"no built-in configuration {name!r}; choose one of {list(DEFAULT_CONFIG_NAMES)}")
+    return resources.files("mrslam.configs").joinpath(f"{name}.toml")
+
+
+def default_config(name: str = "victoria_park") -> Config:
+    """The built-in configuration ``name``: ``"victoria_park"``, ``"synthetic"`` or ``"synthetic_large"``.
+
+    ``synthetic_large`` is the benchmark scale (8 robots, 528 local maps).
+
+    Read from the package's own copy, so it works from any folder after
+    ``pip install .``.
+
+    Examples
+    --------
+    >>> default_config().fusion.min_shared_trees
+    4
+    """
+    resource = default_config_path(name)
+    with resources.as_file(resource) as path:
+        return load_config(path)
