@@ -12,11 +12,9 @@ solver.
 from __future__ import annotations
 
 import os
-import shutil
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Hashable, Iterable
 
 import numpy as np
@@ -25,28 +23,12 @@ import rerun as rr
 from . import layout as L
 from . import log as V
 from .scene import build_region_scene, build_scene
+from .spawn import can_spawn, rerun_executable
 
 __all__ = ["Viewer", "Sinks", "open_recording", "can_spawn", "DEFAULT_GRPC_PORT", "DEFAULT_WEB_PORT"]
 
 DEFAULT_GRPC_PORT = 9876
 DEFAULT_WEB_PORT = 9090
-
-
-def _rerun_executable() -> str | None:
-    found = shutil.which("rerun")
-    if found:
-        return found
-    beside = Path(sys.executable).with_name("rerun")  # a venv used without activating it
-    return str(beside) if beside.exists() else None
-
-
-def can_spawn() -> tuple[bool, str]:
-    """Whether a native viewer can start here, and if not, why (one short phrase)."""
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return False, "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
-    if _rerun_executable() is None:
-        return False, "the rerun viewer executable is not on PATH"
-    return True, ""
 
 
 @dataclass
@@ -101,7 +83,7 @@ def open_recording(
         out.notes.append(f"serving: web viewer at {out.serving} (native: rerun {grpc_url})")
     if spawn:
         port = grpc_port + 1 if serve else grpc_port
-        rr.spawn(port=port, connect=False, executable_path=_rerun_executable())
+        rr.spawn(port=port, connect=False, executable_path=rerun_executable())
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
     if sinks:
         rec.set_sinks(*sinks, default_blueprint=L.blueprint())

@@ -1,0 +1,450 @@
+"""The ``mrslam`` command: a thin shell over the Python API.
+
+Each subcommand parses its options, loads a config (:func:`mrslam.load_config`
+or :func:`mrslam.default_config`), calls one API function
+(:func:`mrslam.replay`, ``MapManager.regional_map``) and presents the result:
+a progress bar, a summary table, JSON, a rerun recording. Nothing here does
+SLAM; everything the command does, the API does too.
+
+Every error mrslam raises on purpose (:class:`mrslam.errors.MrslamError`), a
+missing config file and a bad option become one line on stderr and exit code 2;
+``--debug`` shows the traceback instead.
+
+Examples
+--------
+>>> main(["replay", "--viewer", "none", "--steps", "1", "--quiet"])  # doctest: +SKIP
+0
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from . import __version__
+from .errors import MrslamError
+from .keys import MapKey
+
+__all__ = ["main", "build_parser", "SUMMARY_ROWS"]
+
+PROG = "mrslam"
+
+#: Summary keys in display order, with their labels; keys a replay does not report are skipped.
+SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
+    ("maps", "maps"),
+    ("robots", "robots"),
+    ("steps", "steps"),
+    ("fusions_accepted", "fusions accepted"),
+    ("fusions_rejected", "fusions rejected"),
+    ("graph_fusions", "graph fusions"),
+    ("graphs", "graphs left"),
+    ("cycles", "basis cycles"),
+    ("basis_weight", "basis weight"),
+    ("verify_checks", "verify checks"),
+    ("verify_mismatches", "verify mismatches"),
+    ("seconds_local_maps", "time in local mapping [s]"),
+    ("seconds_match", "time in matching [s]"),
+    ("seconds_basis", "time in basis updates [s]"),
+    ("seconds_solve", "time in solves [s]"),
+    ("seconds_viewer", "time in the viewer [s]"),
+    ("seconds", "total time [s]"),
+)
+
+
+class UsageError(Exception):
+    """A bad command line (exit code 2, one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (what, and where to read more), exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's signature
+        raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
+
+
+class _StopReplay(Exception):
+    """Raised from ``on_step`` to stop a replay that has no ``max_steps`` of its own."""
+
+
+# --- argument types ------------------------------------------------------------
+
+
+def _map_key(text: str) -> MapKey:
+    try:
+        return MapKey.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``mrslam`` argument parser (subcommands ``replay`` and ``region``)."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks instead of one-line errors")
+    common.add_argument("--quiet", "-q", action="store_true", help="no progress bar, no tables")
+
+    parser = _Parser(prog=PROG, description="Multi-robot hierarchical SLAM with an incremental minimum cycle basis.")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    replay = sub.add_parser(
+        "replay", parents=[common], help="replay a protocol through the manager, live in rerun",
+        description="Replay a multi-robot protocol (default: the built-in six-robot Victoria Park) "
+        "through the map manager, showing it live in the rerun viewer.",
+    )
+    replay.add_argument("config", nargs="?", metavar="CONFIG",
+                        help="a config TOML or a built-in name: victoria_park (default), synthetic, synthetic_large")
+    replay.add_argument("--viewer", choices=("auto", "spawn", "none"), default="auto",
+                        help="spawn a native rerun viewer; auto (default) spawns when one can start here")
+    replay.add_argument("--save", metavar="FILE.rrd", help="write the recording to an .rrd file (open with: rerun FILE.rrd)")
+    replay.add_argument("--connect", metavar="URL", help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    replay.add_argument("--serve", action="store_true", help="host rerun's gRPC server and web viewer; prints the address")
+    replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
+    replay.add_argument("--json", metavar="FILE", help="write the summary and every step report as JSON")
+    replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
+    replay.set_defaults(run=_cmd_replay)
+
+    region = sub.add_parser(
+        "region", parents=[common], help="solve and print a regional map after a replay",
+        description="Replay CONFIG, then solve the regional map around --center from the basis "
+        "cycles within --hops (or --radius metres) and print its poses.",
+    )
+    region.add_argument("config", nargs="?", metavar="CONFIG",
+                        help="a config TOML or a built-in name: victoria_park (default), synthetic, synthetic_large")
+    region.add_argument("--center", type=_map_key, required=True, metavar="KEY", help="centre map, e.g. r1:5")
+    extent = region.add_mutually_exclusive_group()
+    extent.add_argument("--hops", type=_non_negative_int, metavar="N", help="graph hops from the centre (default: the config's)")
+    extent.add_argument("--radius", type=_positive_float, metavar="M", help="metres from the centre")
+    region.add_argument("--json", metavar="FILE", help="write the regional map as JSON")
+    region.add_argument("--save", metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
+    region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
+    region.set_defaults(run=_cmd_region)
+    return parser
+
+
+# --- presentation -----------------------------------------------------------------
+
+
+class _Out:
+    """Where the command speaks: tables on stdout, progress and notes on stderr."""
+
+    def __init__(self, quiet: bool):
+        from rich.console import Console
+
+        self.quiet = quiet
+        self.console = Console()
+        self.err = Console(stderr=True)
+        self._said: set[str] = set()
+
+    def note(self, message: str, *, always: bool = False) -> None:
+        """Say something once (``always`` even under --quiet)."""
+        if message in self._said or (self.quiet and not always):
+            return
+        self._said.add(message)
+        self.err.print(message, markup=False, highlight=False)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.3f}" if abs(value) < 1e4 else f"{value:.4g}"
+    return str(value)
+
+
+def summary_table(summary: dict, title: str = "replay"):
+    """A rich table of a replay summary, in :data:`SUMMARY_ROWS` order, extra keys last."""
+    from rich.table import Table
+
+    table = Table(title=title, show_header=False, title_justify="left")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    known = {k for k, _ in SUMMARY_ROWS}
+    for key, label in SUMMARY_ROWS:
+        if key in summary:
+            table.add_row(label, _fmt(summary[key]))
+    for key, value in summary.items():
+        if key not in known and isinstance(value, (int, float, str)):
+            table.add_row(key.replace("_", " "), _fmt(value))
+    return table
+
+
+def _write_json(path: str, data: Any) -> None:
+    from .reports import to_jsonable
+
+    try:
+        Path(path).write_text(json.dumps(to_jsonable(data), indent=1))
+    except OSError as exc:
+        raise MrslamError(f"cannot write --json {path}: {exc.strerror or exc}") from exc
+
+
+# --- shared steps -------------------------------------------------------------------
+
+
+def _load_config(path: str | None):
+    """A config file, a built-in name (``victoria_park``, ``synthetic``, ...) or, with none, the default."""
+    from . import config as cfg
+
+    if path is None:
+        return cfg.default_config()
+    if path in cfg.DEFAULT_CONFIG_NAMES and not Path(path).exists():
+        return cfg.default_config(path)
+    return cfg.load_config(path)
+
+
+def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
+    """(viewer, sinks) for the options given, or (None, None): rerun is imported only here."""
+    want_spawn = getattr(args, "viewer", "none") == "spawn" or (
+        getattr(args, "viewer", "none") == "auto" and not (getattr(args, "connect", None) or getattr(args, "serve", False))
+    )
+    if want_spawn:
+        from .viz.spawn import can_spawn
+
+        ok, why = can_spawn()
+        if not ok:
+            out.note(f"viewer: cannot spawn one here, {why}; running without it (try --save FILE.rrd or --serve)",
+                     always=args.viewer == "spawn")
+            want_spawn = False
+    save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
+    if not (want_spawn or save or connect or serve):
+        return None, None
+    if save:
+        parent = Path(save).resolve().parent
+        if not parent.is_dir():
+            raise MrslamError(f"cannot write --save {save}: no such directory {parent}")
+
+    from . import viz
+
+    try:
+        sinks = viz.open_recording(spawn=want_spawn, save=save, connect=connect, serve=serve)
+    except Exception as exc:  # a viewer that cannot start must not stop the replay
+        if save or connect or serve:
+            raise MrslamError(f"cannot open the viewer: {exc}") from exc
+        out.note(f"viewer: could not spawn ({exc}); running without it", always=True)
+        return None, None
+    for note in sinks.notes:
+        out.note(note, always=True)
+    robots = _config_robots(config)
+    hops = getattr(getattr(config, "regional", None), "hops", None)
+    viewer = viz.Viewer(sinks.recording, robots=robots, regional_hops=hops,
+                        warn=lambda m: out.note(m, always=True))
+    return viewer, sinks
+
+
+def _config_robots(config) -> list[int]:
+    """Robots the config will run, when it says (their colours are logged once, up front)."""
+    counts = tuple(getattr(getattr(config, "protocol", None), "maps_per_robot", ()) or ())
+    if counts:
+        return list(range(1, len(counts) + 1))
+    data = getattr(config, "data", None)
+    if getattr(data, "source", None) == "synthetic":
+        return list(range(1, data.synthetic.robots + 1))
+    return []
+
+
+def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callable, progress=None):
+    """Call :func:`mrslam.replay`, with ``max_steps`` if it takes one, else stopping it ourselves."""
+    from . import replay
+
+    params = inspect.signature(replay).parameters
+    kwargs: dict[str, Any] = {"verify": verify}
+    if progress is not None and "progress" in params:
+        kwargs["progress"] = progress
+    if max_steps is None or "max_steps" in params:
+        if max_steps is not None:
+            kwargs["max_steps"] = max_steps
+        return replay(config, on_step=on_step, **kwargs)
+    raise MrslamError("this mrslam.replay has no max_steps: --steps is not available")
+
+
+def _replay_with_progress(args, out: _Out, config, viewer):
+    """The replay under a progress bar, feeding the viewer; returns the ReplayResult."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    total = _expected_submissions(config, args.steps)
+    progress = Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+        console=out.err, disable=out.quiet, transient=False,
+    )
+
+    def on_step(report, manager):
+        if viewer is not None:
+            viewer.on_step(report, manager)
+        progress.update(task, advance=1, description=f"step {report.step + 1}  {report.key}")
+
+    with progress:
+        task = progress.add_task("local maps", total=total)
+        result = _run_replay(config, verify=args.verify, max_steps=args.steps, on_step=on_step)
+        progress.update(task, total=len(result.steps), completed=len(result.steps), description="done")
+    return result
+
+
+def _expected_submissions(config, steps: int | None) -> int | None:
+    """How many maps the protocol submits (for the progress bar), when the config says."""
+    counts = tuple(getattr(getattr(config, "protocol", None), "maps_per_robot", ()) or ())
+    if not counts:
+        return None
+    return int(sum(counts if steps is None else (min(int(c), steps) for c in counts)))
+
+
+def _summary(result, viewer) -> dict:
+    summary = dict(result.summary)
+    if viewer is not None:
+        summary["seconds_viewer"] = round(viewer.seconds, 3)
+        if viewer.errors:
+            summary["viewer_errors"] = viewer.errors
+    return summary
+
+
+def _serve_forever(out: _Out, sinks) -> None:
+    out.note(f"serving at {sinks.serving}; press Ctrl-C to stop", always=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+
+
+# --- subcommands ----------------------------------------------------------------------
+
+
+def _cmd_replay(args, out: _Out) -> int:
+    config = _load_config(args.config)
+    viewer, sinks = _open_viewer(args, out, config)
+    result = _replay_with_progress(args, out, config, viewer)
+    if viewer is not None:
+        viewer.close()
+    summary = _summary(result, viewer)
+    if args.json:
+        _write_json(args.json, {"summary": summary, "steps": list(result.steps)})
+    if not out.quiet:
+        out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
+    if args.save:
+        out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
+    mismatches = summary.get("verify_mismatches", 0) or 0
+    if args.verify and mismatches:
+        out.note(f"mrslam replay: verify: {mismatches} basis mismatches against the batch algorithm", always=True)
+        return 1
+    if sinks is not None and sinks.serving:
+        _serve_forever(out, sinks)
+    return 0
+
+
+def regional_table(region):
+    """A rich table of a regional map's poses (and their standard deviations when known)."""
+    import math
+
+    from rich.table import Table
+
+    from .reports import to_jsonable
+
+    table = Table(title=f"regional map around {region.center}", title_justify="left")
+    for col in ("key", "x [m]", "y [m]", "theta [rad]", "sd x", "sd y", "sd theta"):
+        table.add_column(col, justify="left" if col == "key" else "right")
+    for key in sorted(region.poses, key=lambda k: (getattr(k, "robot", 0), getattr(k, "index", 0), str(k))):
+        x, y, th = to_jsonable(region.poses[key])
+        cov = region.covariances.get(key) if region.covariances else None
+        sds = [f"{math.sqrt(max(float(cov[i][i]), 0.0)):.3f}" for i in range(3)] if cov is not None else ["", "", ""]
+        table.add_row(str(key), f"{x:.3f}", f"{y:.3f}", f"{th:.4f}", *sds)
+    return table
+
+
+def _cmd_region(args, out: _Out) -> int:
+    config = _load_config(args.config)
+    hops, radius = args.hops, args.radius
+    if hops is None and radius is None:
+        hops = getattr(getattr(config, "regional", None), "hops", None)
+        if hops is None:
+            raise UsageError(f"{PROG} region: error: give --hops N or --radius M")
+    args.viewer = "none"  # --save only: region draws no live viewer
+    result = _run_replay(config, verify=False, max_steps=args.steps, on_step=lambda r, m: None)
+    manager = result.manager
+    region = manager.regional_map(args.center, radius=radius, hops=hops)
+    if args.json:
+        _write_json(args.json, region)
+    if args.save:
+        viewer, _ = _open_viewer(args, out, config)
+        if result.steps:
+            viewer.on_step(result.steps[-1], manager)
+        viewer.log_regional_map(region)
+        viewer.close()
+        out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
+    if not out.quiet:
+        out.console.print(regional_table(region))
+        extent = f"{hops} hops" if radius is None else f"{radius:g} m"
+        out.console.print(
+            f"{len(region.nodes)} nodes, {len(region.poses)} poses, {len(region.landmarks)} trees, "
+            f"{len(region.cycles)} cycles within {extent}; solved in {region.seconds:.3f} s"
+        )
+    return 0
+
+
+# --- entry point ------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        debug = debug or getattr(args, "debug", False)
+        return args.run(args, _Out(quiet=args.quiet))
+    except UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
+    except (MrslamError, FileNotFoundError) as exc:
+        if debug:
+            raise
+        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, FileNotFoundError) and exc.filename and str(exc.filename) not in text:
+        text = f"{text}: {exc.filename}"
+    return " ".join(text.split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
