@@ -203,6 +203,16 @@ def summary_table(summary: dict, title: str = "replay"):
     return table
 
 
+def _check_writable(args) -> None:
+    """Refuse an output file in a missing folder before spending a replay on it."""
+    for opt in ("json", "save"):
+        path = getattr(args, opt, None)
+        if path:
+            parent = Path(path).resolve().parent
+            if not parent.is_dir():
+                raise MrslamError(f"cannot write --{opt} {path}: no such directory {parent}")
+
+
 def _write_json(path: str, data: Any) -> None:
     from .reports import to_jsonable
 
@@ -242,11 +252,6 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
     save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
     if not (want_spawn or save or connect or serve):
         return None, None
-    if save:
-        parent = Path(save).resolve().parent
-        if not parent.is_dir():
-            raise MrslamError(f"cannot write --save {save}: no such directory {parent}")
-
     from . import viz
 
     try:
@@ -291,11 +296,11 @@ def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callabl
     raise MrslamError("this mrslam.replay has no max_steps: --steps is not available")
 
 
-def _replay_with_progress(args, out: _Out, config, viewer):
+def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verify: bool):
     """The replay under a progress bar, feeding the viewer; returns the ReplayResult."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    total = _expected_submissions(config, args.steps)
+    total = _expected_submissions(config, steps)
     progress = Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
         console=out.err, disable=out.quiet, transient=False,
@@ -308,7 +313,7 @@ def _replay_with_progress(args, out: _Out, config, viewer):
 
     with progress:
         task = progress.add_task("local maps", total=total)
-        result = _run_replay(config, verify=args.verify, max_steps=args.steps, on_step=on_step)
+        result = _run_replay(config, verify=verify, max_steps=steps, on_step=on_step)
         progress.update(task, total=len(result.steps), completed=len(result.steps), description="done")
     return result
 
@@ -344,8 +349,9 @@ def _serve_forever(out: _Out, sinks) -> None:
 
 def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
+    _check_writable(args)
     viewer, sinks = _open_viewer(args, out, config)
-    result = _replay_with_progress(args, out, config, viewer)
+    result = _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify)
     if viewer is not None:
         viewer.close()
     summary = _summary(result, viewer)
@@ -385,18 +391,15 @@ def regional_table(region):
 
 def _cmd_region(args, out: _Out) -> int:
     config = _load_config(args.config)
-    hops, radius = args.hops, args.radius
-    if hops is None and radius is None:
-        hops = getattr(getattr(config, "regional", None), "hops", None)
-        if hops is None:
-            raise UsageError(f"{PROG} region: error: give --hops N or --radius M")
-    args.viewer = "none"  # --save only: region draws no live viewer
-    result = _run_replay(config, verify=False, max_steps=args.steps, on_step=lambda r, m: None)
+    _check_writable(args)
+    result = _replay_with_progress(out, config, None, steps=args.steps, verify=False)
     manager = result.manager
-    region = manager.regional_map(args.center, radius=radius, hops=hops)
+    # neither --hops nor --radius: the manager takes the config's [regional] hops
+    region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
     if args.json:
         _write_json(args.json, region)
     if args.save:
+        args.viewer = "none"  # region writes a file; it opens no live viewer
         viewer, _ = _open_viewer(args, out, config)
         if result.steps:
             viewer.on_step(result.steps[-1], manager)
@@ -405,7 +408,7 @@ def _cmd_region(args, out: _Out) -> int:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
         out.console.print(regional_table(region))
-        extent = f"{hops} hops" if radius is None else f"{radius:g} m"
+        extent = f"{args.radius:g} m" if args.radius is not None else f"{args.hops if args.hops is not None else config.regional.hops} hops"
         out.console.print(
             f"{len(region.nodes)} nodes, {len(region.poses)} poses, {len(region.landmarks)} trees, "
             f"{len(region.cycles)} cycles within {extent}; solved in {region.seconds:.3f} s"

@@ -72,6 +72,7 @@ class _Manager:
 
     def __init__(self, n1=6, n2=4, loop=True, fail=False):
         self.fail = fail
+        self.fused = False  # set once r1:5 has been fused into r1:0
         g = nx.Graph()
         poses, roots = {}, {}
         for robot, n in ((1, n1), (2, n2)):
@@ -100,7 +101,10 @@ class _Manager:
             landmark_graph={i: MapKey(1 + i % 2, 0) for i in self.landmarks},
         )
 
-    def regional_map(self, center, radius=None, hops=None):
+    def members(self, node):
+        return (node, MapKey(1, 5)) if node == MapKey(1, 0) and self.fused else (node,)
+
+    def regional_map(self, center, radius=None, hops=None, covariances=True):
         nodes = tuple(nx.ego_graph(self._g, center, radius=hops or 1).nodes)
         return RegionalMap(
             center=center,
@@ -218,6 +222,7 @@ def recorded(tmp_path_factory):
     viewer.on_step(_report(0, 0, MapKey(1, 0)), m)
     viewer.on_step(_report(1, 0, MapKey(2, 0)), m)  # nothing changed: most entities skipped
     fusion = (MapKey(1, 0), MapKey(1, 5), MapKey(1, 0))
+    m.fused = True
     gf = GraphFusion(MapKey(1, 0), MapKey(2, 0), ((MapKey(1, 1), MapKey(2, 3)),), 1.0)
     viewer.on_step(_report(2, 1, MapKey(1, 5), fusions=[fusion], graph_fusions=[gf]), m)
     viewer.log_regional_map(m.regional_map(MapKey(1, 2), hops=2))

@@ -15,7 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Hashable, Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 import rerun as rr
@@ -141,7 +141,6 @@ class Viewer:
         self.seconds = 0.0
         self._warn = warn or (lambda msg: print(msg, file=sys.stderr))
         self._robots: set[int] = set(int(r) for r in robots)
-        self._members: dict[Hashable, frozenset] = {}
         self._last: dict[str, int] = {}
         self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
 
@@ -179,20 +178,23 @@ class Viewer:
         self._last[path] = fp
         return True
 
-    def _track_members(self, report) -> None:
-        for u, v, survivor in report.fusions:
-            merged = self._members.pop(u, frozenset([u])) | self._members.pop(v, frozenset([v]))
-            self._members[survivor] = merged | self._members.get(survivor, frozenset([survivor]))
+    @staticmethod
+    def _members(manager, graph) -> dict:
+        """Node -> the maps fused into it (``manager.members``); empty if the manager cannot say."""
+        members = getattr(manager, "members", None)
+        if members is None:
+            return {}
+        return {n: members(n) for n in graph.nodes}
 
     def _log_step(self, report, manager) -> None:
         rec = self.recording
-        self._track_members(report)
         if report.robot not in self._robots:
             self._robots.add(int(report.robot))
             V.log_static(rec, self._robots)
         V.set_step(rec, report.step, report.submission)
 
-        scene = build_scene(manager.global_map(), manager.basis, self._members)
+        basis = manager.basis
+        scene = build_scene(manager.global_map(), basis, self._members(manager, basis.graph()))
         changed_robots = {
             r for r, (keys, pts) in scene.trajectories.items() if self._changed(f"robot/{r}", pts)
         }
@@ -213,4 +215,5 @@ class Viewer:
 
         if self.regional_hops is not None and report.fusions:
             center = report.fusions[-1][2]
-            V.log_regional_map(rec, build_region_scene(manager.regional_map(center, hops=self.regional_hops)))
+            region = manager.regional_map(center, hops=self.regional_hops, covariances=False)
+            V.log_regional_map(rec, build_region_scene(region))

@@ -1,0 +1,230 @@
+"""The ``mrslam`` command end to end: replay, region, recordings, and every bad input.
+
+The full Victoria Park replay runs once per session (module fixture) and its
+JSON is shared by the tests that read it; the short runs use ``--steps 3``.
+Commands run as ``python -m mrslam`` in a fresh process from an unrelated
+folder, as a user would run them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mrslam.cli import SUMMARY_ROWS, build_parser, main
+from mrslam.errors import ConfigError
+
+from test_viz import rrd_chunks
+
+#: Headless, whatever the machine: the default --viewer must fall back to none.
+_ENV = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+_ENV["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + _ENV.get("PYTHONPATH", "")
+
+
+def mrslam(*args, cwd, timeout=600) -> subprocess.CompletedProcess:
+    """Run ``python -m mrslam ARGS`` in a new process, from ``cwd``."""
+    return subprocess.run(
+        [sys.executable, "-m", "mrslam", *map(str, args)],
+        cwd=cwd, env=_ENV, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
+    )
+
+
+def _one_line_error(proc, *needles):
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+# --- bad input: exit code 2 and one line saying what and where ----------------------
+
+
+@pytest.fixture()
+def elsewhere(tmp_path):
+    d = tmp_path / "elsewhere"
+    d.mkdir()
+    return d
+
+
+def test_missing_config(elsewhere):
+    _one_line_error(mrslam("replay", "nothere.toml", "--viewer", "none", cwd=elsewhere), "nothere.toml", "not found")
+
+
+def test_config_is_a_directory(elsewhere):
+    _one_line_error(mrslam("replay", str(elsewhere), "--viewer", "none", cwd=elsewhere), str(elsewhere))
+
+
+def test_malformed_toml_names_the_file_and_line(elsewhere):
+    bad = elsewhere / "bad.toml"
+    bad.write_text('name = "x"\n[regional\nhops = 3\n')
+    _one_line_error(mrslam("replay", bad, "--viewer", "none", cwd=elsewhere), "bad.toml", "TOML", "line 2")
+
+
+def test_unknown_key_names_the_section_and_key(elsewhere):
+    bad = elsewhere / "typo.toml"
+    bad.write_text("[regional]\nhopz = 3\n")
+    _one_line_error(mrslam("replay", bad, "--viewer", "none", cwd=elsewhere), "typo.toml", "[regional]", "hopz")
+
+
+def test_wrong_type_names_the_key(elsewhere):
+    bad = elsewhere / "type.toml"
+    bad.write_text('[fusion]\nmin_paired_nodes = "two"\n')
+    _one_line_error(mrslam("replay", bad, "--viewer", "none", cwd=elsewhere), "type.toml", "min_paired_nodes")
+
+
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (["replay", "--bogus"], ["--bogus"]),
+        (["replay", "--viewer", "window"], ["--viewer", "window"]),
+        (["replay", "--steps", "0"], ["--steps", "at least 1"]),
+        (["replay", "--steps", "three"], ["--steps", "three"]),
+        (["region", "--center", "nowhere", "--hops", "1"], ["--center", "nowhere"]),
+        (["region", "--center", "r1:0", "--hops", "1", "--radius", "5"], ["--radius", "--hops"]),
+        (["region", "--hops", "1"], ["--center"]),
+        (["region", "--center", "r1:0", "--radius", "-3"], ["--radius"]),
+        (["frobnicate"], ["frobnicate"]),
+        ([], ["COMMAND"]),
+    ],
+)
+def test_bad_options(argv, needles, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+
+
+def test_unwritable_outputs_are_refused_before_the_replay(tmp_path, capsys):
+    for opt in ("--json", "--save"):
+        assert main(["replay", "--viewer", "none", opt, str(tmp_path / "no" / "such" / "out")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and opt in err and "no such directory" in err, err
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    bad = tmp_path / "typo.toml"
+    bad.write_text("[regional]\nhopz = 3\n")
+    with pytest.raises(ConfigError, match="hopz"):
+        main(["replay", str(bad), "--viewer", "none", "--debug"])
+
+
+def test_help_and_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and "mrslam" in capsys.readouterr().out
+    help_text = build_parser().format_help()
+    assert "replay" in help_text and "region" in help_text
+
+
+# --- short runs -------------------------------------------------------------------------
+
+
+def test_short_replay_without_viewer_never_imports_rerun(elsewhere):
+    code = (
+        "import sys; from mrslam.cli import main; rc = main(['replay', '--viewer', 'none', '--steps', '3']);"
+        "assert 'rerun' not in sys.modules, 'rerun imported'; sys.exit(rc)"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=_ENV, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "fusions accepted" in proc.stdout and "basis cycles" in proc.stdout
+
+
+def test_default_viewer_on_a_headless_machine_says_so_once(elsewhere):
+    proc = mrslam("replay", "--steps", "3", cwd=elsewhere)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("cannot spawn") == 1, proc.stderr
+    assert "maps" in proc.stdout
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("short")
+    proc = mrslam("replay", "--viewer", "none", "--steps", "3", "--save", "short.rrd", "--json", "short.json", cwd=d)
+    assert proc.returncode == 0, proc.stderr
+    return d, proc, json.loads((d / "short.json").read_text())
+
+
+def test_steps_stops_early(short_run):
+    _, _, data = short_run
+    assert data["summary"]["steps"] == 3
+    assert len(data["steps"]) == 18  # six robots, three steps
+    assert {s["step"] for s in data["steps"]} == {0, 1, 2}
+
+
+def test_saved_recording_is_read_by_rerun_and_holds_the_entities(short_run):
+    d, proc, data = short_run
+    assert "short.rrd" in proc.stderr  # told where the recording went
+    chunks = rrd_chunks(d / "short.rrd")
+    entities = {c["entity"] for c in chunks}
+    for word in ("cycle", "landmark", "robot", "graph", "series"):
+        assert any(word in e for e in entities), (word, sorted(entities))
+    for robot in range(1, 7):
+        assert f"/world/robot/robot_{robot}/trajectory" in entities
+    steps = {c["entity"]: c["indexes"] for c in chunks}
+    assert steps["/world/landmark/trees"] == {"step", "submission"}
+
+
+def test_summary_table_lists_every_reported_key(short_run):
+    _, proc, data = short_run
+    labels = dict(SUMMARY_ROWS)
+    for key in data["summary"]:
+        if key in labels:
+            assert labels[key] in proc.stdout, key
+
+
+# --- the full protocol (once per session) -------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("full")
+    proc = mrslam("replay", "--viewer", "none", "--verify", "--json", "full.json", cwd=d)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc, json.loads((d / "full.json").read_text())
+
+
+@pytest.mark.slow
+def test_full_protocol_summary(full_run):
+    _, data = full_run
+    s = data["summary"]
+    assert (s["maps"], s["robots"], s["steps"], s["graphs"]) == (99, 6, 21, 1)
+    assert s["verify_mismatches"] == 0 and s["verify_checks"] > 0
+    assert len(data["steps"]) == 99
+    assert [st["submission"] for st in data["steps"]] == list(range(99))
+
+
+@pytest.mark.slow
+def test_full_protocol_reports_are_consistent(full_run):
+    _, data = full_run
+    s, steps = data["summary"], data["steps"]
+    assert sum(len(st["graph_fusions"]) for st in steps) == s["graph_fusions"] == 5  # six graphs into one
+    accepted = sum(c["decision"] == "accepted" for st in steps for c in st["candidates"])
+    assert accepted == s["fusions_accepted"]
+    assert steps[-1]["cycles_after"] == s["cycles"]
+
+
+@pytest.mark.slow
+def test_region_command(tmp_path):
+    proc = mrslam("region", "--center", "r1:5", "--hops", "1", "--json", "region.json", "--save", "region.rrd",
+                  cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    region = json.loads((tmp_path / "region.json").read_text())
+    assert region["center"] == "r1:5" and "r1:5" in region["poses"]
+    assert "r1:5" in proc.stdout and "regional map" in proc.stdout
+    entities = {c["entity"] for c in rrd_chunks(tmp_path / "region.rrd")}
+    assert any("regional" in e for e in entities)
+
+
+def test_region_unknown_center_is_one_line(tmp_path):
+    proc = mrslam("region", "--center", "r9:99", "--hops", "1", "--steps", "1", cwd=tmp_path)
+    _one_line_error(proc, "r9:99")
