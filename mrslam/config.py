@@ -327,8 +327,14 @@ def _build(cls: type, table: Mapping[str, Any], source: str, section: str = "") 
     names = [f.name for f in dataclasses.fields(cls)]
     unknown = [k for k in table if k not in names]
     if unknown:
-        kind = "section or key" if cls is Config else "key"
-        raise ConfigError(f"{where}: unknown {kind} {unknown[0]!r}; valid keys: {', '.join(names)}")
+        bad = unknown[0]
+        nested = [n for n in names if dataclasses.is_dataclass(hints[n])]
+        if isinstance(table[bad], Mapping) and nested:
+            what = f"section [{section + '.' if section else ''}{bad}]"
+        else:
+            what = f"key {bad!r}"
+        valid = "valid sections and keys" if nested else "valid keys"
+        raise ConfigError(f"{where}: unknown {what}; {valid}: {', '.join(names)}")
     values: dict[str, Any] = {}
     for name in names:
         if name not in table:

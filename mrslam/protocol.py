@@ -105,8 +105,8 @@ def deal(
         start += c
     extra = list(maps[start:])
     if extra and remainder == "last_robot":
-        r = len(counts)
-        dealt[r].extend(rekey(m, r, len(dealt[r]) + i) for i, m in enumerate(extra))
+        r, base = len(counts), len(dealt[len(counts)])
+        dealt[r].extend([rekey(m, r, base + i) for i, m in enumerate(extra)])
     elif extra and remainder == "extra_robot":
         r = len(counts) + 1
         dealt[r] = [rekey(m, r, i) for i, m in enumerate(extra)]

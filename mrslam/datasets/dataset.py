@@ -122,6 +122,18 @@ class Dataset:
             raise DataError(f"{where}: pose ids are not unique")
         if len(obs) and (obs["pose"].min() < 0 or obs["pose"].max() >= n):
             raise DataError(f"{where}: an observation refers to a pose index outside 0..{n - 1}")
+        if not np.all(np.isfinite(odometry)) or not np.all(np.isfinite(covs)):
+            raise DataError(f"{where}: odometry and its covariances must be finite")
+        if n > 1 and np.linalg.eigvalsh(0.5 * (covs + covs.transpose(0, 2, 1)))[:, 0].min() <= 0.0:
+            bad = int(np.flatnonzero(np.linalg.eigvalsh(0.5 * (covs + covs.transpose(0, 2, 1)))[:, 0] <= 0.0)[0])
+            raise DataError(f"{where}: odometry covariance {bad} is not positive definite")
+        if len(obs):
+            for col in ("bearing", "range", "bearing_sigma", "range_sigma"):
+                if not np.all(np.isfinite(obs[col])):
+                    raise DataError(f"{where}: observation {col} must be finite")
+            for col in ("range", "bearing_sigma", "range_sigma"):
+                if np.any(obs[col] <= 0.0):
+                    raise DataError(f"{where}: observation {col} must be positive")
         if len(obs) and np.any(np.diff(obs["pose"]) < 0):
             order = np.argsort(obs["pose"], kind="stable")
             obs = obs[order]

@@ -1,0 +1,180 @@
+"""Configuration files: defaults, the built-in copies, and errors that name what is wrong and where."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mrslam
+from mrslam.config import (
+    DEFAULT_CONFIG_NAMES,
+    Config,
+    config_from_dict,
+    default_config,
+    default_config_path,
+    load_config,
+)
+from mrslam.errors import ConfigError
+
+REPO_CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+
+def test_victoria_park_default_is_the_paper_protocol():
+    cfg = default_config()
+    assert cfg == default_config("victoria_park") == Config()
+    assert cfg.data.source == "victoria_park" and cfg.data.path == ""
+    assert cfg.local_maps.segment_length == 40.0
+    assert cfg.protocol.maps_per_robot == (21, 14, 13, 13, 17, 21)
+    assert cfg.protocol.remainder == "drop"
+
+
+def test_fixed_sections_have_the_agreed_defaults():
+    for name in DEFAULT_CONFIG_NAMES:
+        cfg = default_config(name)
+        assert dataclasses.asdict(cfg.fusion) == {
+            "min_shared_trees": 4, "min_shared_ratio": 0.3, "confidence": 0.99, "min_paired_nodes": 2,
+        }
+        assert cfg.regional.hops == 2
+        assert cfg.solver.relinearize_threshold == 0.01 and cfg.solver.relinearize_skip == 1
+        assert cfg.solver.root_prior_sigmas == (0.001, 0.001, 0.0001)
+        assert isinstance(cfg.fusion.min_shared_ratio, float) and isinstance(cfg.fusion.min_shared_trees, int)
+
+
+def test_synthetic_defaults():
+    cfg = default_config("synthetic")
+    assert cfg.data.source == "synthetic"
+    assert cfg.data.synthetic.robots == 4
+    assert cfg.protocol.maps_per_robot == ()
+    assert 20.0 <= cfg.local_maps.segment_length <= 40.0
+    large = default_config("synthetic_large").data.synthetic
+    assert large.robots * int(large.distance // default_config("synthetic_large").local_maps.segment_length) >= 500
+
+
+@pytest.mark.parametrize("name", DEFAULT_CONFIG_NAMES)
+def test_repository_configs_equal_the_built_in_ones(name):
+    repo = REPO_CONFIGS / f"{name}.toml"
+    assert repo.read_bytes() == default_config_path(name).read_bytes()
+    assert load_config(repo) == default_config(name)
+
+
+def test_every_repository_config_loads():
+    files = sorted(REPO_CONFIGS.glob("*.toml"))
+    assert {f.stem for f in files} >= set(DEFAULT_CONFIG_NAMES)
+    for f in files:
+        load_config(f)
+
+
+def test_built_in_config_lives_in_the_package():
+    path = Path(str(default_config_path("victoria_park")))
+    assert path.parent == Path(mrslam.__file__).parent / "configs"
+
+
+def test_default_config_works_from_any_folder(tmp_path):
+    code = "from mrslam.config import default_config; print(default_config('synthetic').name)"
+    # import mrslam from wherever this test process found it (site-packages after pip install, or the checkout)
+    env = {**os.environ, "PYTHONPATH": str(Path(mrslam.__file__).resolve().parent.parent)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "synthetic"
+
+
+def test_unknown_default_name():
+    with pytest.raises(ConfigError, match="no built-in configuration 'paris'"):
+        default_config("paris")
+
+
+def _write(tmp_path, text: str) -> Path:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[fusionn]\nconfidence = 0.9\n", ["unknown section [fusionn]", "fusion", "regional", "solver"]),
+        ("colour = 'red'\n", ["unknown key 'colour'", "valid sections and keys: name, data"]),
+        ("[fusion]\nmin_shared = 4\n", ["[fusion]", "unknown key 'min_shared'", "min_shared_trees, min_shared_ratio"]),
+        ("[data.synthetic]\nrobot = 4\n", ["[data.synthetic]", "unknown key 'robot'", "robots"]),
+        ("[fusion]\nmin_shared_trees = '4'\n", ["[fusion]", "min_shared_trees", "expected an integer, got string"]),
+        ("[fusion]\nmin_shared_trees = 4.0\n", ["min_shared_trees", "expected an integer, got float"]),
+        ("[fusion]\nmin_shared_trees = true\n", ["min_shared_trees", "expected an integer, got boolean"]),
+        ("[local_maps]\nkeep_remainder = 1\n", ["[local_maps]", "keep_remainder", "expected a boolean"]),
+        ("[solver]\nroot_prior_sigmas = [0.1, 0.1]\n", ["[solver]", "root_prior_sigmas", "3 numbers, got 2"]),
+        ("[solver]\nroot_prior_sigmas = 0.1\n", ["root_prior_sigmas", "expected an array, got float"]),
+        ("[protocol]\nmaps_per_robot = [21, 'x']\n", ["[protocol]", "maps_per_robot[1]", "integer"]),
+        ("fusion = 3\n", ["[fusion]", "expected a table"]),
+        ("[fusion]\nconfidence = 1.0\n", ["[fusion]", "confidence", "(0, 1)", "1.0"]),
+        ("[fusion]\nmin_shared_ratio = 1.5\n", ["min_shared_ratio", "[0, 1]"]),
+        ("[fusion]\nmin_paired_nodes = 0\n", ["min_paired_nodes", ">= 1"]),
+        ("[local_maps]\nsegment_length = 0\n", ["[local_maps]", "segment_length", "> 0"]),
+        ("[regional]\nhops = -1\n", ["[regional]", "hops", ">= 0"]),
+        ("[protocol]\nremainder = 'keep'\n", ["[protocol]", "remainder", "drop", "last_robot", "extra_robot"]),
+        ("[protocol]\nmaps_per_robot = [21, 0]\n", ["maps_per_robot", "positive"]),
+        ("[data]\nsource = 'paris'\n", ["[data]", "source", "victoria_park", "synthetic"]),
+        ("[data.synthetic]\nsize = [100.0, -1.0]\n", ["[data.synthetic]", "size"]),
+        ("[data.synthetic]\ndetection_probability = 0.0\n", ["detection_probability", "(0, 1]"]),
+        ("[solver]\nrelinearize_threshold = nan\n", ["relinearize_threshold", "finite"]),
+        ("[fusion\n", ["not valid TOML"]),
+    ],
+)
+def test_bad_config_names_file_section_and_key(tmp_path, text, words):
+    path = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)), msg
+    for w in words:
+        assert w in msg, (w, msg)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_partial_file_takes_defaults(tmp_path):
+    cfg = load_config(_write(tmp_path, 'name = "mine"\n[fusion]\nmin_shared_trees = 6\n[local_maps]\nsegment_length = 25\n'))
+    assert cfg.name == "mine" and cfg.fusion.min_shared_trees == 6
+    assert cfg.local_maps.segment_length == 25.0 and isinstance(cfg.local_maps.segment_length, float)
+    assert cfg.fusion.confidence == 0.99 and cfg.protocol == Config().protocol
+
+
+def test_configs_are_frozen():
+    cfg = default_config()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.fusion.confidence = 0.5  # type: ignore[misc]
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.integers(1, 50),
+    st.floats(0.0, 1.0),
+    st.floats(0.001, 0.999),
+    st.integers(1, 10),
+    st.lists(st.integers(1, 30), max_size=8),
+)
+def test_valid_values_round_trip(trees, ratio, confidence, paired, counts):
+    table = {
+        "fusion": {"min_shared_trees": trees, "min_shared_ratio": ratio, "confidence": confidence, "min_paired_nodes": paired},
+        "protocol": {"maps_per_robot": counts},
+    }
+    cfg = config_from_dict(table)
+    assert dataclasses.asdict(cfg.fusion) == table["fusion"]
+    assert cfg.protocol.maps_per_robot == tuple(counts)
+    assert config_from_dict(dataclasses.asdict(cfg)) == cfg
+
+
+@pytest.mark.parametrize("module", ['mrslam.config'])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0

@@ -1,0 +1,261 @@
+"""Data sets: the Victoria Park reader (against gtsam.load2D), the synthetic park, the SE(2) helpers."""
+
+from __future__ import annotations
+
+import math
+
+import gtsam
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrslam.datasets import (
+    OBSERVATION_DTYPE,
+    Dataset,
+    make_observations,
+    read_dataset,
+    se2,
+    synthetic_park,
+    victoria_park,
+    victoria_park_path,
+)
+from mrslam.errors import DataError
+
+
+@pytest.fixture(scope="session")
+def vp() -> Dataset:
+    return victoria_park()
+
+
+# --- Victoria Park ------------------------------------------------------------------------
+
+
+def test_victoria_park_counts(vp):
+    assert vp.num_poses == 6969
+    assert len(vp.odometry) == 6968
+    assert len(vp.observations) == 3640
+    assert len(vp.tree_ids) == 151
+    assert vp.distance == pytest.approx(4026.6, abs=0.5)
+    assert vp.observations.dtype == OBSERVATION_DTYPE
+
+
+def test_pose_and_tree_ids_share_one_counter_without_clashing(vp):
+    assert not set(vp.pose_ids.tolist()) & set(vp.tree_ids.tolist())
+    assert len(vp.pose_ids) + len(vp.tree_ids) == int(vp.pose_ids.max()) + 1
+
+
+def test_reader_reproduces_gtsam_load2D(vp):
+    graph, _ = gtsam.load2D(str(victoria_park_path()))
+    index_of = {int(p): i for i, p in enumerate(vp.pose_ids)}
+    between, bearing_range = [], []
+    for i in range(graph.size()):
+        f = graph.at(i)
+        (between if isinstance(f, gtsam.BetweenFactorPose2) else bearing_range).append(f)
+    assert len(between) == len(vp.odometry)
+    assert len(bearing_range) == len(vp.observations)
+    for k, f in enumerate(between):
+        a, b = f.keys()
+        assert (index_of[a], index_of[b]) == (k, k + 1)
+        m = f.measured()
+        np.testing.assert_allclose([m.x(), m.y(), m.theta()], vp.odometry[k], atol=1e-12)
+        np.testing.assert_allclose(f.noiseModel().sigmas(), np.sqrt(np.diag(vp.odometry_covariances[k])))
+    for o, f in zip(vp.observations, bearing_range):
+        pose_key, tree_key = f.keys()
+        assert index_of[pose_key] == o["pose"]
+        assert gtsam.Symbol(tree_key).index() == o["tree"]
+        z = f.measured()
+        assert z.bearing().theta() == pytest.approx(o["bearing"], abs=1e-12)
+        assert z.range() == pytest.approx(o["range"], abs=1e-12)
+        np.testing.assert_allclose(f.noiseModel().sigmas(), [o["bearing_sigma"], o["range_sigma"]])
+
+
+def test_arrays_are_read_only(vp):
+    for a in (vp.pose_ids, vp.odometry, vp.odometry_covariances, vp.observations):
+        with pytest.raises(ValueError):
+            a[0] = a[1]
+
+
+_GOOD = [
+    "ODOMETRY 0 1 1.0 0.0 0.0 1e-4 0 0 1e-4 0 1e-4",
+    "LANDMARK 1 2 3.0 4.0 0.4 0 0.4",
+    "ODOMETRY 1 3 1.0 0.0 0.1 1e-4 0 0 1e-4 0 1e-4",
+]
+
+
+def _write(tmp_path, lines):
+    p = tmp_path / "run.txt"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_small_file_round_trip(tmp_path):
+    d = read_dataset(_write(tmp_path, ["# comment", "", *_GOOD]))
+    assert d.pose_ids.tolist() == [0, 1, 3]
+    assert d.observations["pose"].tolist() == [1]
+    assert d.observations["tree"].tolist() == [2]
+    assert d.observations["range"][0] == pytest.approx(5.0)
+    assert d.observations["bearing"][0] == pytest.approx(math.atan2(4.0, 3.0))
+    assert d.observations["bearing_sigma"][0] == pytest.approx(0.2)
+    assert d.observations["range_sigma"][0] == pytest.approx(math.sqrt(0.4))
+
+
+@pytest.mark.parametrize(
+    "bad_line, line_no, words",
+    [
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1e-4 0 0 1e-4 0", 3, "11 fields"),
+        ("ODOMETRY 1 3 1.0 zero 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "numbers"),
+        ("ODOMETRY 1 3 1.0 nan 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "finite"),
+        ("ODOMETRY 1 x 1.0 0.0 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "integers"),
+        ("ODOMETRY 0 3 1.0 0.0 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "one chain"),
+        ("ODOMETRY 1 2 1.0 0.0 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "already used"),
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1e-4 0 0 -1e-4 0 1e-4", 3, "positive definite"),
+        ("VERTEX2 3 0 0 0", 3, "unknown line type"),
+        ("LANDMARK 7 2 3.0 4.0 0.4 0 0.4", 3, "pose 7"),
+        ("LANDMARK 1 0 3.0 4.0 0.4 0 0.4", 3, "also a pose id"),
+        ("LANDMARK 1 2 3.0 4.0 0.4 0", 3, "7 fields"),
+        ("LANDMARK 1 2 0.0 0.0 0.4 0 0.4", 3, "range 0"),
+        ("LANDMARK 1 2 3.0 4.0 -0.4 0 0.4", 3, "positive definite"),
+    ],
+)
+def test_malformed_line_names_file_and_line(tmp_path, bad_line, line_no, words):
+    path = _write(tmp_path, [*_GOOD[:2], bad_line])
+    with pytest.raises(DataError) as info:
+        read_dataset(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}:{line_no}:"), msg
+    assert words in msg
+
+
+def test_empty_and_missing_files(tmp_path):
+    with pytest.raises(DataError, match="no ODOMETRY"):
+        read_dataset(_write(tmp_path, ["# nothing"]))
+    with pytest.raises(DataError, match="cannot read"):
+        read_dataset(tmp_path / "missing.txt")
+    with pytest.raises(DataError, match="cannot read"):
+        victoria_park(tmp_path / "missing.txt")
+
+
+def test_dataset_checks_its_shapes():
+    none = make_observations([], [], [], [], [], [])
+    with pytest.raises(DataError, match="odometry"):
+        Dataset("x", "test", [0, 1, 2], [[1.0, 0, 0]], np.eye(3)[None], none)
+    with pytest.raises(DataError, match="at least 2 poses"):
+        Dataset("x", "test", [0], np.zeros((0, 3)), np.zeros((0, 3, 3)), none)
+    with pytest.raises(DataError, match="pose index"):
+        Dataset("x", "test", [0, 1], [[1.0, 0, 0]], np.eye(3)[None], make_observations([5], [9], [0], [1], [1], [1]))
+
+
+# --- synthetic park -----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def park():
+    return synthetic_park(robots=3, seed=7, distance=400.0)
+
+
+def test_synthetic_is_deterministic_for_a_seed(park):
+    again = synthetic_park(robots=3, seed=7, distance=400.0)
+    for a, b in zip(park.runs, again.runs):
+        np.testing.assert_array_equal(a.odometry, b.odometry)
+        np.testing.assert_array_equal(a.observations, b.observations)
+    np.testing.assert_array_equal(park.true_trees, again.true_trees)
+    other = synthetic_park(robots=3, seed=8, distance=400.0)
+    assert not np.array_equal(park.true_trees, other.true_trees)
+
+
+def test_synthetic_shapes_and_bounds(park):
+    assert park.robots == 3 and len(park.true_poses) == 3
+    width, height = park.size
+    for run, true in zip(park.runs, park.true_poses):
+        assert true.shape == (run.num_poses, 3)
+        assert run.distance == pytest.approx(400.0, rel=0.05)
+        assert np.all((true[:, 0] > 0) & (true[:, 0] < width) & (true[:, 1] > 0) & (true[:, 1] < height))
+        np.testing.assert_allclose(run.dead_reckoning()[0], 0.0)
+        assert set(run.tree_ids.tolist()) <= set(park.tree_ids.tolist())
+    # runs share trees, so their maps can be fused
+    seen = [set(r.tree_ids.tolist()) for r in park.runs]
+    assert len(seen[0] & seen[1]) >= 10 and len(seen[1] & seen[2]) >= 10
+
+
+def test_synthetic_noise_matches_its_stated_sigmas(park):
+    """Normalised residuals against ground truth have unit variance (so covariances can be trusted)."""
+    z_odo, z_obs = [], []
+    trees = park.tree_positions()
+    for run, true in zip(park.runs, park.true_poses):
+        rel = se2.between(true[:-1], true[1:])
+        err = se2.logmap(se2.between(rel, run.odometry))
+        z_odo.append(err / np.sqrt(np.diagonal(run.odometry_covariances, axis1=1, axis2=2)))
+        obs = run.observations
+        where = np.array([trees[int(t)] for t in obs["tree"]])
+        local = se2.between(true[obs["pose"]], np.c_[where, np.zeros(len(where))])
+        z_obs.append(
+            np.c_[
+                se2.wrap_angle(obs["bearing"] - np.arctan2(local[:, 1], local[:, 0])) / obs["bearing_sigma"],
+                (obs["range"] - np.hypot(local[:, 0], local[:, 1])) / obs["range_sigma"],
+            ]
+        )
+    for z in (np.concatenate(z_odo), np.concatenate(z_obs)):
+        assert np.all(np.abs(z.mean(axis=0)) < 0.1)
+        np.testing.assert_allclose(z.std(axis=0), 1.0, atol=0.08)
+
+
+def test_synthetic_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="robots"):
+        synthetic_park(robots=0)
+    with pytest.raises(ValueError, match="distance"):
+        synthetic_park(distance=-1.0)
+    with pytest.raises(ValueError, match="detection_probability"):
+        synthetic_park(detection_probability=1.5)
+
+
+# --- SE(2) helpers, with gtsam as the oracle -----------------------------------------------
+
+_pose = st.tuples(
+    st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi + 1e-6, math.pi - 1e-6)
+)
+
+
+def _vec(p: gtsam.Pose2) -> np.ndarray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def _close_pose(a, b) -> None:
+    np.testing.assert_allclose(a[:2], b[:2], atol=1e-9)
+    assert abs(float(se2.wrap_angle(a[2] - b[2]))) < 1e-9
+
+
+@settings(max_examples=60, deadline=None)
+@given(_pose, _pose)
+def test_compose_and_between_agree_with_gtsam(a, b):
+    ga, gb = gtsam.Pose2(*a), gtsam.Pose2(*b)
+    _close_pose(se2.compose(a, b), _vec(ga.compose(gb)))
+    _close_pose(se2.between(a, b), _vec(ga.between(gb)))
+    np.testing.assert_allclose(se2.transform_from(a, [b[:2]])[0], ga.transformFrom(gtsam.Point2(*b[:2])), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.0, 3.0)))
+def test_expmap_logmap_agree_with_gtsam(xi):
+    _close_pose(se2.expmap(xi), _vec(gtsam.Pose2.Expmap(np.array(xi))))
+    np.testing.assert_allclose(se2.logmap(se2.expmap(xi)), xi, atol=1e-8)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(_pose, min_size=1, max_size=8))
+def test_dead_reckon_is_repeated_compose(steps):
+    poses = se2.dead_reckon(steps)
+    acc = gtsam.Pose2()
+    for k, s in enumerate(steps, start=1):
+        acc = acc.compose(gtsam.Pose2(*s))
+        np.testing.assert_allclose(poses[k, :2], [acc.x(), acc.y()], atol=1e-7)
+        assert abs(float(se2.wrap_angle(poses[k, 2] - acc.theta()))) < 1e-9
+
+
+@pytest.mark.parametrize("module", ['mrslam.datasets.se2', 'mrslam.datasets.dataset', 'mrslam.datasets.victoria', 'mrslam.datasets.synthetic'])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0

@@ -1,0 +1,199 @@
+"""Local maps: cutting runs by distance, solving segments, and checking the maps against the data."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+
+from mrslam.datasets import Dataset, make_observations, se2, synthetic_park, victoria_park
+from mrslam.errors import DataError
+from mrslam.keys import MapKey
+from mrslam.localmap import LocalMap, build_local_maps, segment_run
+
+
+@pytest.fixture(scope="session")
+def vp() -> Dataset:
+    return victoria_park()
+
+
+@pytest.fixture(scope="session")
+def vp_maps(vp) -> list[LocalMap]:
+    return build_local_maps(vp, 40.0)  # with the remainder
+
+
+def _pose_vec(p) -> np.ndarray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def _index_of(data: Dataset) -> dict[int, int]:
+    return {int(p): i for i, p in enumerate(data.pose_ids)}
+
+
+def test_victoria_park_gives_99_full_maps_and_a_remainder(vp, vp_maps):
+    full = [m for m in vp_maps if m.distance >= 40.0]
+    assert len(vp_maps) == 100 and len(full) == 99
+    longest_step = float(np.hypot(vp.odometry[:, 0], vp.odometry[:, 1]).max())
+    for m in full:
+        assert 40.0 <= m.distance < 40.0 + longest_step + 1e-9
+    assert vp_maps[-1].distance == pytest.approx(36.57, abs=0.01)
+    assert sum(m.distance for m in vp_maps) == pytest.approx(vp.distance)
+    assert len(build_local_maps(vp, 40.0, keep_remainder=False)) == 99
+
+
+def test_segments_share_boundary_poses(vp, vp_maps):
+    assert vp_maps[0].pose_ids[0] == vp.pose_ids[0]
+    assert vp_maps[-1].pose_ids[1] == vp.pose_ids[-1]
+    for a, b in zip(vp_maps, vp_maps[1:]):
+        assert a.pose_ids[1] == b.pose_ids[0]
+    idx = _index_of(vp)
+    for m in vp_maps:
+        assert len(m.trajectory) == idx[m.pose_ids[1]] - idx[m.pose_ids[0]] + 1
+
+
+def test_fields_shapes_keys_and_read_only(vp_maps):
+    for k, m in enumerate(vp_maps):
+        assert (m.robot, m.index, m.key) == (1, k, MapKey(1, k))
+        assert isinstance(m.to_next, gtsam.Pose2)
+        n = len(m.tree_ids)
+        assert m.trees.shape == (n, 2) and m.tree_covariances.shape == (n, 2, 2)
+        assert m.to_next_covariance.shape == (3, 3)
+        assert list(m.tree_ids) == sorted(set(m.tree_ids.tolist()))
+        np.testing.assert_allclose(m.trajectory[0], 0.0, atol=1e-5)
+        _close_pose(m.trajectory[-1], _pose_vec(m.to_next))
+        for a in (m.trees, m.tree_covariances, m.tree_ids, m.trajectory, m.to_next_covariance):
+            assert not a.flags.writeable
+
+
+def _close_pose(a, b, atol=1e-9):
+    np.testing.assert_allclose(a[:2], b[:2], atol=atol)
+    assert abs(float(se2.wrap_angle(a[2] - b[2]))) < atol
+
+
+def test_covariances_symmetric_positive_definite(vp_maps):
+    for m in vp_maps:
+        for c in (m.to_next_covariance, *m.tree_covariances):
+            np.testing.assert_array_equal(c, c.T)
+            assert np.linalg.eigvalsh(c)[0] > 0
+
+
+def test_each_sighting_is_used_by_exactly_one_map(vp, vp_maps):
+    """Boundary poses are shared, sightings are not: maps stay statistically independent."""
+    idx = _index_of(vp)
+    obs = vp.observations
+    expected = []
+    for k, m in enumerate(vp_maps):
+        s, e = idx[m.pose_ids[0]], idx[m.pose_ids[1]]
+        last = k == len(vp_maps) - 1
+        sel = (obs["pose"] >= s) & ((obs["pose"] <= e) if last else (obs["pose"] < e))
+        assert set(m.tree_ids.tolist()) == set(obs["tree"][sel].tolist())
+        expected.append(sel)
+    assert np.all(np.sum(expected, axis=0) == 1)
+
+
+def test_trees_land_where_dead_reckoning_puts_them(vp, vp_maps):
+    """A local tree carried to the world by the dead-reckoned reference agrees with the run's dead reckoning.
+
+    The bound is three times the observation noise of the mean of the
+    segment's sightings of that tree (lateral range*bearing_sigma, radial range_sigma).
+    """
+    dr = vp.dead_reckoning()
+    points = vp.observed_points(dr)
+    idx = _index_of(vp)
+    obs = vp.observations
+    deviations = []
+    for k, m in enumerate(vp_maps):
+        s, e = idx[m.pose_ids[0]], idx[m.pose_ids[1]]
+        last = k == len(vp_maps) - 1
+        in_seg = (obs["pose"] >= s) & ((obs["pose"] <= e) if last else (obs["pose"] < e))
+        world = se2.transform_from(dr[s], m.trees)
+        for tree, where in zip(m.tree_ids, world):
+            sel = in_seg & (obs["tree"] == tree)
+            noise = np.mean(np.hypot(obs["range"][sel] * obs["bearing_sigma"][sel], obs["range_sigma"][sel]))
+            deviation = np.linalg.norm(where - points[sel].mean(axis=0))
+            assert deviation <= 3.0 * noise / np.sqrt(sel.sum()), (m.key, int(tree), deviation)
+            deviations.append(deviation)
+        # the segment's end, too: odometry is far tighter than the sightings
+        to_next_dr = se2.between(dr[s], dr[e])
+        np.testing.assert_allclose(_pose_vec(m.to_next)[:2], to_next_dr[:2], atol=0.5)
+    assert np.median(deviations) < 0.1
+
+
+def test_progress_reports_every_map():
+    run = synthetic_park(robots=1, seed=2, distance=130.0).runs[0]
+    calls = []
+    maps = build_local_maps(run, 30.0, robot=3, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, len(maps)) for k in range(1, len(maps) + 1)]
+    assert all(m.robot == 3 and m.key == MapKey(3, m.index) for m in maps)
+
+
+def test_segment_run_cuts_by_distance():
+    steps = [[1.0, 0.0, 0.0]] * 7 + [[0.0, 0.0, 0.1]] * 2 + [[0.5, 0.0, 0.0]] * 5  # includes turning in place
+    n = len(steps) + 1
+    d = Dataset("toy", "test", np.arange(n), steps, np.tile(np.eye(3) * 1e-4, (n - 1, 1, 1)),
+                make_observations([], [], [], [], [], []))
+    segs = segment_run(d, 3.0)
+    assert [(s.start, s.end, s.full) for s in segs] == [(0, 3, True), (3, 6, True), (6, 13, True), (13, 14, False)]
+    assert [s.distance for s in segs] == [3.0, 3.0, 3.0, 0.5]
+    with pytest.raises(ValueError, match="segment_length"):
+        segment_run(d, 0.0)
+
+
+def test_a_map_without_trees_is_just_an_edge():
+    n = 6
+    d = Dataset("bare", "test", np.arange(n), [[1.0, 0.0, 0.1]] * (n - 1), np.tile(np.eye(3) * 1e-4, (n - 1, 1, 1)),
+                make_observations([], [], [], [], [], []))
+    (m,) = build_local_maps(d, 100.0)
+    assert m.trees.shape == (0, 2) and m.tree_covariances.shape == (0, 2, 2)
+    _close_pose(_pose_vec(m.to_next), se2.dead_reckon(d.odometry)[-1], atol=1e-6)
+    # pure odometry: the covariance is the propagated one
+    assert m.to_next_covariance[2, 2] == pytest.approx(5e-4, rel=1e-3)
+
+
+def test_non_positive_noise_is_a_data_error():
+    n = 4
+    covs = np.tile(np.eye(3) * 1e-4, (n - 1, 1, 1))
+    zero_sigma = make_observations([1], [99], [0.0], [5.0], [0.0], [0.1])
+    with pytest.raises(DataError, match="sigma"):
+        Dataset("bad", "test", np.arange(n), [[1.0, 0.0, 0.0]] * (n - 1), covs, zero_sigma)
+    covs[1, 2, 2] = 0.0
+    with pytest.raises(DataError, match="positive definite"):
+        Dataset("bad", "test", np.arange(n), [[1.0, 0.0, 0.0]] * (n - 1), covs, make_observations([], [], [], [], [], []))
+
+
+@pytest.fixture(scope="session")
+def synthetic():
+    park = synthetic_park(robots=4, seed=0)
+    maps = [build_local_maps(run, 30.0, robot=r, keep_remainder=False) for r, run in enumerate(park.runs, start=1)]
+    return park, maps
+
+
+def test_synthetic_maps_agree_with_ground_truth_within_their_covariances(synthetic):
+    """Normalised estimation errors (NEES per degree of freedom) average close to 1."""
+    park, maps_by_robot = synthetic
+    trees = park.tree_positions()
+    pose_nees, tree_nees = [], []
+    for true, maps in zip(park.true_poses, maps_by_robot):
+        assert len(maps) == 20
+        for m in maps:
+            a, b = m.pose_ids  # synthetic pose ids are indices
+            err = se2.logmap(se2.between(se2.between(true[a], true[b]), _pose_vec(m.to_next)))
+            pose_nees.append(err @ np.linalg.solve(m.to_next_covariance, err) / 3.0)
+            for tree, xy, cov in zip(m.tree_ids, m.trees, m.tree_covariances):
+                truth = se2.between(true[a], np.r_[trees[int(tree)], 0.0])[:2]
+                d = xy - truth
+                tree_nees.append(d @ np.linalg.solve(cov, d) / 2.0)
+    assert len(pose_nees) == 80 and len(tree_nees) > 1000
+    assert 0.6 < np.mean(pose_nees) < 1.6, np.mean(pose_nees)
+    assert 0.7 < np.mean(tree_nees) < 1.4, np.mean(tree_nees)
+    # and no wild outliers: chi-square(3) beyond 25 has probability ~1e-5
+    assert max(pose_nees) * 3.0 < 25.0
+
+
+@pytest.mark.parametrize("module", ['mrslam.localmap'])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0

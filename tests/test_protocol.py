@@ -1,0 +1,172 @@
+"""The paper's multi-robot protocol: dealing, submission order, and the stream a config gives."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mrslam.config import config_from_dict, default_config
+from mrslam.datasets import se2, synthetic_park
+from mrslam.errors import ConfigError
+from mrslam.keys import MapKey
+from mrslam.localmap import build_local_maps
+from mrslam.protocol import PAPER_COUNTS, Stream, deal, load_stream, schedule
+
+
+@pytest.fixture(scope="session")
+def vp_stream() -> Stream:
+    return load_stream(default_config("victoria_park"))
+
+
+@pytest.fixture(scope="session")
+def small_maps():
+    return build_local_maps(synthetic_park(robots=1, seed=5, distance=350.0).runs[0], 30.0, keep_remainder=False)
+
+
+def _pose_vec(p) -> np.ndarray:
+    return np.array([p.x(), p.y(), p.theta()])
+
+
+def test_paper_protocol_counts_and_keys(vp_stream):
+    by_robot = vp_stream.maps_by_robot
+    assert {r: len(ms) for r, ms in by_robot.items()} == dict(zip(range(1, 7), PAPER_COUNTS))
+    for r, ms in by_robot.items():
+        assert [m.key for m in ms] == [MapKey(r, i) for i in range(len(ms))]
+        assert all(m.robot == r and m.index == i for i, m in enumerate(ms))
+        np.testing.assert_allclose(ms[0].trajectory[0], 0.0, atol=1e-5)  # each robot starts at [0, 0, 0]
+    assert vp_stream.source == "victoria_park" and vp_stream.seconds > 0
+    assert vp_stream.truth is None and vp_stream.true_trees is None
+
+
+def test_dealing_is_consecutive(vp_stream):
+    """Robot r+1's first map continues where robot r's last map ended."""
+    flat = [m for r in sorted(vp_stream.maps_by_robot) for m in vp_stream.maps_by_robot[r]]
+    assert len(flat) == 99
+    assert flat[0].pose_ids[0] == 0
+    for a, b in zip(flat, flat[1:]):
+        assert a.pose_ids[1] == b.pose_ids[0]
+
+
+def test_schedule_order_21_steps(vp_stream):
+    order = vp_stream.order
+    assert len(order) == 99 and vp_stream.steps == 21 and vp_stream.num_maps == 99
+    steps = [s for s, _ in order]
+    assert steps == sorted(steps) and steps[0] == 0 and steps[-1] == 20
+    for step in range(21):
+        robots = [m.robot for s, m in order if s == step]
+        assert robots == sorted(robots)
+        assert robots == [r for r, c in zip(range(1, 7), PAPER_COUNTS) if c > step]  # exhausted robots skipped
+    assert all(m.index == s for s, m in order)
+    assert [(m.robot, m.index) for _, m in order[:7]] == [(1, 0), (2, 0), (3, 0), (4, 0), (5, 0), (6, 0), (1, 1)]
+    assert [m.key for _, m in order[-2:]] == [MapKey(1, 20), MapKey(6, 20)]
+
+
+def test_deal_rekeys_without_changing_the_maps(small_maps):
+    dealt = deal(small_maps, counts=(4, 3, 3))
+    flat = [m for r in (1, 2, 3) for m in dealt[r]]
+    for original, m in zip(small_maps, flat):
+        assert m is not original
+        assert m.to_next is original.to_next and m.trees is original.trees
+        assert m.pose_ids == original.pose_ids
+    assert dealt[2][0].key == MapKey(2, 0)
+    assert small_maps[4].key == MapKey(1, 4)  # the input is untouched
+
+
+@pytest.mark.parametrize(
+    "policy, expected",
+    [("drop", {1: 4, 2: 3}), ("last_robot", {1: 4, 2: 7}), ("extra_robot", {1: 4, 2: 3, 3: 4})],
+)
+def test_remainder_policies(small_maps, policy, expected):
+    assert len(small_maps) == 11
+    dealt = deal(small_maps, counts=(4, 3), remainder=policy)
+    assert {r: len(ms) for r, ms in dealt.items()} == expected
+    for r, ms in dealt.items():
+        assert [m.key for m in ms] == [MapKey(r, i) for i in range(len(ms))]
+
+
+def test_deal_errors(small_maps):
+    with pytest.raises(ConfigError, match="need 12 maps, the data give 11"):
+        deal(small_maps, counts=(6, 6))
+    with pytest.raises(ConfigError, match="positive"):
+        deal(small_maps, counts=(3, 0))
+    with pytest.raises(ConfigError, match="remainder"):
+        deal(small_maps, counts=(3,), remainder="keep")
+
+
+def test_schedule_skips_exhausted_robots(small_maps):
+    dealt = deal(small_maps, counts=(1, 3, 2))
+    assert [(s, m.robot) for s, m in schedule(dealt)] == [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 2)]
+    assert schedule({}) == []
+
+
+@pytest.fixture(scope="session")
+def synthetic_stream() -> Stream:
+    return load_stream(default_config("synthetic"))
+
+
+def test_synthetic_stream_has_each_robots_own_run_and_truth(synthetic_stream):
+    s = synthetic_stream
+    assert s.source == "synthetic"
+    assert {r: len(ms) for r, ms in s.maps_by_robot.items()} == {1: 20, 2: 20, 3: 20, 4: 20}
+    assert s.steps == 20 and s.num_maps == 80
+    assert set(s.truth) == {m.key for _, m in s.order}
+    park = synthetic_park(**default_config("synthetic").data.synthetic.park_arguments())
+    for r in (1, 2, 3, 4):
+        np.testing.assert_allclose(s.truth[MapKey(r, 0)], park.true_poses[r - 1][0])
+    assert set(s.true_trees) == set(park.tree_ids.tolist())
+
+
+def test_synthetic_truth_links_consecutive_maps(synthetic_stream):
+    """to_next of map k matches the true pose of map k+1's reference in map k's (within 3 sigma-ish)."""
+    s = synthetic_stream
+    nees = []
+    for r, maps in s.maps_by_robot.items():
+        for a, b in zip(maps, maps[1:]):
+            true = se2.between(s.truth[a.key], s.truth[b.key])
+            err = se2.logmap(se2.between(true, _pose_vec(a.to_next)))
+            nees.append(err @ np.linalg.solve(a.to_next_covariance, err) / 3.0)
+            world = se2.transform_from(s.truth[a.key], a.trees)
+            truth = np.array([s.true_trees[int(t)] for t in a.tree_ids])
+            assert np.all(np.linalg.norm(world - truth, axis=1) < 2.0)
+    assert 0.5 < np.mean(nees) < 1.7
+
+
+def test_synthetic_counts_can_be_fixed():
+    base = dataclasses.asdict(default_config("synthetic"))
+    base["protocol"]["maps_per_robot"] = [3, 1]
+    base["data"]["synthetic"].update(robots=2, distance=130.0)
+    s = load_stream(config_from_dict(base))
+    assert {r: len(ms) for r, ms in s.maps_by_robot.items()} == {1: 3, 2: 1}
+    assert set(s.truth) == {MapKey(1, 0), MapKey(1, 1), MapKey(1, 2), MapKey(2, 0)}
+    base["protocol"]["maps_per_robot"] = [3]
+    with pytest.raises(ConfigError, match="1 counts for 2 synthetic robots"):
+        load_stream(config_from_dict(base))
+    base["protocol"]["maps_per_robot"] = [3, 9]
+    with pytest.raises(ConfigError, match="robot 2 needs 9 maps"):
+        load_stream(config_from_dict(base))
+
+
+def test_victoria_park_with_too_many_maps_requested():
+    base = dataclasses.asdict(default_config("victoria_park"))
+    base["protocol"]["maps_per_robot"] = [50, 50]
+    with pytest.raises(ConfigError, match="need 100 maps, the data give 99"):
+        load_stream(config_from_dict(base))
+
+
+def test_load_stream_progress():
+    base = dataclasses.asdict(default_config("synthetic"))
+    base["data"]["synthetic"].update(robots=2, distance=100.0)
+    calls = []
+    s = load_stream(config_from_dict(base), progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, s.num_maps) for k in range(1, s.num_maps + 1)]
+
+
+@pytest.mark.parametrize("module", ['mrslam.protocol'])
+def test_docstring_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0
