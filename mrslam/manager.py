@@ -1,0 +1,793 @@
+"""The central manager (paper section IV): local maps in, fused graphs, a minimum cycle basis and maps out.
+
+:class:`MapManager` collects the robots' local maps one at a time
+(:meth:`MapManager.submit`). For each map it
+
+1. adds a node (and the branch from the robot's previous map) to the robot's
+   graph and to the incremental minimum cycle basis (:class:`mrslam.mcb.CycleBasis`);
+2. finds fusion candidates: earlier maps sharing enough trees (by tree id);
+3. aligns the shared trees (:func:`mrslam.backend.align_trees`) and tests the
+   alignment with a χ² test against the current estimate (same graph) or
+   against the other pairs waiting between the same two graphs (across graphs,
+   section IV-A, ``min_paired_nodes``);
+4. fuses what passes: a fusion factor in gtsam, ``CycleBasis.fuse`` in the
+   basis; two graphs fuse when enough pairs agree, the lower-priority graph
+   being re-expressed in the frame of the higher-priority one;
+5. updates iSAM2 incrementally.
+
+Mapping between the basis and gtsam (README, "Central manager and regional maps"):
+every local map is one ``Pose2`` variable, never removed. A basis node stands
+for the set of maps fused into it (its *members*); its key is the surviving
+map's key, whose variable is the node's reference. A basis edge stands for the
+branch factors between members of its two nodes (several after parallel
+edges collapse); fusion factors are internal to a node. Each robot graph has
+one iSAM2 with a prior on its root; fusing graphs moves the absorbed graph's
+factors (without its prior) into the kept graph's iSAM2.
+
+gtsam is used here and in :mod:`mrslam.backend` only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass
+from typing import Any, Hashable, Iterable, Mapping
+
+import gtsam
+import networkx as nx
+import numpy as np
+
+from .backend.alignment import align_trees
+from .backend.chi2 import chi2_quantile
+from .backend.factors import PoseFactor, check_covariance
+from .backend.regions import fundamental_cycles, region_nodes, select_region
+from .backend.solver import IncrementalSolver, as_xyt, pose2
+from .errors import SubmitError, UnknownKeyError
+from .keys import MapKey
+from .localmap import LocalMap
+from .mcb import CycleBasis
+from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
+
+__all__ = ["MapManager", "MIN_EDGE_WEIGHT"]
+
+#: Floor of basis edge weights (metres): fused maps can sit on the same spot.
+MIN_EDGE_WEIGHT = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class _Pair:
+    """A cross-graph fusion candidate waiting for partners: ``a`` (older map), ``b`` (new map), ``aTb``."""
+
+    a: MapKey
+    b: MapKey
+    measured: np.ndarray
+    covariance: np.ndarray
+
+
+@dataclass(eq=False)
+class _RegionCache:
+    solver: IncrementalSolver
+    factor_ids: set
+    anchor: MapKey
+
+
+def _cfg(section: Any, name: str, default: Any) -> Any:
+    return getattr(section, name, default) if section is not None else default
+
+
+def _robots_from_config(config: Any) -> frozenset[int] | None:
+    protocol = getattr(config, "protocol", None)
+    for name in ("robots", "maps_per_robot"):
+        value = getattr(protocol, name, None)
+        if isinstance(value, int) and not isinstance(value, bool):
+            return frozenset(range(1, value + 1))
+        if isinstance(value, (list, tuple)) and value:
+            return frozenset(range(1, len(value) + 1))
+    return None
+
+
+def _mahalanobis(innovation: np.ndarray, covariance: np.ndarray) -> float:
+    return float(innovation @ np.linalg.solve(covariance, innovation))
+
+
+class MapManager:
+    """The central manager of section IV: fuses local maps and graphs, keeps the MCB and the GTSAM map.
+
+    Parameters
+    ----------
+    config : Config
+        Reads ``config.fusion`` (``min_shared_trees``, ``min_shared_ratio``,
+        ``confidence``, ``min_paired_nodes``), ``config.regional.hops`` and
+        ``config.solver`` (``relinearize_threshold``, ``relinearize_skip``,
+        ``root_prior_sigmas``). Missing keys take the paper's defaults.
+    robots : iterable of int, optional
+        The robots allowed to submit (default: from ``config.protocol``;
+        if the config does not say, any robot).
+
+    Examples
+    --------
+    >>> import numpy as np, gtsam
+    >>> from types import SimpleNamespace
+    >>> from mrslam.localmap import LocalMap
+    >>> m = LocalMap(1, 0, MapKey(1, 0), gtsam.Pose2(10, 0, 0), np.eye(3) * 0.01,
+    ...              np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, int), np.zeros((1, 3)), 10.0)
+    >>> mgr = MapManager(SimpleNamespace(), robots=[1])
+    >>> mgr.submit(m).node
+    MapKey(robot=1, index=0)
+    >>> len(mgr.global_map().poses)
+    1
+    """
+
+    def __init__(
+        self, config: Any, *, robots: Iterable[int] | None = None, alignment_inflation: float | str = "trees"
+    ):
+        fusion = getattr(config, "fusion", None)
+        solver = getattr(config, "solver", None)
+        regional = getattr(config, "regional", None)
+        self.config = config
+        self.min_shared_trees = int(_cfg(fusion, "min_shared_trees", 4))
+        self.min_shared_ratio = float(_cfg(fusion, "min_shared_ratio", 0.3))
+        self.confidence = float(_cfg(fusion, "confidence", 0.99))
+        self.min_paired_nodes = int(_cfg(fusion, "min_paired_nodes", 2))
+        self.regional_hops = int(_cfg(regional, "hops", 2))
+        self.relinearize_threshold = float(_cfg(solver, "relinearize_threshold", 0.01))
+        self.relinearize_skip = int(_cfg(solver, "relinearize_skip", 1))
+        sig = np.asarray(_cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001)), float)
+        self.root_prior_covariance = np.diag(sig**2)
+        self.threshold = chi2_quantile(self.confidence, 3)
+        if alignment_inflation != "trees" and not (float(alignment_inflation) >= 1.0):
+            raise ValueError(f"alignment_inflation must be 'trees' or a number >= 1, got {alignment_inflation!r}")
+        self.alignment_inflation = alignment_inflation
+        self.robots = frozenset(int(r) for r in robots) if robots is not None else _robots_from_config(config)
+
+        self._basis = CycleBasis()
+        self._maps: dict[MapKey, LocalMap] = {}
+        self._next_index: dict[int, int] = {}
+        self._node_of: dict[MapKey, MapKey] = {}
+        self._members: dict[MapKey, list[MapKey]] = {}
+        self._graph_of: dict[MapKey, MapKey] = {}  # map key -> root key of its graph
+        self._solvers: dict[MapKey, IncrementalSolver] = {}  # root -> iSAM2 of that graph
+        self._factors: dict[int, PoseFactor] = {}
+        self._adjacent: dict[MapKey, dict[MapKey, set[int]]] = {}  # node -> neighbour -> branch factor ids
+        self._internal: dict[MapKey, set[int]] = {}  # node -> factor ids between its members
+        self._trees: dict[int, set[MapKey]] = {}  # tree id -> maps that saw it
+        self._tree_sets: dict[MapKey, dict[int, int]] = {}  # map -> tree id -> row
+        self._pending: list[_Pair] = []
+        self._regions: dict[tuple, _RegionCache] = {}
+        self._submissions = 0
+        self._fid_counter = 0
+        self.counters: Counter = Counter()
+
+    # ------------------------------------------------------------------ reads
+    @property
+    def basis(self) -> CycleBasis:
+        """The incremental minimum cycle basis (:class:`mrslam.mcb.CycleBasis`)."""
+        return self._basis
+
+    @property
+    def submissions(self) -> int:
+        return self._submissions
+
+    @property
+    def maps(self) -> Mapping[MapKey, LocalMap]:
+        return dict(self._maps)
+
+    @property
+    def factors(self) -> Mapping[int, PoseFactor]:
+        """Every factor of the GTSAM map, by id (branches, fusions, root priors)."""
+        return dict(self._factors)
+
+    @property
+    def pending(self) -> tuple[tuple[MapKey, MapKey], ...]:
+        """Cross-graph pairs waiting for ``min_paired_nodes`` agreeing partners."""
+        return tuple((p.a, p.b) for p in self._pending)
+
+    def node_of(self, key: MapKey) -> MapKey:
+        """The basis node a map was fused into (the map's own key if never fused)."""
+        return self._node_of[self._known(key)]
+
+    def members(self, node: MapKey) -> tuple[MapKey, ...]:
+        """The maps a basis node stands for (its gtsam variables)."""
+        if node not in self._members:
+            raise UnknownKeyError(f"{node} is not a basis node")
+        return tuple(self._members[node])
+
+    def root_of(self, key: MapKey) -> MapKey:
+        """Root key of the graph a map belongs to."""
+        return self._graph_of[self._known(key)]
+
+    def graphs(self) -> tuple[MapKey, ...]:
+        """Roots of the current graphs, highest priority first."""
+        return tuple(sorted(self._solvers, key=lambda r: (r.robot, r.index)))
+
+    def estimate(self, key: MapKey) -> gtsam.Pose2:
+        """Current iSAM2 estimate of a map's reference, in its graph's frame."""
+        key = self._known(key)
+        return self._solvers[self._graph_of[key]].estimate(key)
+
+    def factors_of_edge(self, u: MapKey, v: MapKey) -> tuple[PoseFactor, ...]:
+        """The gtsam factors a basis edge stands for."""
+        if u not in self._adjacent or v not in self._adjacent[u]:
+            raise UnknownKeyError(f"no basis edge {u}–{v}")
+        return tuple(self._factors[i] for i in sorted(self._adjacent[u][v]))
+
+    def global_map(self) -> GlobalMap:
+        """Every reference pose (frame of its graph's root) and every tree (information-weighted mean).
+
+        Examples
+        --------
+        See :class:`MapManager`.
+        """
+        poses: dict[MapKey, gtsam.Pose2] = {}
+        for root, solver in self._solvers.items():
+            poses.update(solver.estimates())
+        landmarks, landmark_graph = self._landmarks(self._maps, poses, lambda k: self._graph_of[k])
+        return GlobalMap(poses=poses, landmarks=landmarks, graph_of=dict(self._graph_of), landmark_graph=landmark_graph)
+
+    # --------------------------------------------------------------- validation
+    def _known(self, key: Any) -> MapKey:
+        if isinstance(key, str):
+            key = MapKey.parse(key)
+        if key not in self._node_of:
+            raise UnknownKeyError(f"map {key} has not been submitted")
+        return key
+
+    def _validate(self, m: Any) -> None:
+        if not isinstance(m, LocalMap):
+            raise SubmitError(f"submit expects a LocalMap, got {type(m).__name__}")
+        where = f"local map r{m.robot}:{m.index}"
+        if not isinstance(m.robot, (int, np.integer)) or not isinstance(m.index, (int, np.integer)):
+            raise SubmitError(f"{where}: robot and index must be integers")
+        if self.robots is not None and m.robot not in self.robots:
+            raise SubmitError(f"{where}: unknown robot {m.robot} (known: {sorted(self.robots)})")
+        if m.key != MapKey(int(m.robot), int(m.index)):
+            raise SubmitError(f"{where}: key {m.key} does not match robot/index")
+        expected = self._next_index.get(int(m.robot), 0)
+        if m.index != expected:
+            kind = "repeated" if m.index < expected else "out-of-order"
+            raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")
+        try:
+            t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], float)
+        except AttributeError:
+            raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
+        if not np.isfinite(t).all():
+            raise SubmitError(f"{where}: to_next has non-finite values {t.tolist()}")
+        try:
+            check_covariance(m.to_next_covariance, (3, 3), "to_next_covariance")
+        except ValueError as e:
+            raise SubmitError(f"{where}: {e}") from None
+        trees = np.asarray(m.trees, float)
+        k = len(trees)
+        if trees.shape != (k, 2) or not np.isfinite(trees).all():
+            raise SubmitError(f"{where}: trees must be a finite (k, 2) array, got shape {trees.shape}")
+        ids = np.asarray(m.tree_ids)
+        if ids.shape != (k,) or (k and not np.issubdtype(ids.dtype, np.integer)):
+            raise SubmitError(f"{where}: tree_ids must be k={k} integers, got shape {ids.shape} {ids.dtype}")
+        if len(set(ids.tolist())) != k:
+            raise SubmitError(f"{where}: repeated tree ids")
+        covs = np.asarray(m.tree_covariances, float)
+        if covs.shape != (k, 2, 2):
+            raise SubmitError(f"{where}: tree_covariances must be (k, 2, 2) with k={k}, got {covs.shape}")
+        for i in range(k):
+            try:
+                check_covariance(covs[i], (2, 2), f"tree_covariances[{i}] (tree {ids[i]})")
+            except ValueError as e:
+                raise SubmitError(f"{where}: {e}") from None
+
+    # ------------------------------------------------------------------ submit
+    def submit(self, local_map: LocalMap, *, step: int = -1) -> StepReport:
+        """Add one local map: node and branch, fusion candidates, fusions, iSAM2 update.
+
+        Parameters
+        ----------
+        local_map : LocalMap
+            The next map of its robot (indices 0, 1, 2, ... per robot).
+        step : int
+            Protocol step, for the report only.
+
+        Returns
+        -------
+        StepReport
+
+        Raises
+        ------
+        SubmitError
+            Unknown robot, repeated or out-of-order index, non-finite
+            transform or trees, covariance not symmetric positive definite.
+            The manager is then exactly as before the call.
+        """
+        self._validate(local_map)
+        t0 = time.perf_counter()
+        timings = Counter()
+        stats: Counter = Counter()
+        m = local_map
+        key = m.key
+        cycles_before = self._cycle_set()
+
+        ts = time.perf_counter()
+        self._add_node(m, stats)
+        timings["solve"] += time.perf_counter() - ts
+
+        tm = time.perf_counter()
+        overlaps = self._overlaps(m)
+        solve_basis_before = timings["solve"] + timings["basis"]
+
+        candidates: list[FusionCandidate] = []
+        fusions: list[tuple[MapKey, MapKey, MapKey]] = []
+        graph_fusions: list[GraphFusion] = []
+        for other, shared, ratio in overlaps:
+            cand = self._consider(other, key, shared, ratio, fusions, graph_fusions, candidates, stats, timings)
+            candidates.append(cand)
+        timings["match"] = time.perf_counter() - tm - (timings["solve"] + timings["basis"] - solve_basis_before)
+
+        self._submissions += 1
+        self.counters["maps"] += 1
+        cycles_after = self._cycle_set()
+        timings["total"] = time.perf_counter() - t0
+        return StepReport(
+            submission=self._submissions - 1,
+            step=int(step),
+            robot=int(m.robot),
+            index=int(m.index),
+            key=key,
+            node=self._node_of[key],
+            candidates=tuple(candidates),
+            fusions=tuple(fusions),
+            graph_fusions=tuple(graph_fusions),
+            cycles_before=len(cycles_before),
+            cycles_after=len(cycles_after),
+            basis_weight=float(self._basis.weight()),
+            cycles_added=tuple(cycles_after[c] for c in cycles_after.keys() - cycles_before.keys()),
+            cycles_removed=tuple(cycles_before[c] for c in cycles_before.keys() - cycles_after.keys()),
+            basis_stats=dict(stats),
+            timings=dict(timings),
+        )
+
+    def propose_fusion(
+        self, a: MapKey, b: MapKey, measured: gtsam.Pose2 | np.ndarray, covariance: np.ndarray
+    ) -> FusionCandidate:
+        """Test (and, if consistent, apply) an externally proposed fusion of maps ``a`` and ``b``.
+
+        ``measured`` is ``aTb``. The same tests as for overlap candidates
+        apply; this is how an outside matcher (or a test injecting wrong
+        matches) feeds the manager. A rejected or pending proposal leaves the
+        map unchanged (a pending cross-graph pair is remembered).
+        """
+        a, b = self._known(a), self._known(b)
+        if a == b:
+            raise ValueError(f"propose_fusion: a map cannot fuse with itself ({a})")
+        z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else np.asarray(measured, float)
+        if z.shape != (3,) or not np.isfinite(z).all():
+            raise ValueError(f"propose_fusion {a}–{b}: measured must be a finite (x, y, theta)")
+        cov = check_covariance(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance")
+        return self._decide(a, b, z, cov, 0, 0.0, [], [], [], Counter(), Counter())
+
+    # ----------------------------------------------------------- graph building
+    def _new_fid(self) -> int:
+        self._fid_counter += 1
+        return self._fid_counter - 1
+
+    def _solver(self) -> IncrementalSolver:
+        return IncrementalSolver(self.relinearize_threshold, self.relinearize_skip)
+
+    def _add_node(self, m: LocalMap, stats: Counter) -> None:
+        key = m.key
+        robot = int(m.robot)
+        if m.index == 0:
+            self._basis.add_node(key, priority=robot)
+            stats.update(self._basis.stats)
+            solver = self._solver()
+            fid = self._new_fid()
+            prior = PoseFactor("prior", key, None, np.zeros(3), self.root_prior_covariance)
+            solver.update({fid: prior}, {key: gtsam.Pose2()})
+            self._factors[fid] = prior
+            self._solvers[key] = solver
+            self._graph_of[key] = key
+            self._internal[key] = {fid}
+        else:
+            prev = MapKey(robot, int(m.index) - 1)
+            pm = self._maps[prev]
+            root = self._graph_of[prev]
+            solver = self._solvers[root]
+            wTp = solver.estimate(prev)
+            wTk = wTp.compose(pm.to_next)
+            parent = self._node_of[prev]
+            weight = max(MIN_EDGE_WEIGHT, float(np.hypot(pm.to_next.x(), pm.to_next.y())))
+            self._basis.add_node(key, parent=parent, weight=weight)
+            stats.update(self._basis.stats)
+            fid = self._new_fid()
+            branch = PoseFactor("branch", prev, key, as_xyt(pm.to_next), np.asarray(pm.to_next_covariance, float))
+            solver.update({fid: branch}, {key: wTk})
+            self._factors[fid] = branch
+            self._graph_of[key] = root
+            self._internal[key] = set()
+            self._adjacent.setdefault(parent, {})[key] = {fid}
+            self._adjacent[key] = {parent: {fid}}
+        self._adjacent.setdefault(key, {})
+        self._node_of[key] = key
+        self._members[key] = [key]
+        self._maps[key] = m
+        self._next_index[robot] = int(m.index) + 1
+        rows = {int(t): i for i, t in enumerate(np.asarray(m.tree_ids).tolist())}
+        self._tree_sets[key] = rows
+        for t in rows:
+            self._trees.setdefault(t, set()).add(key)
+
+    def _overlaps(self, m: LocalMap) -> list[tuple[MapKey, int, float]]:
+        """Earlier maps sharing at least ``min_shared_trees`` trees and ``min_shared_ratio`` of the smaller map."""
+        key = m.key
+        prev = MapKey(m.robot, m.index - 1)
+        counts: Counter = Counter()
+        for t in self._tree_sets[key]:
+            for other in self._trees.get(t, ()):
+                if other != key and other != prev:  # consecutive maps are already related by their branch
+                    counts[other] += 1
+        out = []
+        n = len(self._tree_sets[key])
+        for other, shared in counts.items():
+            ratio = shared / max(1, min(n, len(self._tree_sets[other])))
+            if shared >= self.min_shared_trees and ratio >= self.min_shared_ratio:
+                out.append((other, shared, ratio))
+        out.sort(key=lambda x: (-x[1], x[0]))
+        return out
+
+    def _align(self, a: MapKey, b: MapKey) -> tuple[np.ndarray, np.ndarray]:
+        ma, mb = self._maps[a], self._maps[b]
+        ra, rb = self._tree_sets[a], self._tree_sets[b]
+        shared = sorted(ra.keys() & rb.keys())
+        ia = [ra[t] for t in shared]
+        ib = [rb[t] for t in shared]
+        res = align_trees(
+            np.asarray(ma.trees)[ia], np.asarray(ma.tree_covariances)[ia],
+            np.asarray(mb.trees)[ib], np.asarray(mb.tree_covariances)[ib],
+        )
+        # Local maps give only marginal tree covariances; the trees' errors are
+        # correlated through the robot's drift within the segment, so the
+        # independent-trees covariance is too optimistic. Scale it by
+        # ``alignment_inflation`` (default: the number of trees, the bound for
+        # fully correlated errors, where averaging k trees gains nothing).
+        scale = float(len(shared)) if self.alignment_inflation == "trees" else float(self.alignment_inflation)
+        return res.pose, res.covariance * scale
+
+    # ------------------------------------------------------------- decisions
+    def _consider(self, a, b, shared, ratio, fusions, graph_fusions, candidates, stats, timings):
+        try:
+            z, cov = self._align(a, b)
+        except (ValueError, np.linalg.LinAlgError) as e:
+            kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
+            self.counters["fusions_rejected"] += 1
+            return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
+        return self._decide(a, b, z, cov, shared, ratio, fusions, graph_fusions, candidates, stats, timings)
+
+    def _decide(self, a, b, z, cov, shared, ratio, fusions, graph_fusions, candidates, stats, timings):
+        same = self._graph_of[a] == self._graph_of[b]
+        kind = "same-graph" if same else "cross-graph"
+        if self._node_of[a] == self._node_of[b]:
+            self.counters["fusions_redundant"] += 1
+            return FusionCandidate(a, b, kind, shared, ratio, None, None, "redundant", "already the same node")
+        if same:
+            chi2 = self._chi2_same_graph(a, b, z, cov)
+            if chi2 is None or not chi2 <= self.threshold:
+                self.counters["fusions_rejected"] += 1
+                why = "test failed (singular covariance)" if chi2 is None else "inconsistent with the current estimate"
+                return FusionCandidate(a, b, kind, shared, ratio, chi2, self.threshold, "rejected", why)
+            self._fuse_same_graph(a, b, z, cov, fusions, stats, timings)
+            return FusionCandidate(a, b, kind, shared, ratio, chi2, self.threshold, "accepted")
+        # cross-graph (section IV-A): wait for min_paired_nodes agreeing pairs
+        pair = _Pair(a, b, z, cov)
+        group, worst = self._agreeing_pairs(pair)
+        if len(group) < self.min_paired_nodes:
+            self._pending.append(pair)
+            self.counters["pairs_pending"] += 1
+            return FusionCandidate(
+                a, b, kind, shared, ratio, worst if len(group) > 1 else None, self.threshold, "pending",
+                f"{len(group)} of {self.min_paired_nodes} agreeing pairs",
+            )
+        self._fuse_graphs(group, worst, fusions, graph_fusions, candidates, stats, timings)
+        return FusionCandidate(a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion")
+
+    def _chi2_same_graph(self, a, b, z, cov) -> float | None:
+        solver = self._solvers[self._graph_of[a]]
+        est, est_cov = solver.relative(a, b)
+        nu = gtsam.Pose2.Logmap(est.between(pose2(z)))
+        try:
+            return _mahalanobis(nu, est_cov + cov)
+        except np.linalg.LinAlgError:
+            return None
+
+    def _pair_chi2(self, p: _Pair, q: _Pair) -> float | None:
+        """χ² of two cross-graph pairs agreeing on the graph-to-graph transform.
+
+        Both pairs oriented with ``a`` in graph X and ``b`` in graph Y; tests the
+        estimated ``a1Ta2`` (graph X, joint marginal) against the one predicted
+        by ``a1Tb1 · b1Tb2 · (a2Tb2)⁻¹`` (graph Y's estimate and the two alignments).
+        """
+        if self._graph_of[p.a] != self._graph_of[q.a]:
+            p = _Pair(p.b, p.a, as_xyt(pose2(p.measured).inverse()), self._inverse_cov(p))
+        sx, sy = self._solvers[self._graph_of[p.a]], self._solvers[self._graph_of[p.b]]
+        if (p.a, p.b) == (q.a, q.b):
+            return None
+        zero = np.zeros((3, 3))
+        a_rel, a_cov = (gtsam.Pose2(), zero) if p.a == q.a else sx.relative(p.a, q.a)
+        b_rel, b_cov = (gtsam.Pose2(), zero) if p.b == q.b else sy.relative(p.b, q.b)
+        M1, M2 = pose2(p.measured), pose2(q.measured)
+        pred = M1.compose(b_rel).compose(M2.inverse())
+        A1 = M2.compose(b_rel.inverse()).AdjointMap()
+        A2 = M2.AdjointMap()
+        pred_cov = A1 @ p.covariance @ A1.T + A2 @ (b_cov + q.covariance) @ A2.T
+        nu = gtsam.Pose2.Logmap(a_rel.between(pred))
+        try:
+            return _mahalanobis(nu, a_cov + pred_cov)
+        except np.linalg.LinAlgError:
+            return None
+
+    @staticmethod
+    def _inverse_cov(p: _Pair) -> np.ndarray:
+        # (T·Exp(ε))⁻¹ = T⁻¹·Exp(−Ad(T) ε)
+        A = pose2(p.measured).AdjointMap()
+        return A @ p.covariance @ A.T
+
+    def _agreeing_pairs(self, pair: _Pair) -> tuple[list[_Pair], float]:
+        """The new pair plus pending pairs between the same two graphs that all agree pairwise (greedy)."""
+        graphs = {self._graph_of[pair.a], self._graph_of[pair.b]}
+        scored = []
+        for q in self._pending:
+            if {self._graph_of[q.a], self._graph_of[q.b]} != graphs:
+                continue
+            chi2 = self._pair_chi2(q, pair)
+            if chi2 is not None and chi2 <= self.threshold:
+                scored.append((chi2, q))
+        scored.sort(key=lambda x: x[0])
+        group, worst = [pair], 0.0
+        for chi2, q in scored:
+            tests = [self._pair_chi2(q, g) for g in group[1:]]
+            if all(t is not None and t <= self.threshold for t in tests):
+                group.append(q)
+                worst = max([worst, chi2, *tests])
+        return group, worst
+
+    # ---------------------------------------------------------------- fusing
+    def _fuse_same_graph(self, a, b, z, cov, fusions, stats, timings) -> MapKey:
+        ts = time.perf_counter()
+        solver = self._solvers[self._graph_of[a]]
+        fid = self._new_fid()
+        f = PoseFactor("fusion", a, b, np.asarray(z, float), np.asarray(cov, float))
+        solver.update({fid: f})
+        self._factors[fid] = f
+        timings["solve"] += time.perf_counter() - ts
+        return self._contract(a, b, fid, fusions, stats, timings)
+
+    def _contract(self, a, b, fid, fusions, stats, timings) -> MapKey:
+        """Fuse the basis nodes of maps a and b (their variables are already tied by factor ``fid``)."""
+        na, nb = self._node_of[a], self._node_of[b]
+        neighbours: dict[MapKey, set[int]] = {}
+        between: set[int] = set()
+        for n in (na, nb):
+            for x, fids in self._adjacent[n].items():
+                if x in (na, nb):
+                    between |= fids
+                else:
+                    neighbours.setdefault(x, set()).update(fids)
+        weights = {x: self._edge_weight(fids) for x, fids in neighbours.items()}
+        tb = time.perf_counter()
+        survivor = self._basis.fuse(na, nb, weights=weights)
+        timings["basis"] += time.perf_counter() - tb
+        stats.update(self._basis.stats)
+        gone = nb if survivor == na else na
+        for x in neighbours:
+            self._adjacent[x].pop(na, None)
+            self._adjacent[x].pop(nb, None)
+            self._adjacent[x][survivor] = neighbours[x]
+        del self._adjacent[gone]
+        self._adjacent[survivor] = neighbours
+        self._internal[survivor] = self._internal.pop(na) | self._internal.pop(nb) | between | {fid}
+        self._members[survivor] = self._members.pop(na) + self._members.pop(nb)
+        for k in self._members[survivor]:
+            self._node_of[k] = survivor
+        fusions.append((na, nb, survivor))
+        self.counters["fusions_accepted"] += 1
+        return survivor
+
+    def _edge_weight(self, fids: Iterable[int]) -> float:
+        """Weight of a basis edge: shortest distance between the references its factors join."""
+        best = math.inf
+        for i in fids:
+            f = self._factors[i]
+            solver = self._solvers[self._graph_of[f.a]]
+            d = solver.estimate(f.a).between(solver.estimate(f.b))
+            best = min(best, math.hypot(d.x(), d.y()))
+        return max(MIN_EDGE_WEIGHT, best)
+
+    def _fuse_graphs(self, group, worst, fusions, graph_fusions, candidates, stats, timings) -> None:
+        """Section IV-A: merge two graphs through the agreeing pairs in ``group``."""
+        ts = time.perf_counter()
+        roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
+        kept = min(roots, key=lambda r: (r.robot, r.index))  # robot 1 has the highest priority
+        (absorbed,) = roots - {kept}
+        # orient every pair as (map in kept graph, map in absorbed graph)
+        oriented = []
+        for p in group:
+            if self._graph_of[p.a] != kept:
+                p = _Pair(p.b, p.a, as_xyt(pose2(p.measured).inverse()), self._inverse_cov(p))
+            oriented.append(p)
+        first = oriented[0]
+        sk, sa = self._solvers[kept], self._solvers[absorbed]
+        # kTa: the absorbed graph's frame in the kept graph's frame, from the first pair
+        kTa = sk.estimate(first.a).compose(pose2(first.measured)).compose(sa.estimate(first.b).inverse())
+        moved = {fid: f for fid, f in sa.factors.items() if f.kind != "prior"}
+        values = {k: kTa.compose(p) for k, p in sa.estimates().items()}
+        for fid in [i for i, f in sa.factors.items() if f.kind == "prior"]:
+            del self._factors[fid]
+            for s in self._internal.values():
+                s.discard(fid)
+        new = {}
+        for p in oriented:
+            new[self._new_fid()] = PoseFactor("fusion", p.a, p.b, np.asarray(p.measured), np.asarray(p.covariance))
+        sk.update({**moved, **new}, values, iterate=True)
+        self._factors.update(new)
+        for k, r in self._graph_of.items():
+            if r == absorbed:
+                self._graph_of[k] = kept
+        del self._solvers[absorbed]
+        self._pending = [q for q in self._pending if q not in group]
+        timings["solve"] += time.perf_counter() - ts
+        pairs = []
+        for (fid, f), p in zip(new.items(), oriented):
+            pairs.append((p.a, p.b))
+            if self._node_of[p.a] != self._node_of[p.b]:
+                self._contract(p.a, p.b, fid, fusions, stats, timings)
+            else:
+                self._internal[self._node_of[p.a]].add(fid)
+        self.counters["graph_fusions"] += 1
+        graph_fusions.append(GraphFusion(kept_root=kept, absorbed_root=absorbed, pairs=tuple(pairs), chi2=float(worst)))
+        # pairs left waiting between these two graphs are now same-graph candidates
+        leftovers = [q for q in self._pending if self._graph_of[q.a] == self._graph_of[q.b]]
+        self._pending = [q for q in self._pending if q not in leftovers]
+        for q in leftovers:
+            cand = self._decide(q.a, q.b, q.measured, q.covariance, 0, 0.0, fusions, graph_fusions, candidates, stats, timings)
+            candidates.append(
+                FusionCandidate(cand.a, cand.b, cand.kind, cand.shared_trees, cand.shared_ratio, cand.chi2,
+                                cand.threshold, cand.decision, "waiting pair re-tested after graph fusion")
+            )
+
+    # ---------------------------------------------------------------- basis
+    def _cycle_set(self) -> dict[frozenset, tuple]:
+        out = {}
+        for c in self._basis.cycles():
+            out[frozenset(frozenset(e) for e in c.edges)] = tuple(c.nodes)
+        return out
+
+    # --------------------------------------------------------------- regional
+    def regional_map(
+        self,
+        center: MapKey | str,
+        radius: float | None = None,
+        hops: int | None = None,
+        *,
+        covariances: bool = True,
+        cycle_basis: str = "minimum",
+    ) -> RegionalMap:
+        """Solve the map around ``center`` from the basis cycles local to it, with iSAM2.
+
+        Parameters
+        ----------
+        center : MapKey or str
+            A submitted map (its basis node is the centre).
+        radius : float, optional
+            Keep nodes whose reference is within this many metres of the centre's.
+        hops : int, optional
+            Keep nodes within this many graph hops (default ``config.regional.hops``
+            when ``radius`` is not given either).
+        covariances : bool
+            Compute the marginal covariance of each pose.
+        cycle_basis : {"minimum", "fundamental"}
+            Which cycle basis supplies the constraints: the incremental MCB
+            (default), or the fundamental basis of the same spanning tree (for
+            comparison).
+
+        Returns
+        -------
+        RegionalMap
+            Poses in the frame of the centre's graph, anchored at the centre's
+            current global estimate.
+
+        Notes
+        -----
+        The problem is the factors of the region's basis edges (cycle edges
+        and branches, see :func:`mrslam.backend.select_region`) plus the fusion
+        factors inside its nodes, and a prior on the centre. The iSAM2 of a
+        region is cached by (centre, radius, hops, basis): asked again after
+        new maps arrived, only new factors are added and vanished ones removed.
+        """
+        t0 = time.perf_counter()
+        ckey = self._known(center)
+        if cycle_basis not in ("minimum", "fundamental"):
+            raise ValueError(f"cycle_basis must be 'minimum' or 'fundamental', got {cycle_basis!r}")
+        if hops is None and radius is None:
+            hops = self.regional_hops
+        node = self._node_of[ckey]
+        root = self._graph_of[ckey]
+        gsolver = self._solvers[root]
+        graph = self._basis.graph()
+
+        def distance(u, v):
+            d = gsolver.estimate(u).between(gsolver.estimate(v))
+            return math.hypot(d.x(), d.y())
+
+        nodes = region_nodes(graph, node, hops=hops, radius=radius, distance=distance)
+        if cycle_basis == "minimum":
+            cycles = [tuple(c.nodes) for c in self._basis.cycles()]
+        else:
+            cycles = fundamental_cycles(graph.subgraph(nx.node_connected_component(graph, node)))
+        region = select_region(graph, cycles, node, nodes)
+        fids: set[int] = set()
+        for u, v in region.edges:
+            fids |= self._adjacent[u][v]
+        for n in region.nodes:
+            fids |= {i for i in self._internal[n] if self._factors[i].kind != "prior"}
+        variables = {k for n in region.nodes for k in self._members[n]}
+
+        cache_key = (ckey, radius, hops, cycle_basis)
+        cache = self._regions.get(cache_key)
+        if cache is not None and (set(cache.solver.keys()) - variables or cache.anchor != node):
+            cache = None  # a variable would lose all its factors, or the centre moved: start afresh
+        prior_id = -1
+        if cache is None:
+            solver = self._solver()
+            values = {k: gsolver.estimate(k) for k in variables}
+            prior = PoseFactor("prior", node, None, as_xyt(gsolver.estimate(node)), self.root_prior_covariance)
+            solver.update({prior_id: prior, **{i: self._factors[i] for i in fids}}, values, iterate=True)
+            cache = _RegionCache(solver=solver, factor_ids=set(fids), anchor=node)
+            self._regions[cache_key] = cache
+        else:
+            solver = cache.solver
+            add = fids - cache.factor_ids
+            remove = cache.factor_ids - fids
+            if add or remove:
+                corr = solver.estimate(node).compose(gsolver.estimate(node).inverse())
+                values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
+                solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
+                cache.factor_ids = set(fids)
+        # re-anchor at the centre's current global estimate
+        out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())
+        est = solver.estimates()
+        poses = {k: out_corr.compose(p) for k, p in est.items()}
+        covs = {k: solver.marginal_covariance(k) for k in est} if covariances else {}
+        landmarks, _ = self._landmarks({k: self._maps[k] for k in est}, poses, lambda k: root)
+        return RegionalMap(
+            center=node,
+            nodes=region.nodes,
+            poses=poses,
+            landmarks=landmarks,
+            cycles=region.cycles,
+            covariances=covs,
+            seconds=time.perf_counter() - t0,
+        )
+
+    # --------------------------------------------------------------- helpers
+    def _landmarks(self, maps: Mapping[MapKey, LocalMap], poses, graph_of) -> tuple[dict, dict]:
+        """Information-weighted mean of each tree over the maps that saw it, per graph (highest priority wins)."""
+        acc: dict[tuple[MapKey, int], list] = {}
+        for k, m in maps.items():
+            if k not in poses:
+                continue
+            T = poses[k]
+            R = T.rotation().matrix()
+            t = np.array([T.x(), T.y()])
+            g = graph_of(k)
+            for tid, p, c in zip(np.asarray(m.tree_ids).tolist(), np.asarray(m.trees), np.asarray(m.tree_covariances)):
+                info = np.linalg.inv(R @ c @ R.T)
+                slot = acc.setdefault((g, int(tid)), [np.zeros((2, 2)), np.zeros(2)])
+                slot[0] += info
+                slot[1] += info @ (R @ p + t)
+        landmarks: dict[int, np.ndarray] = {}
+        landmark_graph: dict[int, MapKey] = {}
+        for (g, tid), (info, vec) in sorted(acc.items(), key=lambda x: ((x[0][0].robot, x[0][0].index), x[0][1])):
+            if tid not in landmarks:
+                landmarks[tid] = np.linalg.solve(info, vec)
+                landmark_graph[tid] = g
+        return landmarks, landmark_graph
+
+

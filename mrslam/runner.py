@@ -1,0 +1,124 @@
+"""``mrslam.replay``: run an experiment's protocol through the central manager.
+
+Loads the local maps a configuration asks for (:func:`mrslam.protocol.load_stream`),
+submits them in protocol order to a :class:`mrslam.manager.MapManager`, calls
+``on_step`` after each submission (the viewer's hook) and, with
+``verify=True``, checks after every submission that the incremental basis has
+the weight of a batch minimum cycle basis (:func:`mrslam.mcb.depina`) of the
+same graph, as the paper did (section V).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable
+
+from .reports import ReplayResult, StepReport
+
+__all__ = ["replay", "verify_basis"]
+
+
+def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
+    """Compare the manager's incremental basis with de Pina's batch MCB of the same graph.
+
+    Returns ``(same_weight, same_cycles)``: minimality is the weight check
+    (with tied weights several minimum bases exist, so the cycle sets may
+    legitimately differ); ``same_cycles`` says whether they are identical too.
+    """
+    from .mcb import depina
+
+    graph = manager.basis.graph()
+    batch = depina(graph)
+    inc = manager.basis.cycles()
+    w_batch = sum(c.weight for c in batch)
+    w_inc = sum(c.weight for c in inc)
+    same_weight = len(batch) == len(inc) and math.isclose(w_batch, w_inc, rel_tol=rel_tol, abs_tol=1e-9)
+    as_set = lambda cs: {frozenset(frozenset(e) for e in c.edges) for c in cs}  # noqa: E731
+    return same_weight, same_weight and as_set(batch) == as_set(inc)
+
+
+def replay(
+    config: Any,
+    verify: bool = False,
+    on_step: Callable[[StepReport, Any], None] | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    stream: Any = None,
+) -> ReplayResult:
+    """Replay a protocol: every local map submitted, in order, to a new :class:`MapManager`.
+
+    Parameters
+    ----------
+    config : mrslam.config.Config
+    verify : bool
+        After each submission compare the incremental basis with :func:`mrslam.mcb.depina`.
+    on_step : callable(StepReport, MapManager), optional
+        Called after each submission (e.g. the rerun viewer). Its exceptions propagate.
+    progress : callable(done, total), optional
+        Passed to :func:`mrslam.protocol.load_stream` while local maps are built.
+    stream : mrslam.protocol.Stream, optional
+        Use these maps instead of building them (tests reuse one stream).
+
+    Returns
+    -------
+    ReplayResult
+        ``summary`` has ``maps, robots, steps, fusions_accepted, fusions_rejected,
+        graph_fusions, graphs, cycles, basis_weight, verify_checks,
+        verify_mismatches, seconds`` and a few more.
+
+    Examples
+    --------
+    >>> import mrslam
+    >>> res = mrslam.replay(mrslam.default_config("victoria_park"))  # doctest: +SKIP
+    >>> res.summary["graphs"]  # doctest: +SKIP
+    1
+    """
+    from .manager import MapManager
+    from .protocol import load_stream
+
+    t0 = time.perf_counter()
+    if stream is None:
+        stream = load_stream(config, progress=progress)
+    manager = MapManager(config, robots=stream.maps_by_robot.keys())
+    steps = []
+    checks = mismatches = identical = 0
+    t_submit = t_verify = 0.0
+    for step, local_map in stream.order:
+        ts = time.perf_counter()
+        report = manager.submit(local_map, step=step)
+        t_submit += time.perf_counter() - ts
+        steps.append(report)
+        if verify:
+            tv = time.perf_counter()
+            same_weight, same_cycles = verify_basis(manager)
+            t_verify += time.perf_counter() - tv
+            checks += 1
+            mismatches += not same_weight
+            identical += same_cycles
+        if on_step is not None:
+            on_step(report, manager)
+    c = manager.counters
+    summary = {
+        "source": stream.source,
+        "maps": len(steps),
+        "robots": len(stream.maps_by_robot),
+        "steps": stream.steps,
+        "fusions_accepted": int(c["fusions_accepted"]),
+        "fusions_rejected": int(c["fusions_rejected"]),
+        "fusions_redundant": int(c["fusions_redundant"]),
+        "pairs_pending": len(manager.pending),
+        "graph_fusions": int(c["graph_fusions"]),
+        "graphs": len(manager.graphs()),
+        "nodes": len(manager.basis.graph()),
+        "cycles": len(manager.basis.cycles()),
+        "basis_weight": float(manager.basis.weight()),
+        "verify_checks": checks,
+        "verify_mismatches": mismatches,
+        "verify_identical": identical,
+        "seconds_local_maps": float(stream.seconds),
+        "seconds_submit": t_submit,
+        "seconds_verify": t_verify,
+        "seconds": time.perf_counter() - t0,
+    }
+    return ReplayResult(summary=summary, steps=tuple(steps), manager=manager)
