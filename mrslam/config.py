@@ -430,7 +430,7 @@ def default_config_path(name: str = "victoria_park"):
 def default_config(name: str = "victoria_park") -> Config:
     """The built-in configuration ``name``: ``"victoria_park"``, ``"synthetic"`` or ``"synthetic_large"``.
 
-    ``synthetic_large`` is the benchmark scale (8 robots, 528 local maps).
+    ``synthetic_large`` is the benchmark scale (8 robots, 520 local maps).
 
     Read from the package's own copy, so it works from any folder after
     ``pip install .``.
