@@ -1,0 +1,141 @@
+"""Back end: tree alignment, χ² quantiles, factor records, the iSAM2 adapter, region selection."""
+
+from __future__ import annotations
+
+import doctest
+
+import gtsam
+import networkx as nx
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mrslam.backend import alignment, chi2, factors, regions, se2, solver
+from mrslam.backend.alignment import align_trees
+from mrslam.backend.chi2 import chi2_cdf, chi2_quantile
+from mrslam.backend.factors import PoseFactor, check_covariance
+from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
+from mrslam.backend.solver import IncrementalSolver, batch_solve, relative_covariance
+
+
+@pytest.mark.parametrize("module", [alignment, chi2, factors, regions, se2, solver])
+def test_doctests(module):
+    assert doctest.testmod(module).failed == 0
+
+
+@pytest.mark.parametrize(
+    "p,dof,expected", [(0.99, 3, 11.344867), (0.95, 2, 5.991465), (0.999, 1, 10.827566), (0.5, 40, 39.335345)]
+)
+def test_chi2_quantile_known_values(p, dof, expected):
+    assert chi2_quantile(p, dof) == pytest.approx(expected, abs=1e-5)
+
+
+@given(st.floats(0.01, 0.999), st.integers(1, 30))
+def test_chi2_quantile_inverts_cdf(p, dof):
+    assert chi2_cdf(chi2_quantile(p, dof), dof) == pytest.approx(p, abs=1e-9)
+
+
+def test_chi2_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="confidence"):
+        chi2_quantile(1.0, 3)
+    with pytest.raises(ValueError, match="dof"):
+        chi2_quantile(0.9, 0)
+
+
+poses = st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-3.1, 3.1))
+
+
+@settings(max_examples=40, deadline=None)
+@given(poses, st.integers(0, 2**31 - 1))
+def test_alignment_recovers_known_transform(aTb, seed):
+    rng = np.random.default_rng(seed)
+    aTb = np.array(aTb)
+    pb = rng.uniform(-20, 20, (8, 2))
+    pa = se2.transform_points(aTb, pb)
+    cov = np.tile(np.eye(2) * 0.01, (8, 1, 1))
+    res = align_trees(pa, cov, pb, cov)
+    err = res.pose - aTb
+    err[2] = se2.wrap_angle(err[2])
+    assert np.abs(err).max() < 1e-8
+    assert res.chi2 < 1e-12
+
+
+def test_alignment_covariance_scales_with_noise_and_matches_monte_carlo():
+    rng = np.random.default_rng(1)
+    aTb = np.array([3.0, -2.0, 1.2])
+    pb = rng.uniform(-20, 20, (10, 2))
+    pa = se2.transform_points(aTb, pb)
+    cov = np.tile(np.eye(2) * 0.04, (10, 1, 1))
+    base = align_trees(pa, cov, pb, cov).covariance
+    assert np.allclose(align_trees(pa, 4 * cov, pb, 4 * cov).covariance, 4 * base)
+    errs = []
+    for _ in range(1000):
+        res = align_trees(pa + rng.normal(0, 0.2, pa.shape), cov, pb + rng.normal(0, 0.2, pb.shape), cov)
+        e = res.pose - aTb
+        e[:2] = se2.rot(-aTb[2]) @ e[:2]  # right-tangent error, gtsam's convention
+        errs.append(e)
+    mc = np.cov(np.array(errs).T)
+    assert np.allclose(np.diag(mc), np.diag(base), rtol=0.2)
+
+
+def test_alignment_rejects_too_few_or_bad_points():
+    cov = np.tile(np.eye(2), (1, 1, 1))
+    with pytest.raises(ValueError, match="at least 2"):
+        align_trees(np.zeros((1, 2)), cov, np.zeros((1, 2)), cov)
+    two = np.tile(np.eye(2), (2, 1, 1))
+    with pytest.raises(ValueError, match="non-finite"):
+        align_trees(np.array([[0, 0], [np.nan, 1]]), two, np.zeros((2, 2)), two)
+
+
+@pytest.mark.parametrize(
+    "cov,match",
+    [(np.ones((2, 2)), "shape"), (np.diag([1, 1, np.nan]), "non-finite"), (np.array([[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]), "symmetric"), (np.diag([1, -1, 1.0]), "positive definite")],
+)
+def test_check_covariance_says_what_is_wrong(cov, match):
+    with pytest.raises(ValueError, match=match):
+        check_covariance(cov, what="c")
+
+
+def test_relative_covariance_matches_gtsam_marginals():
+    # a chain with a loop: the relative covariance from the joint marginal equals the
+    # marginal of b when a is the anchored root
+    s = IncrementalSolver()
+    prior = PoseFactor("prior", "a", None, np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
+    f1 = PoseFactor("branch", "a", "b", np.array([5.0, 0, 0.3]), np.diag([0.01, 0.02, 0.001]))
+    s.update({0: prior, 1: f1}, {"a": gtsam.Pose2(), "b": gtsam.Pose2(5, 0, 0.3)})
+    _, rel = s.relative("a", "b")
+    assert np.allclose(rel, s.marginal_covariance("b"), atol=1e-5)
+    assert np.allclose(rel, f1.covariance, atol=1e-5)
+
+
+def test_solver_remove_and_batch_agree():
+    s = IncrementalSolver()
+    prior = PoseFactor("prior", 0, None, np.zeros(3), np.eye(3) * 1e-8)
+    fs = {0: prior}
+    vals = {0: gtsam.Pose2()}
+    for i in range(1, 6):
+        fs[i] = PoseFactor("branch", i - 1, i, np.array([1.0, 0.0, np.pi / 3]), np.eye(3) * 0.01)
+        vals[i] = vals[i - 1].compose(gtsam.Pose2(1.05, 0.02, np.pi / 3 + 0.01))  # dead reckoning
+    fs[6] = PoseFactor("fusion", 5, 0, np.array([1.0, 0.0, np.pi / 3]), np.eye(3) * 0.01)  # hexagon closes
+    s.update(fs, vals)
+    est, _ = batch_solve(fs.values(), vals)
+    for k in vals:
+        assert s.estimate(k).equals(est[k], 1e-3)
+    s.update(remove=[6])
+    assert 6 not in s.factors
+    with pytest.raises(KeyError):
+        s.update(remove=[6])
+
+
+def test_region_selection_uses_only_cycles_inside():
+    g = nx.Graph()
+    nx.add_path(g, range(10), kind="branch")
+    g.add_edge(0, 3, kind="chord")  # short cycle 0-1-2-3
+    g.add_edge(0, 9, kind="chord")  # long cycle through everything
+    cycles = [(0, 1, 2, 3), tuple(range(10))]
+    nodes = region_nodes(g, 1, hops=2)
+    r = select_region(g, cycles, 1, nodes)
+    assert r.cycles == ((0, 1, 2, 3),)
+    assert (0, 3) in r.edges and all(9 not in e for e in r.edges)
+    assert sorted(fundamental_cycles(g), key=len)[0] in {(3, 2, 1, 0), (0, 1, 2, 3)}
