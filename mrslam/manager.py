@@ -300,7 +300,7 @@ class MapManager:
         """
         self._validate(local_map)
         t0 = time.perf_counter()
-        timings = Counter()
+        timings = Counter({"match": 0.0, "basis": 0.0, "solve": 0.0})
         stats: Counter = Counter()
         m = local_map
         key = m.key
@@ -308,7 +308,7 @@ class MapManager:
 
         ts = time.perf_counter()
         self._add_node(m, stats)
-        timings["solve"] += time.perf_counter() - ts
+        timings["solve"] += time.perf_counter() - ts  # mostly the iSAM2 update of the new branch
 
         tm = time.perf_counter()
         overlaps = self._overlaps(m)
