@@ -197,3 +197,20 @@ def test_docstring_examples_run(module):
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_benchmark_script_runs(tmp_path, capsys):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "bench_localmaps.py"
+    spec = importlib.util.spec_from_file_location("bench_localmaps", script)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = tmp_path / "bench.json"
+    assert bench.main(["--repeat", "1", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    vp = next(r for r in report["results"] if r["case"] == "victoria_park")
+    assert (vp["maps"], vp["full_maps"], vp["trees"]) == (100, 99, 151)
+    assert "victoria_park" in capsys.readouterr().out

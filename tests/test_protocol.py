@@ -170,3 +170,13 @@ def test_docstring_examples_run(module):
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_victoria_park_remainder_as_an_extra_robot():
+    base = dataclasses.asdict(default_config("victoria_park"))
+    base["local_maps"]["keep_remainder"] = True
+    base["protocol"]["remainder"] = "extra_robot"
+    s = load_stream(config_from_dict(base))
+    assert {r: len(ms) for r, ms in s.maps_by_robot.items()} == {**dict(zip(range(1, 7), PAPER_COUNTS)), 7: 1}
+    assert s.maps_by_robot[7][0].distance == pytest.approx(36.57, abs=0.01)
+    assert s.order[6][1].key == MapKey(7, 0)  # step 0: robots 1..7 in turn
