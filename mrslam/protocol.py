@@ -19,12 +19,16 @@ import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import ConfigError
 from .keys import MapKey
 from .localmap import LocalMap
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .config import Config
 
 __all__ = ["PAPER_COUNTS", "Stream", "deal", "rekey", "schedule", "load_stream"]
 
@@ -162,12 +166,12 @@ class Stream:
         Synthetic park only: each tree's true ``(x, y)`` in the world frame.
     """
 
-    maps_by_robot: dict
-    order: list
+    maps_by_robot: dict[int, list[LocalMap]]
+    order: list[tuple[int, LocalMap]]
     source: str
     seconds: float
-    truth: dict | None = None
-    true_trees: dict | None = None
+    truth: dict[MapKey, np.ndarray] | None = None
+    true_trees: dict[int, np.ndarray] | None = None
 
     @property
     def num_maps(self) -> int:
@@ -187,7 +191,7 @@ def _pose_index(pose_ids: np.ndarray, pose_id: int) -> int:
     return i
 
 
-def load_stream(config, progress: Callable[[int, int], None] | None = None) -> Stream:
+def load_stream(config: "Config", progress: Callable[[int, int], None] | None = None) -> Stream:
     """Build the local maps a configuration asks for and deal them to robots.
 
     Victoria Park: the run is cut into ``[local_maps] segment_length`` maps

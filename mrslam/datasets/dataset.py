@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ..errors import DataError
 from . import se2
@@ -38,7 +39,14 @@ def _frozen(a, dtype=None) -> np.ndarray:
     return a
 
 
-def make_observations(pose, tree, bearing, range_, bearing_sigma, range_sigma) -> np.ndarray:
+def make_observations(
+    pose: npt.ArrayLike,
+    tree: npt.ArrayLike,
+    bearing: npt.ArrayLike,
+    range_: npt.ArrayLike,
+    bearing_sigma: npt.ArrayLike,
+    range_sigma: npt.ArrayLike,
+) -> np.ndarray:
     """Build an :data:`OBSERVATION_DTYPE` record array from equal-length columns.
 
     Examples
@@ -163,11 +171,11 @@ class Dataset:
         steps = np.hypot(self.odometry[:, 0], self.odometry[:, 1])
         return np.concatenate([[0.0], np.cumsum(steps)])
 
-    def dead_reckoning(self, start=(0.0, 0.0, 0.0)) -> np.ndarray:
+    def dead_reckoning(self, start: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
         """Poses ``(n, 3)`` obtained by chaining the odometry from ``start``."""
         return se2.dead_reckon(self.odometry, start)
 
-    def observed_points(self, poses=None) -> np.ndarray:
+    def observed_points(self, poses: np.ndarray | None = None) -> np.ndarray:
         """Where each observation puts its tree, ``(m, 2)``, given the observing poses.
 
         ``poses`` defaults to :meth:`dead_reckoning`.

@@ -11,11 +11,12 @@ which is how gtsam's ``BetweenFactorPose2`` reads its noise.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["wrap_angle", "compose", "between", "expmap", "logmap", "dead_reckon", "transform_from"]
 
 
-def wrap_angle(theta):
+def wrap_angle(theta: npt.ArrayLike) -> np.ndarray:
     """Wrap angles to ``[-pi, pi)``.
 
     Examples
@@ -26,7 +27,7 @@ def wrap_angle(theta):
     return (np.asarray(theta, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def compose(a, b) -> np.ndarray:
+def compose(a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
     """``a * b`` for poses ``(..., 3)``: the pose of c in a, given aTb and bTc.
 
     Examples
@@ -42,7 +43,7 @@ def compose(a, b) -> np.ndarray:
     return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
 
 
-def between(a, b) -> np.ndarray:
+def between(a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
     """``a^-1 * b``: the pose of b in the frame of a (``aTb`` from ``wTa``, ``wTb``).
 
     Examples
@@ -57,7 +58,7 @@ def between(a, b) -> np.ndarray:
     return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)
 
 
-def transform_from(pose, points) -> np.ndarray:
+def transform_from(pose: npt.ArrayLike, points: npt.ArrayLike) -> np.ndarray:
     """Points ``(..., 2)`` given in the frame of ``pose`` expressed in the outer frame.
 
     Examples
@@ -74,7 +75,7 @@ def transform_from(pose, points) -> np.ndarray:
     return np.concatenate([x, y], axis=-1)
 
 
-def expmap(xi) -> np.ndarray:
+def expmap(xi: npt.ArrayLike) -> np.ndarray:
     """Pose2 exponential of tangent vectors ``(..., 3)`` ordered ``(vx, vy, omega)``.
 
     Examples
@@ -95,7 +96,7 @@ def expmap(xi) -> np.ndarray:
     return np.stack([x, y, wrap_angle(w)], axis=-1)
 
 
-def logmap(pose) -> np.ndarray:
+def logmap(pose: npt.ArrayLike) -> np.ndarray:
     """Pose2 logarithm (inverse of :func:`expmap` for ``|theta| < pi``).
 
     Examples
@@ -115,7 +116,7 @@ def logmap(pose) -> np.ndarray:
     return np.stack([vx, vy, w], axis=-1)
 
 
-def dead_reckon(steps, start=(0.0, 0.0, 0.0)) -> np.ndarray:
+def dead_reckon(steps: npt.ArrayLike, start: npt.ArrayLike = (0.0, 0.0, 0.0)) -> np.ndarray:
     """Chain relative poses ``(n, 3)`` from ``start``: returns ``(n + 1, 3)`` absolute poses.
 
     Exact (not an approximation): headings are cumulative sums, and each

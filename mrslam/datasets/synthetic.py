@@ -50,11 +50,11 @@ class SyntheticPark:
         The seed that generated it.
     """
 
-    runs: tuple
-    true_poses: tuple
+    runs: tuple[Dataset, ...]
+    true_poses: tuple[np.ndarray, ...]
     true_trees: np.ndarray
     tree_ids: np.ndarray
-    size: tuple
+    size: tuple[float, float]
     seed: int
 
     @property
@@ -62,7 +62,7 @@ class SyntheticPark:
         """Number of robots (runs)."""
         return len(self.runs)
 
-    def tree_positions(self) -> dict:
+    def tree_positions(self) -> dict[int, np.ndarray]:
         """``{tree_id: (2,) true position}`` in the world frame."""
         return {int(t): self.true_trees[i] for i, t in enumerate(self.tree_ids)}
 
