@@ -19,7 +19,6 @@ Examples
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import sys
 import time
@@ -41,16 +40,22 @@ SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
     ("steps", "steps"),
     ("fusions_accepted", "fusions accepted"),
     ("fusions_rejected", "fusions rejected"),
+    ("fusions_redundant", "fusions redundant"),
+    ("pairs_pending", "cross-graph pairs pending"),
     ("graph_fusions", "graph fusions"),
     ("graphs", "graphs left"),
+    ("nodes", "basis nodes"),
     ("cycles", "basis cycles"),
     ("basis_weight", "basis weight"),
     ("verify_checks", "verify checks"),
     ("verify_mismatches", "verify mismatches"),
+    ("verify_identical", "verify: identical cycle sets"),
     ("seconds_local_maps", "time in local mapping [s]"),
     ("seconds_match", "time in matching [s]"),
     ("seconds_basis", "time in basis updates [s]"),
     ("seconds_solve", "time in solves [s]"),
+    ("seconds_submit", "time in submit, all phases [s]"),
+    ("seconds_verify", "time in verify [s]"),
     ("seconds_viewer", "time in the viewer [s]"),
     ("seconds", "total time [s]"),
 )
@@ -169,7 +174,7 @@ class _Out:
 
         self.quiet = quiet
         self.console = Console()
-        self.err = Console(stderr=True)
+        self.err = Console(stderr=True, soft_wrap=True)  # a note stays one line
         self._said: set[str] = set()
 
     def note(self, message: str, *, always: bool = False) -> None:
@@ -189,17 +194,18 @@ def _fmt(value: Any) -> str:
 def summary_table(summary: dict, title: str = "replay"):
     """A rich table of a replay summary, in :data:`SUMMARY_ROWS` order, extra keys last."""
     from rich.table import Table
+    from rich.text import Text
 
-    table = Table(title=title, show_header=False, title_justify="left")
+    table = Table(title=Text(title), show_header=False, title_justify="left")
     table.add_column("what")
     table.add_column("value", justify="right")
     known = {k for k, _ in SUMMARY_ROWS}
     for key, label in SUMMARY_ROWS:
         if key in summary:
-            table.add_row(label, _fmt(summary[key]))
+            table.add_row(Text(label), Text(_fmt(summary[key])))
     for key, value in summary.items():
         if key not in known and isinstance(value, (int, float, str)):
-            table.add_row(key.replace("_", " "), _fmt(value))
+            table.add_row(Text(key.replace("_", " ")), Text(_fmt(value)))
     return table
 
 
@@ -281,19 +287,27 @@ def _config_robots(config) -> list[int]:
     return []
 
 
+def _first_steps(stream, steps: int):
+    """The stream cut after its first ``steps`` protocol steps (a map's step is its index)."""
+    import dataclasses
+
+    return dataclasses.replace(
+        stream,
+        order=[(k, m) for k, m in stream.order if k < steps],
+        maps_by_robot={r: list(ms[:steps]) for r, ms in stream.maps_by_robot.items()},
+    )
+
+
 def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callable, progress=None):
-    """Call :func:`mrslam.replay`, with ``max_steps`` if it takes one, else stopping it ourselves."""
+    """Call :func:`mrslam.replay`; for ``max_steps``, on the protocol's first steps only."""
     from . import replay
 
-    params = inspect.signature(replay).parameters
-    kwargs: dict[str, Any] = {"verify": verify}
-    if progress is not None and "progress" in params:
-        kwargs["progress"] = progress
-    if max_steps is None or "max_steps" in params:
-        if max_steps is not None:
-            kwargs["max_steps"] = max_steps
-        return replay(config, on_step=on_step, **kwargs)
-    raise MrslamError("this mrslam.replay has no max_steps: --steps is not available")
+    if max_steps is None:
+        return replay(config, verify=verify, on_step=on_step, progress=progress)
+    from .protocol import load_stream
+
+    stream = _first_steps(load_stream(config, progress=progress), max_steps)
+    return replay(config, verify=verify, on_step=on_step, stream=stream)
 
 
 def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verify: bool):
@@ -303,18 +317,22 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
     total = _expected_submissions(config, steps)
     progress = Progress(
         TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-        console=out.err, disable=out.quiet, transient=False,
+        console=out.err, disable=out.quiet or not out.err.is_terminal, transient=False,
     )
 
     def on_step(report, manager):
         if viewer is not None:
             viewer.on_step(report, manager)
-        progress.update(task, advance=1, description=f"step {report.step + 1}  {report.key}")
+        progress.update(maps, advance=1, description=f"step {report.step + 1:>2}  {report.key}")
+
+    def on_local_map(done, total):
+        progress.update(local, completed=done, total=total)
 
     with progress:
-        task = progress.add_task("local maps", total=total)
-        result = _run_replay(config, verify=verify, max_steps=steps, on_step=on_step)
-        progress.update(task, total=len(result.steps), completed=len(result.steps), description="done")
+        local = progress.add_task("local maps", total=None)
+        maps = progress.add_task("submitting", total=total)
+        result = _run_replay(config, verify=verify, max_steps=steps, on_step=on_step, progress=on_local_map)
+        progress.update(maps, total=len(result.steps), completed=len(result.steps), description="replayed")
     return result
 
 
@@ -327,9 +345,12 @@ def _expected_submissions(config, steps: int | None) -> int | None:
 
 
 def _summary(result, viewer) -> dict:
+    """The replay's summary, with per-phase times summed from the step reports if it lacks them."""
     summary = dict(result.summary)
+    for phase in ("match", "basis", "solve"):
+        summary.setdefault(f"seconds_{phase}", sum(float(r.timings.get(phase, 0.0)) for r in result.steps))
     if viewer is not None:
-        summary["seconds_viewer"] = round(viewer.seconds, 3)
+        summary["seconds_viewer"] = viewer.seconds
         if viewer.errors:
             summary["viewer_errors"] = viewer.errors
     return summary
@@ -370,17 +391,24 @@ def _cmd_replay(args, out: _Out) -> int:
     return 0
 
 
-def regional_table(region):
-    """A rich table of a regional map's poses (and their standard deviations when known)."""
+def regional_table(region, asked=None):
+    """A rich table of a regional map's poses (and their standard deviations when known).
+
+    ``asked`` is the key the user gave, when it was fused into the node ``region.center``.
+    """
     import math
 
     from rich.table import Table
+    from rich.text import Text
 
     from .reports import to_jsonable
 
-    table = Table(title=f"regional map around {region.center}", title_justify="left")
-    for col in ("key", "x [m]", "y [m]", "theta [rad]", "sd x", "sd y", "sd theta"):
-        table.add_column(col, justify="left" if col == "key" else "right")
+    title = f"regional map around {region.center}"
+    if asked is not None and str(asked) != str(region.center):
+        title = f"regional map around {asked} (fused into basis node {region.center})"
+    table = Table(title=Text(title), title_justify="left")
+    for col in ("key", "x [m]", "y [m]", "theta [rad]", "sd x [m]", "sd y [m]", "sd theta [rad]"):
+        table.add_column(Text(col), justify="left" if col == "key" else "right")
     for key in sorted(region.poses, key=lambda k: (getattr(k, "robot", 0), getattr(k, "index", 0), str(k))):
         x, y, th = to_jsonable(region.poses[key])
         cov = region.covariances.get(key) if region.covariances else None
@@ -407,7 +435,7 @@ def _cmd_region(args, out: _Out) -> int:
         viewer.close()
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
-        out.console.print(regional_table(region))
+        out.console.print(regional_table(region, asked=args.center))
         extent = f"{args.radius:g} m" if args.radius is not None else f"{args.hops if args.hops is not None else config.regional.hops} hops"
         out.console.print(
             f"{len(region.nodes)} nodes, {len(region.poses)} poses, {len(region.landmarks)} trees, "

@@ -90,10 +90,16 @@ def open_recording(
     return out
 
 
+#: Position changes below this (metres) are invisible in the viewer and are not re-logged.
+RESOLUTION = 0.01
+
+
 def _fingerprint(*arrays) -> int:
     parts = []
     for a in arrays:
         a = np.asarray(a)
+        if a.dtype.kind == "f":
+            a = np.round(a / RESOLUTION).astype(np.int64)
         parts.append((a.shape, a.dtype.str, a.tobytes()))
     return hash(tuple(parts))
 

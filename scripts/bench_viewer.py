@@ -1,0 +1,74 @@
+#!/usr/bin/env python3
+"""How much slower does the viewer make a replay? (issue: at most 2x ``--viewer none``).
+
+Runs ``python -m mrslam replay`` alternately without a viewer and with every
+entity logged to an ``.rrd`` file (the same logging a spawned or served viewer
+gets; a headless machine cannot spawn one), ``--repeat`` times each, and prints
+the median wall time of the whole command, the median replay time the summary
+reports, and their ratios.
+
+usage: python scripts/bench_viewer.py [CONFIG] [--repeat 3] [--steps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(args: list[str], workdir: Path) -> tuple[float, dict]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-m", "mrslam", "replay", *args, "--quiet", "--json", "bench.json"],
+        cwd=workdir, env=env, capture_output=True, text=True,
+    )
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        sys.exit(f"mrslam replay {' '.join(args)} failed:\n{proc.stderr}")
+    return wall, json.loads((workdir / "bench.json").read_text())["summary"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("config", nargs="?", default=None)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=None)
+    opts = ap.parse_args()
+    common = ([opts.config] if opts.config else []) + (["--steps", str(opts.steps)] if opts.steps else [])
+    variants = {"--viewer none": ["--viewer", "none"], "--save (all logging)": ["--viewer", "none", "--save", "bench.rrd"]}
+    walls: dict[str, list[float]] = {k: [] for k in variants}
+    replays: dict[str, list[float]] = {k: [] for k in variants}
+    viewer: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        workdir = Path(tmp)
+        for _ in range(opts.repeat):
+            for name, extra in variants.items():
+                wall, summary = run(common + extra, workdir)
+                walls[name].append(wall)
+                replays[name].append(float(summary.get("seconds", float("nan"))))
+                if "seconds_viewer" in summary:
+                    viewer.append(float(summary["seconds_viewer"]))
+        size = (workdir / "bench.rrd").stat().st_size
+    base_w, base_r = (statistics.median(walls["--viewer none"]), statistics.median(replays["--viewer none"]))
+    print(f"{'variant':24} {'command [s]':>12} {'replay [s]':>11}")
+    for name in variants:
+        w, r = statistics.median(walls[name]), statistics.median(replays[name])
+        print(f"{name:24} {w:12.2f} {r:11.2f}   x{w / base_w:.2f} command, x{r / base_r:.2f} replay")
+    if viewer:
+        print(f"time inside the viewer hook (median): {statistics.median(viewer):.2f} s; recording {size / 1e6:.1f} MB")
+
+
+if __name__ == "__main__":
+    main()
