@@ -101,6 +101,13 @@ class _Manager:
             landmark_graph={i: MapKey(1 + i % 2, 0) for i in self.landmarks},
         )
 
+    @property
+    def maps(self):
+        return dict.fromkeys(self.poses)
+
+    def estimate(self, key):
+        return self.poses[key]
+
     def members(self, node):
         return (node, MapKey(1, 5)) if node == MapKey(1, 0) and self.fused else (node,)
 
@@ -275,6 +282,32 @@ def test_blueprint_is_stored_with_the_recording(tmp_path):
     # the three views the viewer opens on: the 2D map, the graph, the time series
     for view, origin in (("2D", L.WORLD), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES)):
         assert f"[{view}]" in out and f"[{origin}]" in out
+
+
+def test_trees_are_refreshed_per_protocol_step_on_fusions_and_at_close(tmp_path):
+    path = tmp_path / "trees.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    m = _Manager()
+    calls = []
+    full_read = m.global_map
+    m.global_map = lambda: calls.append(1) or full_read()
+    viewer = Viewer(rec, robots=[1, 2])
+    viewer.on_step(_report(0, 0, MapKey(1, 0)), m)  # first read: full
+    m.landmarks = {**m.landmarks, 99: np.array([1.0, 1.0])}  # a new map's tree
+    viewer.on_step(_report(1, 0, MapKey(2, 0)), m)  # same protocol step, no fusion: poses only
+    assert len(calls) == 1
+    viewer.on_step(_report(2, 1, MapKey(1, 1)), m)  # a new protocol step: full read
+    assert len(calls) == 2
+    fusion = (MapKey(1, 0), MapKey(1, 5), MapKey(1, 0))
+    viewer.on_step(_report(3, 1, MapKey(2, 1), fusions=[fusion]), m)  # a fusion: full read
+    assert len(calls) == 3
+    m.landmarks = {**m.landmarks, 100: np.array([2.0, 2.0])}
+    viewer.on_step(_report(4, 1, MapKey(1, 2)), m)  # poses only: tree 100 not yet shown
+    viewer.close()  # ... but close brings it in
+    assert len(calls) == 4 and viewer.errors == 0
+    trees = [c for c in rrd_chunks(path) if c["entity"] == "/" + L.LANDMARKS]
+    assert sum(c["rows"] for c in trees) == 3  # initial, with tree 99, with tree 100
 
 
 def test_a_logging_failure_is_reported_once_and_never_raised():

@@ -22,6 +22,7 @@ import rerun as rr
 
 from . import layout as L
 from . import log as V
+from ..reports import GlobalMap
 from .scene import build_region_scene, build_scene
 from .spawn import can_spawn, rerun_executable
 
@@ -121,8 +122,10 @@ class Viewer:
 
     Notes
     -----
-    Per step the bridge reads ``manager.global_map()`` and ``manager.basis``
-    once and logs only the entities whose content changed since the last step.
+    Per step the bridge reads the manager once (poses, ``manager.basis``;
+    the trees of ``manager.global_map()`` once per protocol step and after
+    every fusion, see ``_global_map``) and logs only the entities whose
+    content changed by more than :data:`RESOLUTION` since the last step.
     Every exception raised while logging is caught: the first is reported
     through ``warn``, later ones only counted (``errors``).
 
@@ -148,6 +151,9 @@ class Viewer:
         self._warn = warn or (lambda msg: print(msg, file=sys.stderr))
         self._robots: set[int] = set(int(r) for r in robots)
         self._last: dict[str, int] = {}
+        self._trees = None  # the last GlobalMap read in full (its trees are reused between refreshes)
+        self._tree_step: int | None = None
+        self._stale = None  # (report, manager) whose trees were not refreshed yet
         self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
 
     # -- the hook -------------------------------------------------------------
@@ -162,7 +168,10 @@ class Viewer:
         self._guard(lambda: V.log_regional_map(self.recording, build_region_scene(region)), "regional map")
 
     def close(self) -> None:
-        """Flush what was logged (a no-op for a recording without sinks)."""
+        """Bring the trees up to date with the last step, then flush. Never raises."""
+        if self._stale is not None:
+            report, manager = self._stale
+            self._guard(lambda: self._log_trees(report, manager), "the last step's trees")
         self._guard(self.recording.flush, "flush")
 
     # -- internals ------------------------------------------------------------
@@ -192,6 +201,43 @@ class Viewer:
             return {}
         return {n: members(n) for n in graph.nodes}
 
+    def _global_map(self, report, manager):
+        """The global map for this step; its trees are recomputed only when they may have moved.
+
+        ``manager.global_map()`` recomputes every tree (an information-weighted
+        mean over all maps), the most expensive read of a step. Trees are read
+        afresh at the first submission of each protocol step and whenever
+        maps or graphs fused; in between, the poses come from
+        ``manager.estimate`` and the trees from the last full read, so a map's
+        new trees appear at most one protocol step late.
+        """
+        cheap = hasattr(manager, "estimate") and hasattr(manager, "maps")
+        refresh = (
+            not cheap
+            or self._trees is None
+            or report.step != self._tree_step
+            or bool(report.fusions)
+            or bool(report.graph_fusions)
+        )
+        if refresh:
+            self._trees = manager.global_map()
+            self._tree_step = report.step
+            self._stale = None
+            return self._trees
+        self._stale = (report, manager)
+        poses = {k: manager.estimate(k) for k in manager.maps}
+        return GlobalMap(poses=poses, landmarks=self._trees.landmarks, graph_of=self._trees.graph_of,
+                         landmark_graph=self._trees.landmark_graph)
+
+    def _log_trees(self, report, manager) -> None:
+        """Refresh the trees alone (after the last step), at that step's time."""
+        V.set_step(self.recording, report.step, report.submission)
+        self._trees = manager.global_map()
+        scene = build_scene(self._trees, manager.basis, {})
+        if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
+            V.log_landmarks(self.recording, scene)
+        self._stale = None
+
     def _log_step(self, report, manager) -> None:
         rec = self.recording
         if report.robot not in self._robots:
@@ -200,7 +246,7 @@ class Viewer:
         V.set_step(rec, report.step, report.submission)
 
         basis = manager.basis
-        scene = build_scene(manager.global_map(), basis, self._members(manager, basis.graph()))
+        scene = build_scene(self._global_map(report, manager), basis, self._members(manager, basis.graph()))
         changed_robots = {
             r for r, (keys, pts) in scene.trajectories.items() if self._changed(f"robot/{r}", pts)
         }
