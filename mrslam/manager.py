@@ -734,6 +734,8 @@ class MapManager:
         if cache is not None and (set(cache.solver.keys()) - variables or cache.anchor != node):
             cache = None  # a variable would lose all its factors, or the centre moved: start afresh
         prior_id = -1
+        t_solve = time.perf_counter()
+        incremental = cache is not None
         if cache is None:
             solver = self._solver()
             values = {k: gsolver.estimate(k) for k in variables}
@@ -750,6 +752,7 @@ class MapManager:
                 values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
                 cache.factor_ids = set(fids)
+        t_solve = time.perf_counter() - t_solve
         # re-anchor at the centre's current global estimate
         out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())
         est = solver.estimates()
@@ -763,7 +766,9 @@ class MapManager:
             landmarks=landmarks,
             cycles=region.cycles,
             covariances=covs,
-            seconds=time.perf_counter() - t0,
+            seconds=t_solve,
+            total_seconds=time.perf_counter() - t0,
+            incremental=incremental,
         )
 
     # --------------------------------------------------------------- helpers

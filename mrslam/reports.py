@@ -160,7 +160,11 @@ class RegionalMap:
     covariances : Mapping[Hashable, numpy.ndarray]
         Marginal 3x3 covariance of each pose.
     seconds : float
-        Wall time of the solve.
+        Wall time of the solve (the iSAM2 update(s) of the region).
+    total_seconds : float
+        Wall time of the whole call (region selection, solve, covariances, landmarks).
+    incremental : bool
+        True when a cached regional solve was updated rather than built afresh.
     """
 
     center: Hashable
@@ -170,6 +174,8 @@ class RegionalMap:
     cycles: tuple[tuple[Hashable, ...], ...]
     covariances: Mapping[Hashable, np.ndarray]
     seconds: float
+    total_seconds: float = 0.0
+    incremental: bool = False
 
 
 @dataclass(frozen=True, eq=False)

@@ -162,3 +162,23 @@ def test_step_report_accounts_for_candidates(vp_stream):
         assert set(r.timings) >= {"match", "basis", "solve", "total"}
         assert r.cycles_after - r.cycles_before == len(r.cycles_added) - len(r.cycles_removed)
     assert sum(len(r.graph_fusions) for r in res.steps) == 5
+
+
+def test_regional_map_is_updated_incrementally(vp_stream):
+    mgr = _manager_after(vp_stream, 60)
+    center = MapKey(1, 0)
+    first = mgr.regional_map(center, hops=2)
+    assert not first.incremental and first.center == mgr.node_of(center)
+    assert first.poses[first.center].equals(mgr.estimate(first.center), 1e-9)  # anchored at the centre
+    assert set(first.poses) == {k for n in first.nodes for k in mgr.members(n)}
+    assert all(np.all(np.linalg.eigvalsh(c) > 0) for c in first.covariances.values())
+    for _, m in vp_stream.order[60:]:
+        mgr.submit(m)
+    again = mgr.regional_map(center, hops=2)
+    assert again.incremental or again.center != first.center
+    # the incremental answer equals a fresh solve of the same region
+    mgr._regions.clear()
+    fresh = mgr.regional_map(center, hops=2)
+    assert set(fresh.poses) == set(again.poses)
+    for k in fresh.poses:
+        assert fresh.poses[k].equals(again.poses[k], 1e-2)
