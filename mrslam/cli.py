@@ -106,6 +106,16 @@ def _non_negative_int(text: str) -> int:
     return value
 
 
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"a port is 1..65535, got {value}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -140,6 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--save", metavar="FILE.rrd", help="write the recording to an .rrd file (open with: rerun FILE.rrd)")
     replay.add_argument("--connect", metavar="URL", help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     replay.add_argument("--serve", action="store_true", help="host rerun's gRPC server and web viewer; prints the address")
+    replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
+    replay.add_argument("--web-port", type=_port, default=9090, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
     replay.add_argument("--json", metavar="FILE", help="write the summary and every step report as JSON")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
@@ -261,7 +273,8 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
     from . import viz
 
     try:
-        sinks = viz.open_recording(spawn=want_spawn, save=save, connect=connect, serve=serve)
+        sinks = viz.open_recording(spawn=want_spawn, save=save, connect=connect, serve=serve,
+                                   grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
             raise MrslamError(f"cannot open the viewer: {exc}") from exc
@@ -357,7 +370,7 @@ def _summary(result, viewer) -> dict:
 
 
 def _serve_forever(out: _Out, sinks) -> None:
-    out.note(f"serving at {sinks.serving}; press Ctrl-C to stop", always=True)
+    out.note("replay done; still serving (press Ctrl-C to stop)", always=True)
     try:
         while True:
             time.sleep(1.0)

@@ -229,3 +229,51 @@ def test_region_command(tmp_path):
 def test_region_unknown_center_is_one_line(tmp_path):
     proc = mrslam("region", "--center", "r9:99", "--hops", "1", "--steps", "1", cwd=tmp_path)
     _one_line_error(proc, "r9:99")
+
+
+# --- live sinks: rerun's server + web viewer, and a running viewer ---------------------
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_serve_prints_the_address_and_connect_sends_to_it(tmp_path):
+    import signal
+    import time
+    import urllib.request
+
+    grpc, web = _free_port(), _free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "mrslam", "replay", "--serve", "--steps", "1", "--quiet",
+         "--grpc-port", str(grpc), "--web-port", str(web)],
+        cwd=tmp_path, env=_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+    )
+    try:
+        first = server.stderr.readline()
+        assert f"http://127.0.0.1:{web}/" in first and f"rerun+http://127.0.0.1:{grpc}/proxy" in first, first
+        assert "still serving" in server.stderr.readline()
+        deadline = time.time() + 30
+        while True:  # the web viewer answers
+            try:
+                assert urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5).status == 200
+                break
+            except OSError:
+                if time.time() > deadline:
+                    raise
+                time.sleep(0.5)
+        client = mrslam("replay", "--connect", f"rerun+http://127.0.0.1:{grpc}/proxy", "--steps", "1", "--quiet",
+                        cwd=tmp_path, timeout=120)
+        assert client.returncode == 0, client.stderr
+        assert "cannot spawn" not in client.stderr  # --connect is the viewer: no spawn attempted
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            assert server.wait(timeout=30) == 0
+        finally:
+            if server.poll() is None:
+                server.kill()

@@ -81,7 +81,7 @@ def open_recording(
         grpc_url = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
         rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
         out.serving = f"http://127.0.0.1:{web_port}/?url={grpc_url}"
-        out.notes.append(f"serving: web viewer at {out.serving} (native: rerun {grpc_url})")
+        out.notes.append(f"serving: open {out.serving} in a browser, or run: rerun {grpc_url}")
     if spawn:
         port = grpc_port + 1 if serve else grpc_port
         rr.spawn(port=port, connect=False, executable_path=rerun_executable())
