@@ -1,0 +1,127 @@
+"""Regional maps vs the full solve on a synthetic park with ground truth.
+
+Replays a synthetic multi-robot park through the manager, then for a set of
+centres solves 2-hop regional maps from the minimum cycle basis and from the
+fundamental cycle basis of the same graph, and compares
+
+- pose errors against ground truth, relative to the region's centre, with the
+  full (global iSAM2) solve on the same poses;
+- the time of a regional solve (from scratch) with a full batch
+  Levenberg–Marquardt solve of the whole graph (same initial values).
+
+Usage: python scripts/bench_regional.py [--robots 4] [--distance 5200] [--size 500]
+       [--trees 5000] [--sensor-range 8] [--centres 20] [--hops 2] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numpy as np
+
+import mrslam
+from mrslam.backend.se2 import compose, inverse
+from mrslam.backend.solver import as_xyt, batch_solve
+from mrslam.config import default_config
+from mrslam.protocol import load_stream
+
+__all__ = ["park_config", "relative_errors", "evaluate", "main"]
+
+
+def park_config(robots=4, distance=5200.0, size=500.0, trees=5000, sensor_range=8.0, seed=0):
+    """The synthetic config with a park of the given size (every map each run gives)."""
+    cfg = default_config("synthetic")
+    syn = dataclasses.replace(
+        cfg.data.synthetic, robots=robots, distance=float(distance), size=(float(size), float(size)),
+        trees=int(trees), sensor_range=float(sensor_range), seed=int(seed),
+    )
+    return dataclasses.replace(
+        cfg, data=dataclasses.replace(cfg.data, synthetic=syn), protocol=dataclasses.replace(cfg.protocol, maps_per_robot=())
+    )
+
+
+def relative_errors(poses, truth, center):
+    """Translation error (m) of each pose relative to ``center``, against ground truth."""
+    c = as_xyt(poses[center])
+    tc = truth[center]
+    out = {}
+    for k, p in poses.items():
+        if k == center:
+            continue
+        est = compose(inverse(c), as_xyt(p))
+        true = compose(inverse(tc), truth[k])
+        out[k] = float(np.hypot(*(est[:2] - true[:2])))
+    return out
+
+
+def evaluate(manager, truth, centres, hops=2):
+    """Rows of regional-vs-global measurements for each centre."""
+    gm = manager.global_map()
+    rows = []
+    for c in centres:
+        row = {"center": str(c)}
+        for basis in ("minimum", "fundamental"):
+            manager._regions.clear()  # time a solve from scratch
+            reg = manager.regional_map(c, hops=hops, covariances=False, cycle_basis=basis)
+            err = relative_errors(reg.poses, truth, reg.center)
+            glob = relative_errors({k: gm.poses[k] for k in reg.poses}, truth, reg.center)
+            row[basis] = {
+                "poses": len(reg.poses), "cycles": len(reg.cycles), "seconds": reg.seconds,
+                "error": float(np.mean(list(err.values()))) if err else 0.0,
+                "global_error": float(np.mean(list(glob.values()))) if glob else 0.0,
+            }
+        rows.append(row)
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=4)
+    ap.add_argument("--distance", type=float, default=5200.0)
+    ap.add_argument("--size", type=float, default=500.0)
+    ap.add_argument("--trees", type=int, default=5000)
+    ap.add_argument("--sensor-range", type=float, default=8.0)
+    ap.add_argument("--centres", type=int, default=20)
+    ap.add_argument("--hops", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    cfg = park_config(a.robots, a.distance, a.size, a.trees, a.sensor_range, a.seed)
+    stream = load_stream(cfg)
+    res = mrslam.replay(cfg, stream=stream)
+    mgr = res.manager
+    s = res.summary
+    print(f"maps {s['maps']}  nodes {s['nodes']}  cycles {s['cycles']}  graphs {s['graphs']}  "
+          f"fusions {s['fusions_accepted']} accepted / {s['fusions_rejected']} rejected  submit {s['seconds_submit']:.1f} s")
+    root = mgr.graphs()[0]
+    nodes = sorted((n for n in mgr.basis.graph() if mgr.root_of(n) == root), key=str)
+    rng = np.random.default_rng(a.seed)
+    centres = [nodes[i] for i in sorted(rng.choice(len(nodes), min(a.centres, len(nodes)), replace=False))]
+    rows = evaluate(mgr, stream.truth, centres, a.hops)
+    keys = [k for k in mgr.global_map().poses if mgr.root_of(k) == root]
+    factors = [f for f in mgr.factors.values() if mgr.root_of(f.a) == root]
+    initial = {k: mgr.estimate(k) for k in keys}
+    t_batch = []
+    for _ in range(3):
+        _, sec = batch_solve(factors, initial)
+        t_batch.append(sec)
+    batch = min(t_batch)
+
+    def mean(basis, field):
+        return float(np.mean([r[basis][field] for r in rows]))
+
+    print(f"\nfull batch solve ({len(keys)} poses, {len(factors)} factors): {batch * 1e3:.1f} ms\n")
+    print("| cycle basis | centres | poses per region | cycles per region | regional error (m) | "
+          "global error, same poses (m) | ratio | regional solve (ms) | speed-up vs batch |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for basis in ("minimum", "fundamental"):
+        err, gerr = mean(basis, "error"), mean(basis, "global_error")
+        sec = mean(basis, "seconds")
+        print(f"| {basis} | {len(rows)} | {mean(basis, 'poses'):.1f} | {mean(basis, 'cycles'):.1f} | {err:.3f} | "
+              f"{gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | {batch / sec:.0f}x |")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
