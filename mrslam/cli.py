@@ -35,6 +35,7 @@ PROG = "mrslam"
 
 #: Summary keys in display order, with their labels; keys a replay does not report are skipped.
 SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
+    ("source", "data"),
     ("maps", "maps"),
     ("robots", "robots"),
     ("steps", "steps"),
@@ -212,8 +213,10 @@ def summary_table(summary: dict, title: str = "replay"):
     table.add_column("what")
     table.add_column("value", justify="right")
     known = {k for k, _ in SUMMARY_ROWS}
+    # without --verify nothing was verified: leave its rows out rather than print zeros
+    skip = set() if summary.get("verify_checks") else {k for k in summary if "verify" in k}
     for key, label in SUMMARY_ROWS:
-        if key in summary:
+        if key in summary and key not in skip:
             table.add_row(Text(label), Text(_fmt(summary[key])))
     for key, value in summary.items():
         if key not in known and isinstance(value, (int, float, str)):
