@@ -177,9 +177,10 @@ def test_saved_recording_is_read_by_rerun_and_holds_the_entities(short_run):
 def test_summary_table_lists_every_reported_key(short_run):
     _, proc, data = short_run
     labels = dict(SUMMARY_ROWS)
+    assert data["summary"]["verify_checks"] == 0  # no --verify: its rows are left out
     for key in data["summary"]:
         if key in labels:
-            assert labels[key] in proc.stdout, key
+            assert (labels[key] in proc.stdout) == ("verify" not in key), key
 
 
 # --- the full protocol (once per session) -------------------------------------------
