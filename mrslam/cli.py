@@ -267,8 +267,8 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
 
         ok, why = can_spawn()
         if not ok:
-            out.note(f"viewer: cannot spawn one here, {why}; running without it (try --save FILE.rrd or --serve)",
-                     always=args.viewer == "spawn")
+            rest = "recording to " + args.save + " only" if args.save else "running without it (try --save FILE.rrd or --serve)"
+            out.note(f"viewer: cannot spawn one here, {why}; {rest}", always=args.viewer == "spawn")
             want_spawn = False
     save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
     if not (want_spawn or save or connect or serve):

@@ -172,6 +172,9 @@ def test_saved_recording_is_read_by_rerun_and_holds_the_entities(short_run):
         assert f"/world/robot/robot_{robot}/trajectory" in entities
     steps = {c["entity"]: c["indexes"] for c in chunks}
     assert steps["/world/landmark/trees"] == {"step", "submission"}
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(d / "short.rrd")],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
 
 
 def test_summary_table_lists_every_reported_key(short_run):
@@ -192,6 +195,14 @@ def full_run(tmp_path_factory):
     proc = mrslam("replay", "--viewer", "none", "--verify", "--json", "full.json", cwd=d)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc, json.loads((d / "full.json").read_text())
+
+
+@pytest.mark.slow
+def test_full_protocol_table(full_run):
+    proc, _ = full_run
+    for label in ("maps", "graph fusions", "graphs left", "basis cycles", "verify checks", "verify mismatches",
+                  "time in local mapping", "time in basis updates", "time in solves"):
+        assert label in proc.stdout, label
 
 
 @pytest.mark.slow
