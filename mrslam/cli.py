@@ -259,18 +259,18 @@ def _load_config(path: str | None):
 
 def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
     """(viewer, sinks) for the options given, or (None, None): rerun is imported only here."""
-    want_spawn = getattr(args, "viewer", "none") == "spawn" or (
-        getattr(args, "viewer", "none") == "auto" and not (getattr(args, "connect", None) or getattr(args, "serve", False))
-    )
+    mode = getattr(args, "viewer", "none")
+    save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
+    # auto: spawn a native viewer unless the user already named one (--connect, --serve)
+    want_spawn = mode == "spawn" or (mode == "auto" and not (connect or serve))
     if want_spawn:
         from .viz.spawn import can_spawn
 
         ok, why = can_spawn()
         if not ok:
-            rest = "recording to " + args.save + " only" if args.save else "running without it (try --save FILE.rrd or --serve)"
-            out.note(f"viewer: cannot spawn one here, {why}; {rest}", always=args.viewer == "spawn")
+            rest = f"recording to {save} only" if save else "running without it (try --save FILE.rrd or --serve)"
+            out.note(f"viewer: cannot spawn one here, {why}; {rest}", always=mode == "spawn")
             want_spawn = False
-    save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
     if not (want_spawn or save or connect or serve):
         return None, None
     from . import viz
