@@ -22,7 +22,7 @@ gtsam = pytest.importorskip("gtsam")
 
 from mrslam.keys import MapKey
 from mrslam.reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
-from mrslam.viz import Viewer, blueprint, build_region_scene, build_scene, log_regional_map
+from mrslam.viz import Viewer, blueprint, build_region_scene, build_scene, log_regional_map, log_scene
 from mrslam.viz import layout as L
 from mrslam.viz.scene import closed_strip, orient_branches, side_by_side, split_edges, trajectories
 
@@ -213,6 +213,7 @@ def test_scene_has_one_strip_per_basis_cycle_and_marks_fused_nodes():
     assert scene.fused_nodes == [MapKey(1, 0)]
     assert scene.node_fused.sum() == 1 and scene.branch_segments.shape == (8, 2, 2)
     assert scene.landmark_xy.shape == (12, 2) and set(scene.landmark_robot) == {1, 2}
+    log_scene(rr.RecordingStream("mrslam_test"), scene)  # the one-shot logger takes any scene
 
 
 # --- the logging half ---------------------------------------------------------

@@ -9,7 +9,7 @@ half is tested without a viewer and the logging half never touches the manager.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -175,7 +175,6 @@ class Scene:
     node_labels: list[str]
     directed_branches: list[tuple[str, str]]
     chords: list[tuple[str, str]]
-    stats: dict = field(default_factory=dict)
 
 
 def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
@@ -239,7 +238,6 @@ def build_scene(
         ],
         directed_branches=[(str(u), str(v)) for u, v in directed if u in gpos and v in gpos],
         chords=[(str(u), str(v)) for u, v in chords if u in gpos and v in gpos],
-        stats={"nodes": graph.number_of_nodes(), "cycles": len(cycles)},
     )
 
 
