@@ -1,0 +1,173 @@
+"""Shortest odd cycles with respect to a witness, on a signed (lifted) graph.
+
+This is the kernel shared by the batch :func:`mrslam.mcb.depina` and the
+incremental :class:`mrslam.mcb.CycleBasis`: given a witness ``S`` (a set of edge
+ids), find the lightest simple cycle ``C`` with ``<C, S> = 1`` (odd intersection),
+as in de Pina's algorithm [1]_, but searched only from a few source nodes and
+only up to a weight bound, which is what makes the incremental update local.
+
+The search is a Dijkstra over states ``(node, parity)`` (the signed graph of
+[2]_: an edge in ``S`` flips the parity). A closed walk from ``(s, 0)`` to
+``(s, 1)`` through ``s`` is an odd closed walk; its edge set modulo 2 splits
+into simple cycles, at least one of them odd and none heavier than the walk.
+Walks are met in the middle: a walk lighter than ``bound`` has both ends of its
+middle edge within ``bound / 2`` of ``s``, so the Dijkstra stops there.
+
+References
+----------
+.. [1] J. C. de Pina, "Applications of shortest path methods", PhD thesis, 1995.
+.. [2] T. Kavitha, K. Mehlhorn, D. Michail, K. Paluch, "An O(m^2 n) algorithm for
+   minimum cycle basis of graphs", Algorithmica 52, 2008.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from typing import Hashable, Iterable, Mapping, MutableMapping, Sequence
+
+__all__: list[str] = []  # private module
+
+Adjacency = Mapping[Hashable, Mapping[Hashable, int]]
+
+
+def bits(mask: int) -> list[int]:
+    """Positions of the set bits of ``mask`` (edge ids of a GF(2) vector)."""
+    out = []
+    while mask:
+        low = mask & -mask
+        out.append(low.bit_length() - 1)
+        mask ^= low
+    return out
+
+
+def mask_of(ids: Iterable[int]) -> int:
+    """GF(2) vector (Python int) with the bits ``ids`` set."""
+    m = 0
+    for i in ids:
+        m ^= 1 << i
+    return m
+
+
+def decompose(edge_ids: Iterable[int], ends: Sequence | Mapping) -> list[list[int]]:
+    """Split an even-degree edge set into edge-disjoint simple cycles (edge id lists)."""
+    inc: dict[Hashable, list[tuple[Hashable, int]]] = {}
+    for e in edge_ids:
+        a, b = ends[e]
+        inc.setdefault(a, []).append((b, e))
+        inc.setdefault(b, []).append((a, e))
+    used: set[int] = set()
+    cycles: list[list[int]] = []
+    for start in list(inc):
+        while True:
+            lst = inc[start]
+            while lst and lst[-1][1] in used:
+                lst.pop()
+            if not lst:
+                break
+            stack = [start]
+            pos = {start: 0}
+            estack: list[int] = []
+            while stack:
+                x = stack[-1]
+                lx = inc[x]
+                while lx and lx[-1][1] in used:
+                    lx.pop()
+                if not lx:
+                    # only the start of the trail can run out (degrees are even)
+                    break
+                y, e = lx.pop()
+                used.add(e)
+                if y in pos:
+                    i = pos[y]
+                    cycles.append(estack[i:] + [e])
+                    for z in stack[i + 1 :]:
+                        del pos[z]
+                    del stack[i + 1 :]
+                    del estack[i:]
+                else:
+                    pos[y] = len(stack)
+                    stack.append(y)
+                    estack.append(e)
+    return cycles
+
+
+def min_odd_cycle(
+    adj: Adjacency,
+    weight: Sequence[float] | Mapping[int, float],
+    ends: Sequence | Mapping,
+    sources: Iterable[Hashable],
+    witness: set[int],
+    bound: float = math.inf,
+    counters: MutableMapping[str, int] | None = None,
+) -> tuple[float, list[int]] | None:
+    """Lightest simple cycle with odd intersection with ``witness``, lighter than ``bound``.
+
+    Only cycles reachable as odd closed walks through one of ``sources`` are
+    considered; pass a set of nodes covering every edge of ``witness`` to get the
+    global minimum. Returns ``(weight, edge_ids)`` or ``None`` when no odd cycle
+    is lighter than ``bound`` (the bound is strict, with a relative tolerance so
+    that ties do not count as improvements).
+    """
+    best = bound
+    tol = 1e-9 * (1.0 if not math.isfinite(bound) else max(1.0, abs(bound)))
+    found: list[int] | None = None
+    settled_total = 0
+    for s in sources:
+        dist: dict[tuple[Hashable, int], float] = {(s, 0): 0.0}
+        pred: dict[tuple[Hashable, int], tuple[tuple[Hashable, int], int]] = {}
+        done: set[tuple[Hashable, int]] = set()
+        heap: list = [(0.0, 0, s, 0)]
+        seq = 1
+        meet = None
+        while heap:
+            d, _, x, p = heapq.heappop(heap)
+            st = (x, p)
+            if st in done:
+                continue
+            if 2.0 * d >= best - tol:
+                break
+            done.add(st)
+            settled_total += 1
+            for y, e in adj[x].items():
+                w = weight[e]
+                q = p ^ (1 if e in witness else 0)
+                other = (y, q ^ 1)
+                if other in done:
+                    cand = d + w + dist[other]
+                    if cand < best - tol:
+                        best = cand
+                        meet = (st, e, other)
+                nd = d + w
+                ys = (y, q)
+                if 2.0 * nd < best and nd < dist.get(ys, math.inf):
+                    dist[ys] = nd
+                    pred[ys] = (st, e)
+                    heapq.heappush(heap, (nd, seq, y, q))
+                    seq += 1
+        if meet is not None:
+            a, e, b = meet
+            walk = [e]
+            for st in (a, b):
+                while st in pred:
+                    st, pe = pred[st]
+                    walk.append(pe)
+            odd: dict[int, int] = {}
+            for pe in walk:
+                odd[pe] = odd.get(pe, 0) ^ 1
+            edge_set = [pe for pe, c in odd.items() if c]
+            pieces = decompose(edge_set, ends)
+            cyc_best = None
+            for piece in pieces:
+                if sum(1 for pe in piece if pe in witness) & 1:
+                    wt = math.fsum(weight[pe] for pe in piece)
+                    if cyc_best is None or wt < cyc_best[0]:
+                        cyc_best = (wt, piece)
+            assert cyc_best is not None, "odd walk without an odd cycle"
+            best = min(best, cyc_best[0])
+            found = cyc_best[1]
+    if counters is not None:
+        counters["settled"] = counters.get("settled", 0) + settled_total
+    if found is None:
+        return None
+    return math.fsum(weight[e] for e in found), found

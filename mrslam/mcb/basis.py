@@ -1,0 +1,928 @@
+"""The incremental minimum cycle basis of a forest of map graphs.
+
+:class:`CycleBasis` keeps, for every graph of a forest (one graph per robot
+until graphs fuse), a spanning tree rooted at the graph's first map, the chords,
+and a minimum cycle basis ``C_1..C_N`` with witnesses ``S_1..S_N``, updated
+incrementally and locally when a loop closure is added or two local maps are
+fused (section III of Guerrero/Aragues et al., "Finding good cycle constraints
+for large scale multi-robot SLAM"), and when two robots' graphs fuse
+(section IV).
+
+How this differs from the paper, and why
+----------------------------------------
+The structural steps follow the paper: a fusion of two nodes that are not
+adjacent first adds a chord between them (III-A); a chord between them is
+swapped with the branch of the node further from the root (III-B); the branch
+is contracted, the survivor being the node nearer the root (III-C); parallel
+pairs left by the contraction are eliminated, chord-chord (III-D) and
+branch-chord (III-E), removing one edge and one basis cycle with the paper's
+update of C and S; across graphs the bases are concatenated block-diagonally,
+the higher-priority root is kept and the tree path from the other root to the
+fused node is inverted (IV). Three things differ:
+
+1. **Witnesses live in edge space.** ``S_j`` is a GF(2) vector over all edges,
+   not only chords; two vectors that differ by a cut are the same functional on
+   cycles. This makes the edge swap of III-B free (no change of C or S at all)
+   and makes contraction local: a witness holding the contracted branch adds
+   the star of the removed node, a cut, and stays the same functional. The
+   paper's chord-coordinate matrices are still available from :meth:`matrices`
+   (``S`` evaluated on the fundamental cycles), and :meth:`check` verifies them.
+2. **S is kept as the full dual basis**, ``<S_j, C_k> = [j == k]`` for all j, k
+   (the paper's loops over ``j < i`` and ``j > i`` do the same). With a dual
+   basis the basis is minimum *iff* every ``C_k`` is a lightest cycle with
+   ``<C, S_k> = 1`` (matroid exchange), in any order. That is the certificate
+   the update restores.
+3. **Step III-F is not exact as written; the update here is.** The paper
+   searches, for each witness, only cycles through the fused node ``n_f``
+   (plus earlier basis cycles kept in ``Candidates``). That misses the case
+   where a fusion makes edges at ``n_f`` *heavier* (the caller recomputes
+   distances after contraction; branch-chord elimination may keep the heavier
+   edge): a cycle far from ``n_f`` that was never in the basis can then become
+   lighter than the basis cycle through ``n_f``. Counterexample (kept as
+   ``tests/test_mcb.py::test_regression_weight_increase_theta_graph``): three
+   paths P1, P2, P3 between two nodes of weights 1, 2, 3; MCB = {P1+P2, P1+P3};
+   a fusion on P1 raises its weight to 10; the MCB becomes {P2+P3, P1+P2} but
+   P2+P3 does not pass through ``n_f``. Likewise a witness changed by
+   ``S_j += S_i`` is a new functional whose lightest odd cycle can be anywhere.
+   Here every witness is classified after the structural steps: unchanged
+   functional and no heavier cycle -> only cycles through ``n_f`` can improve
+   it, so a Dijkstra from ``n_f`` on the signed graph, bounded by
+   ``length(C_i)``, decides (the paper's local search; witnesses are selected
+   by a bounded Dijkstra from ``n_f``, the role of CycleSet/DSet); changed
+   functional or heavier cycle -> a search from the witness's own edges,
+   bounded by ``length(C_i)`` (local to the witness, not to ``n_f``). A
+   replacement ``C_i := C'`` updates every ``S_j`` with ``<C', S_j> = 1`` and
+   queues it. Every replacement lowers the total weight, so the loop ends, and
+   it ends with the certificate true for every cycle: the basis is minimum.
+
+GF(2) vectors are Python ints over edge ids (ids of removed edges are reused
+so the ints stay short); ``&`` and ``int.bit_count`` give inner products.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from typing import Any, Hashable, Iterable, Mapping
+
+import networkx as nx
+import numpy as np
+
+from ..errors import GraphError, UnknownKeyError
+from ._search import bits, min_odd_cycle
+from .cycle import Cycle, cycle_from_edges
+
+__all__ = ["CycleBasis"]
+
+_STAT_KEYS = ("settled", "filter_settled", "reexamined", "witnesses_updated", "cycles_replaced")
+
+
+def _valid_weight(w: Any, what: str) -> float:
+    if isinstance(w, bool):
+        raise GraphError(f"{what}: weight {w!r} is not a number")
+    try:
+        x = float(w)
+    except (TypeError, ValueError):
+        raise GraphError(f"{what}: weight {w!r} is not a number") from None
+    if math.isnan(x) or math.isinf(x) or x <= 0.0:
+        raise GraphError(f"{what}: weight must be finite and > 0, got {w!r}")
+    return x
+
+
+class CycleBasis:
+    """Minimum cycle basis of a forest of map graphs, updated incrementally.
+
+    Nodes are local maps (any hashable key), edges relative transforms between
+    their references, weights distances. Each graph has a spanning tree rooted
+    at its first node; edges are ``"branch"`` (tree) or ``"chord"``.
+
+    Examples
+    --------
+    >>> b = CycleBasis()
+    >>> b.add_node("a")
+    >>> for p, k in zip("abcde", "bcdef"):
+    ...     b.add_node(k, parent=p, weight=1.0)
+    >>> b.add_edge("f", "a", 1.0)          # a loop closure: one hexagon
+    >>> [c.weight for c in b.cycles()]
+    [6.0]
+    >>> b.add_edge("a", "d", 2.5)          # a shortcut splits it
+    >>> sorted(c.weight for c in b.cycles())
+    [5.5, 5.5]
+    >>> b.fuse("a", "d")                   # a and d are the same place
+    'a'
+    >>> sorted(c.nodes for c in b.cycles())
+    [('a', 'b', 'c'), ('a', 'e', 'f')]
+    >>> b.check()
+
+    Notes
+    -----
+    After every call the basis is a minimum cycle basis of every graph (see the
+    module docstring for the certificate and how it differs from the paper).
+    ``add_node`` is O(1). ``add_edge`` and ``fuse`` cost a bounded Dijkstra
+    around the changed node plus one bounded odd-cycle search per witness that
+    can change; on SLAM graphs whose basis cycles are short that work is local
+    (see ``stats`` and ``scripts/bench_mcb.py``). Fusions also shift the depths
+    of the swapped or contracted subtree, O(size of that subtree).
+    """
+
+    def __init__(self) -> None:
+        self._adj: dict[Hashable, dict[Hashable, int]] = {}
+        self._ends: dict[int, tuple[Hashable, Hashable]] = {}
+        self._w: dict[int, float] = {}
+        self._branches: set[int] = set()
+        self._free: list[int] = []
+        self._next_eid = 0
+        self._parent: dict[Hashable, Hashable | None] = {}
+        self._children: dict[Hashable, set[Hashable]] = {}
+        self._depth: dict[Hashable, int] = {}
+        self._gid: dict[Hashable, int] = {}
+        self._graphs: dict[int, dict[str, Any]] = {}
+        self._gseq = itertools.count()
+        self._C: dict[int, int] = {}
+        self._S: dict[int, int] = {}
+        self._cw: dict[int, float] = {}
+        self._cobj: dict[int, Cycle] = {}
+        self._cfree: list[int] = []
+        self._next_cid = 0
+        self._edge_cycles: dict[int, set[int]] = {}
+        # edge id -> GF(2) vector over cycle ids of the witnesses holding the edge
+        self._edge_wmask: dict[int, int] = {}
+        self._total = 0.0
+        self._maxheap: list[tuple[float, int]] = []
+        self.stats: dict[str, int] = {k: 0 for k in _STAT_KEYS}
+        # True reproduces the paper's III-F scope (only cycles through n_f are searched
+        # for unchanged witnesses, even when a cycle got heavier); kept so the
+        # counterexample in the module docstring stays demonstrable in the tests.
+        self._paper_scope_only = False
+        # per-operation scratch
+        self._old_w: dict[int, float] = {}
+        self._s_changed: set[int] = set()
+        # lb[c]: every odd cycle of S_c that avoids the operation's center weighs at least lb[c]
+        self._lb: dict[int, float] = {}
+        self._dirty: set[int] = set()
+
+    # ------------------------------------------------------------------ reads
+    def __contains__(self, key: Hashable) -> bool:
+        return key in self._adj
+
+    def __len__(self) -> int:
+        return len(self._adj)
+
+    def nodes(self) -> list[Hashable]:
+        """All nodes, in insertion order."""
+        return list(self._adj)
+
+    def cycles(self, root: Hashable | None = None) -> list[Cycle]:
+        """The basis cycles (of one graph if ``root`` is given), lightest first."""
+        cids = self._cids(root)
+        return [self._cobj[c] for c in cids]
+
+    def weight(self, root: Hashable | None = None) -> float:
+        """Total weight of the basis (of one graph if ``root`` is given)."""
+        if root is None:
+            return self._total
+        return math.fsum(self._cw[c] for c in self._cids(root))
+
+    def graph(self) -> nx.Graph:
+        """The map graph as a new ``networkx.Graph`` (attributes ``weight``, ``kind``)."""
+        G = nx.Graph()
+        G.add_nodes_from(self._adj)
+        for e, (u, v) in self._ends.items():
+            G.add_edge(u, v, weight=self._w[e], kind="branch" if e in self._branches else "chord")
+        return G
+
+    def chords(self) -> list[tuple[Hashable, Hashable]]:
+        """Chord edges ``(u, v)``."""
+        return [self._ends[e] for e in sorted(self._ends) if e not in self._branches]
+
+    def root(self, key: Hashable) -> Hashable:
+        """Root (first map, kept through graph fusions) of the graph holding ``key``."""
+        self._need(key)
+        return self._graphs[self._gid[key]]["root"]
+
+    def parent(self, key: Hashable) -> Hashable | None:
+        """Parent of ``key`` in its graph's spanning tree (``None`` for a root)."""
+        self._need(key)
+        return self._parent[key]
+
+    def depth(self, key: Hashable) -> int:
+        """Number of branches between ``key`` and its root."""
+        self._need(key)
+        return self._depth[key]
+
+    def graphs(self) -> list[Hashable]:
+        """Roots of the graphs, highest priority first."""
+        gs = sorted(self._graphs.values(), key=lambda g: g["rank"])
+        return [g["root"] for g in gs]
+
+    def members(self, root: Hashable) -> set[Hashable]:
+        """Nodes of the graph whose root is ``root``."""
+        self._need(root)
+        return set(self._graphs[self._gid[root]]["nodes"])
+
+    def neighbors(self, key: Hashable) -> list[Hashable]:
+        """Nodes adjacent to ``key``."""
+        self._need(key)
+        return list(self._adj[key])
+
+    def edge_weight(self, u: Hashable, v: Hashable) -> float:
+        """Weight of the edge ``u``-``v`` (KeyError if there is none)."""
+        self._need(u)
+        self._need(v)
+        if v not in self._adj[u]:
+            raise UnknownKeyError(f"no edge between {u!r} and {v!r}")
+        return self._w[self._adj[u][v]]
+
+    def edge_kind(self, u: Hashable, v: Hashable) -> str:
+        """``"branch"`` or ``"chord"`` for the edge ``u``-``v``."""
+        self.edge_weight(u, v)
+        return "branch" if self._adj[u][v] in self._branches else "chord"
+
+    def matrices(self, root: Hashable | None = None) -> tuple[list[tuple], np.ndarray, np.ndarray]:
+        """The paper's representation: chords ``Ch`` and the N x N matrices C and S.
+
+        Row i is chord ``Ch[i]``; column j is basis cycle j (in the order of
+        :meth:`cycles`). ``C[i, j] = 1`` when cycle j uses chord i; ``S[i, j]`` is
+        witness j in chord coordinates (its value on the fundamental cycle of
+        chord i). ``S.T @ C = I`` over GF(2).
+        """
+        cids = self._cids(root)
+        if root is None:
+            chord_ids = [e for e in sorted(self._ends) if e not in self._branches]
+        else:
+            g = self._gid[self._need(root)]
+            chord_ids = [
+                e for e in sorted(self._ends) if e not in self._branches and self._gid[self._ends[e][0]] == g
+            ]
+        n = len(chord_ids)
+        C = np.zeros((n, len(cids)), dtype=np.uint8)
+        S = np.zeros((n, len(cids)), dtype=np.uint8)
+        for i, e in enumerate(chord_ids):
+            fc = self._fundamental_mask(e)
+            for j, c in enumerate(cids):
+                C[i, j] = (self._C[c] >> e) & 1
+                S[i, j] = (fc & self._S[c]).bit_count() & 1
+        return [self._ends[e] for e in chord_ids], C, S
+
+    # ------------------------------------------------------------- mutations
+    def add_node(
+        self,
+        key: Hashable,
+        parent: Hashable | None = None,
+        weight: float | None = None,
+        priority: float | None = None,
+    ) -> None:
+        """Add a local map.
+
+        With no ``parent`` the node starts a new graph rooted at it, ranked by
+        ``priority`` (smaller = higher priority; default: order of creation).
+        With a ``parent`` the node joins the parent's graph through the branch
+        ``parent``-``key`` of the given ``weight``. The basis does not change.
+
+        Raises
+        ------
+        ValueError
+            Duplicate key, a parent without a weight (or a weight without a
+            parent), a weight that is not finite and positive, a priority given
+            with a parent.
+        KeyError
+            Unknown parent.
+        """
+        hash(key)
+        if key in self._adj:
+            raise GraphError(f"add_node: node {key!r} already exists")
+        if parent is None:
+            if weight is not None:
+                raise GraphError(f"add_node({key!r}): a weight needs a parent")
+            if priority is not None:
+                pr = float(priority)
+                if math.isnan(pr):
+                    raise GraphError(f"add_node({key!r}): priority is NaN")
+            self._reset_stats()
+            seq = next(self._gseq)
+            rank = (float(priority) if priority is not None else float(seq), seq)
+            self._graphs[seq] = {"root": key, "rank": rank, "nodes": {key}}
+            self._adj[key] = {}
+            self._parent[key] = None
+            self._children[key] = set()
+            self._depth[key] = 0
+            self._gid[key] = seq
+            return
+        self._need(parent)
+        if weight is None:
+            raise GraphError(f"add_node({key!r}, parent={parent!r}): a parent needs a branch weight")
+        if priority is not None:
+            raise GraphError(f"add_node({key!r}): priority applies to a new graph (no parent) only")
+        w = _valid_weight(weight, f"add_node({key!r}, parent={parent!r})")
+        self._reset_stats()
+        g = self._gid[parent]
+        self._adj[key] = {}
+        self._parent[key] = parent
+        self._children[key] = set()
+        self._children[parent].add(key)
+        self._depth[key] = self._depth[parent] + 1
+        self._gid[key] = g
+        self._graphs[g]["nodes"].add(key)
+        e = self._new_edge(parent, key, w)
+        self._branches.add(e)
+
+    def add_edge(self, u: Hashable, v: Hashable, weight: float) -> None:
+        """Add a loop closure: a chord ``u``-``v`` between two nodes of one graph.
+
+        The new cycle space dimension is N + 1; the basis gains the lightest
+        cycle through the chord and is then repaired around ``u`` to a minimum
+        cycle basis again (only cycles through the new edge can enter).
+
+        Raises
+        ------
+        KeyError
+            Unknown node.
+        ValueError
+            ``u == v``, nodes of different graphs, already adjacent nodes, or a
+            weight that is not finite and positive.
+        """
+        self._need(u)
+        self._need(v)
+        if u == v:
+            raise GraphError(f"add_edge: self-loop at {u!r}")
+        if self._gid[u] != self._gid[v]:
+            raise GraphError(
+                f"add_edge: {u!r} and {v!r} are in different graphs (roots {self.root(u)!r}, "
+                f"{self.root(v)!r}); use fuse() to join graphs"
+            )
+        if v in self._adj[u]:
+            raise GraphError(f"add_edge: {u!r} and {v!r} are already adjacent")
+        w = _valid_weight(weight, f"add_edge({u!r}, {v!r})")
+        self._begin()
+        e = self._new_edge(u, v, w)
+        self._add_cycle_for_chord(e, u)
+        self._repair(u, forced_local=set(), new_cycles=True)
+        self._end()
+
+    def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Hashable, float] | None = None) -> Hashable:
+        """Fuse local maps ``u`` and ``v`` into one node and return the survivor.
+
+        Same graph: the paper's steps III-A..F (chord, edge swap with the branch
+        of the node further from the root, branch contraction, elimination of
+        parallel pairs, local repair); the survivor is the node nearer the root.
+        Different graphs: section IV; the survivor is the node of the
+        higher-priority graph, whose root is kept; the other graph's tree path
+        from its root to the fused node is inverted; the bases concatenate.
+
+        Parameters
+        ----------
+        u, v : hashable
+            The two nodes.
+        weights : mapping, optional
+            New weights of edges from the fused node to the named neighbours
+            (after contraction). Unnamed edges keep their weight; a parallel pair
+            left by the contraction becomes one edge (the branch where there is
+            one) with the named weight, else the smaller of the two.
+
+        Raises
+        ------
+        KeyError
+            Unknown node.
+        ValueError
+            ``u == v``, a ``weights`` key that is not adjacent to the fused node
+            after contraction, or an invalid weight.
+        """
+        self._need(u)
+        self._need(v)
+        if u == v:
+            raise GraphError(f"fuse: cannot fuse {u!r} with itself")
+        new_w: dict[Hashable, float] = {}
+        if weights:
+            after = (set(self._adj[u]) | set(self._adj[v])) - {u, v}
+            for x, wx in dict(weights).items():
+                if x not in after:
+                    raise GraphError(
+                        f"fuse({u!r}, {v!r}): weights names {x!r}, which is not adjacent to the fused node"
+                    )
+                new_w[x] = _valid_weight(wx, f"fuse({u!r}, {v!r}) weight to {x!r}")
+        self._begin()
+        if self._gid[u] == self._gid[v]:
+            survivor = self._fuse_same(u, v, new_w)
+        else:
+            survivor = self._fuse_graphs(u, v, new_w)
+        self._end()
+        return survivor
+
+    # ------------------------------------------------------------ invariants
+    def check(self) -> None:
+        """Raise ``AssertionError`` if an invariant is broken.
+
+        Checks: the trees span their graphs (parent links are branches, depths
+        consistent, one root per graph, ``n - #graphs`` branches); every cycle is
+        a simple cycle of the graph with the stored weight; N = m - n + c;
+        ``<S_j, C_k> = 0`` for ``k != j`` and ``<S_j, C_j> = 1`` (so in particular
+        the paper's ``k < j`` conditions); the chord-coordinate matrices of
+        :meth:`matrices` satisfy ``S.T C = I``; the indexes agree with the vectors.
+        """
+        n = len(self._adj)
+        m = len(self._ends)
+        assert len(self._branches) == n - len(self._graphs), "branch count != n - graphs"
+        for x in self._adj:
+            p = self._parent[x]
+            g = self._graphs[self._gid[x]]
+            assert x in g["nodes"], f"{x!r} missing from its graph"
+            if p is None:
+                assert g["root"] == x, f"{x!r} has no parent but is not its graph's root"
+                assert self._depth[x] == 0
+            else:
+                assert p in self._adj[x], f"parent link {x!r}->{p!r} is not an edge"
+                assert self._adj[x][p] in self._branches, f"parent link {x!r}->{p!r} is not a branch"
+                assert self._gid[p] == self._gid[x]
+                assert self._depth[x] == self._depth[p] + 1, f"depth of {x!r} inconsistent"
+                assert x in self._children[p]
+            for y, e in self._adj[x].items():
+                assert self._adj[y][x] == e and set(self._ends[e]) == {x, y}, f"edge {x!r}-{y!r} corrupt"
+        for g in self._graphs.values():
+            assert self._parent[g["root"]] is None
+        ncomp = len(self._graphs)
+        assert len(self._C) == m - n + ncomp, f"{len(self._C)} cycles, expected m - n + c = {m - n + ncomp}"
+        cids = list(self._C)
+        for c in cids:
+            es = bits(self._C[c])
+            assert es, "empty cycle"
+            deg: dict = {}
+            for e in es:
+                assert e in self._ends, "cycle uses a removed edge"
+                for x in self._ends[e]:
+                    deg[x] = deg.get(x, 0) + 1
+            assert all(d == 2 for d in deg.values()), f"cycle {self._cobj[c].nodes} is not simple"
+            obj = cycle_from_edges(es, self._ends, self._w)
+            assert len(obj.nodes) == len(es), "cycle is not connected"
+            assert abs(obj.weight - self._cw[c]) <= 1e-9 * max(1.0, obj.weight), "stored cycle weight stale"
+            assert self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale"
+            for e in es:
+                assert c in self._edge_cycles.get(e, ()), "edge->cycle index stale"
+            for e in bits(self._S[c]):
+                assert e in self._ends, "witness uses a removed edge"
+                assert (self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale"
+        for j in cids:
+            for k in cids:
+                ip = (self._S[j] & self._C[k]).bit_count() & 1
+                assert ip == (1 if j == k else 0), "witnesses are not the dual basis of the cycles"
+        assert abs(self._total - math.fsum(self._cw.values())) <= 1e-6 * max(1.0, self._total), "total stale"
+        if len(cids) <= 400:
+            _, C, S = self.matrices()
+            if C.size:
+                prod = (S.T.astype(np.int64) @ C.astype(np.int64)) % 2
+                assert np.array_equal(prod, np.eye(len(cids), dtype=np.int64)), "S^T C != I in chord coordinates"
+
+    # ------------------------------------------------------------- internals
+    def _need(self, key: Hashable) -> Hashable:
+        try:
+            present = key in self._adj
+        except TypeError:
+            raise UnknownKeyError(f"unknown node {key!r} (unhashable)") from None
+        if not present:
+            raise UnknownKeyError(f"unknown node {key!r}")
+        return key
+
+    def _cids(self, root: Hashable | None) -> list[int]:
+        if root is None:
+            cids = list(self._C)
+        else:
+            g = self._gid[self._need(root)]
+            cids = [c for c in self._C if self._gid[self._ends[self._C[c].bit_length() - 1][0]] == g]
+        cids.sort(key=lambda c: (self._cw[c], c))
+        return cids
+
+    def _reset_stats(self) -> None:
+        self.stats = {k: 0 for k in _STAT_KEYS}
+
+    def _begin(self) -> None:
+        self._reset_stats()
+        self._old_w = {}
+        self._s_changed = set()
+        self._lb = {}
+        self._dirty = set()
+
+    def _end(self) -> None:
+        for c in self._dirty:
+            if c in self._C:
+                self._cobj[c] = cycle_from_edges(bits(self._C[c]), self._ends, self._w)
+        self._dirty = set()
+
+    def _new_edge(self, u: Hashable, v: Hashable, w: float) -> int:
+        if self._free:
+            e = heapq.heappop(self._free)
+        else:
+            e = self._next_eid
+            self._next_eid += 1
+        self._ends[e] = (u, v)
+        self._w[e] = w
+        self._adj[u][v] = e
+        self._adj[v][u] = e
+        return e
+
+    def _drop_edge(self, e: int) -> None:
+        u, v = self._ends.pop(e)
+        if self._adj.get(u, {}).get(v) == e:
+            del self._adj[u][v]
+        if self._adj.get(v, {}).get(u) == e:
+            del self._adj[v][u]
+        del self._w[e]
+        self._branches.discard(e)
+        assert not self._edge_cycles.get(e) and not self._edge_wmask.get(e)
+        self._edge_cycles.pop(e, None)
+        self._edge_wmask.pop(e, None)
+        heapq.heappush(self._free, e)
+
+    def _mask_weight(self, mask: int) -> float:
+        return math.fsum(self._w[e] for e in bits(mask))
+
+    def _note_weight(self, c: int) -> None:
+        if c not in self._old_w:
+            self._old_w[c] = self._cw.get(c, math.nan)
+
+    def _set_C(self, c: int, mask: int, weight: float | None = None) -> None:
+        old = self._C.get(c, 0)
+        if c in self._C:
+            self._note_weight(c)
+        for e in bits(old ^ mask):
+            s = self._edge_cycles.setdefault(e, set())
+            if (mask >> e) & 1:
+                s.add(c)
+            else:
+                s.discard(c)
+        self._C[c] = mask
+        w = self._mask_weight(mask) if weight is None else weight
+        self._total += w - self._cw.get(c, 0.0)
+        self._cw[c] = w
+        heapq.heappush(self._maxheap, (-w, c))
+        self._dirty.add(c)
+
+    def _lower_bound(self, c: int) -> float:
+        if c in self._lb:
+            return self._lb[c]
+        return self._old_w.get(c, self._cw[c])
+
+    def _merge_S(self, j: int, k: int) -> None:
+        """``S_j += S_k``: odd cycles of the sum are odd for S_j or for S_k."""
+        lb = min(self._lower_bound(j), self._lower_bound(k))
+        self._set_S(j, self._S[j] ^ self._S[k])
+        self._lb[j] = lb
+
+    def _set_S(self, c: int, mask: int, functional_changed: bool = True) -> None:
+        old = self._S.get(c, 0)
+        bit = 1 << c
+        wm = self._edge_wmask
+        for e in bits(old ^ mask):
+            wm[e] = wm.get(e, 0) ^ bit
+        self._S[c] = mask
+        self.stats["witnesses_updated"] += 1
+        if functional_changed:
+            self._s_changed.add(c)
+
+    def _drop_cycle(self, c: int) -> None:
+        self._set_C_empty(c)
+        self._set_S(c, 0, functional_changed=False)
+        del self._S[c]
+        self._s_changed.discard(c)
+        self._old_w.pop(c, None)
+        self._lb.pop(c, None)
+        self._dirty.discard(c)
+        self._cobj.pop(c, None)
+        heapq.heappush(self._cfree, c)
+
+    def _set_C_empty(self, c: int) -> None:
+        for e in bits(self._C[c]):
+            self._edge_cycles[e].discard(c)
+        self._total -= self._cw[c]
+        del self._C[c]
+        del self._cw[c]
+
+    def _recompute_weights_through(self, e: int) -> None:
+        for c in self._edge_cycles.get(e, ()):
+            self._note_weight(c)
+            w = self._mask_weight(self._C[c])
+            self._total += w - self._cw[c]
+            self._cw[c] = w
+            heapq.heappush(self._maxheap, (-w, c))
+            self._dirty.add(c)
+
+    def _max_cycle_weight(self) -> float:
+        h = self._maxheap
+        while h and (h[0][1] not in self._cw or -h[0][0] != self._cw[h[0][1]]):
+            heapq.heappop(h)
+        if len(h) > 4 * len(self._cw) + 64:  # compact stale entries
+            self._maxheap = [(-w, c) for c, w in self._cw.items()]
+            heapq.heapify(self._maxheap)
+            h = self._maxheap
+        return -h[0][0] if h else 0.0
+
+    def _odd_witnesses(self, mask: int) -> set[int]:
+        """Witnesses j with ``<mask, S_j> = 1``: the XOR of the edges' witness vectors."""
+        acc = 0
+        wm = self._edge_wmask
+        for e in bits(mask):
+            acc ^= wm.get(e, 0)
+        return set(bits(acc))
+
+    def _wits_on(self, e: int) -> list[int]:
+        return bits(self._edge_wmask.get(e, 0))
+
+    def _add_cycle_for_chord(self, e: int, u: Hashable) -> set[int]:
+        """Add the lightest cycle through new chord ``e`` with witness {e} (eqs. 5-7)."""
+        res = min_odd_cycle(self._adj, self._w, self._ends, [u], {e}, math.inf, self.stats)
+        assert res is not None, "a chord always closes a cycle"
+        w, es = res
+        mask = 0
+        for x in es:
+            mask |= 1 << x
+        if self._cfree:
+            c = heapq.heappop(self._cfree)
+        else:
+            c = self._next_cid
+            self._next_cid += 1
+        others = self._odd_witnesses(mask)
+        self._set_C(c, mask, w)
+        self._set_S(c, 1 << e, functional_changed=False)
+        self._lb[c] = math.inf  # every odd cycle of {e} uses e, so passes through u
+        # keep the dual basis: <S_j, C_new> = 0 for the old witnesses
+        for j in others:
+            self._set_S(j, self._S[j] ^ (1 << e), functional_changed=False)
+        return others | {c}
+
+    def _fundamental_mask(self, e: int) -> int:
+        a, b = self._ends[e]
+        mask = 1 << e
+        da, db = self._depth[a], self._depth[b]
+        while da > db:
+            p = self._parent[a]
+            mask ^= 1 << self._adj[a][p]
+            a, da = p, da - 1
+        while db > da:
+            p = self._parent[b]
+            mask ^= 1 << self._adj[b][p]
+            b, db = p, db - 1
+        while a != b:
+            pa, pb = self._parent[a], self._parent[b]
+            mask ^= (1 << self._adj[a][pa]) ^ (1 << self._adj[b][pb])
+            a, b = pa, pb
+        return mask
+
+    def _shift_depth(self, top: Hashable, delta: int) -> None:
+        if delta == 0:
+            return
+        stack = [top]
+        while stack:
+            x = stack.pop()
+            self._depth[x] += delta
+            stack.extend(self._children[x])
+
+    def _fuse_same(self, u: Hashable, v: Hashable, new_w: dict[Hashable, float]) -> Hashable:
+        forced: set[int] = set()
+        e = self._adj[u].get(v)
+        if e is None:  # III-A: connect them with a chord (its weight vanishes on contraction)
+            e = self._new_edge(u, v, 1.0)
+            forced |= self._add_cycle_for_chord(e, u)
+        if e not in self._branches:  # III-B: swap the chord with the branch of the far node
+            far, near = (u, v) if self._depth[u] > self._depth[v] else (v, u)
+            p = self._parent[far]
+            b = self._adj[far][p]
+            self._branches.discard(b)
+            self._branches.add(e)
+            self._children[p].discard(far)
+            self._children[near].add(far)
+            self._parent[far] = near
+            self._shift_depth(far, self._depth[near] + 1 - self._depth[far])
+        else:
+            far, near = (u, v) if self._parent[u] == v else (v, u)
+        # III-C: contract the branch near-far into near
+        for c in list(self._edge_cycles.get(e, ())):
+            self._set_C(c, self._C[c] ^ (1 << e))
+        star = 0
+        for x, ex in self._adj[far].items():
+            star |= 1 << ex
+        for j in self._wits_on(e):  # add a cut: same functional, no contracted edge
+            self._set_S(j, self._S[j] ^ star, functional_changed=False)
+        forced |= self._edge_cycles_at(far)
+        self._children[near].discard(far)
+        self._drop_edge(e)
+        pairs: list[tuple[Hashable, int, int]] = []
+        for x, ex in list(self._adj[far].items()):
+            del self._adj[x][far]
+            self._ends[ex] = (near, x)
+            if x in self._adj[near]:
+                pairs.append((x, self._adj[near][x], ex))
+            else:
+                self._adj[near][x] = ex
+                self._adj[x][near] = ex
+        for ch in self._children.pop(far):
+            self._parent[ch] = near
+            self._children[near].add(ch)
+            self._shift_depth(ch, -1)
+        g = self._graphs[self._gid[far]]
+        g["nodes"].discard(far)
+        for d in (self._adj, self._parent, self._depth, self._gid):
+            del d[far]
+        # III-D / III-E: eliminate the parallel pairs
+        for x, e1, e2 in pairs:
+            self._eliminate_parallel(near, x, e1, e2, new_w.get(x))
+        for x, wx in new_w.items():
+            ex = self._adj[near][x]
+            if self._w[ex] != wx:
+                self._w[ex] = wx
+                self._recompute_weights_through(ex)
+        for x, ex in self._adj[near].items():
+            self._dirty |= self._edge_cycles.get(ex, set())
+        self._repair(near, forced_local=set(), new_cycles=True)
+        return near
+
+    def _edge_cycles_at(self, x: Hashable) -> set[int]:
+        out: set[int] = set()
+        for ex in self._adj[x].values():
+            out |= self._edge_cycles.get(ex, set())
+        return out
+
+    def _eliminate_parallel(self, near: Hashable, x: Hashable, e1: int, e2: int, named: float | None) -> None:
+        if e2 in self._branches:
+            keep, drop = e2, e1
+        elif e1 in self._branches:
+            keep, drop = e1, e2
+        else:
+            keep, drop = (e1, e2) if self._w[e1] <= self._w[e2] else (e2, e1)
+        wk = named if named is not None else min(self._w[e1], self._w[e2])
+        D = (1 << keep) | (1 << drop)
+        odd = self._odd_witnesses(D)
+        assert odd, "a 2-cycle must be odd for some witness"
+        # remove the cycle whose witness has the largest lower bound: the merged
+        # witnesses S_j + S_k then keep lower bounds >= their own cycles' weights
+        k = max(odd, key=lambda c: (self._lower_bound(c), self._cw[c], c))
+        for mcyc in list(self._edge_cycles.get(drop, ())):
+            if mcyc != k:
+                self._set_C(mcyc, self._C[mcyc] ^ D)
+        for j in odd:
+            if j != k:
+                self._merge_S(j, k)
+        self._drop_cycle(k)
+        for j in self._wits_on(drop):  # coordinate of a removed edge: irrelevant
+            self._set_S(j, self._S[j] & ~(1 << drop), functional_changed=False)
+        for mcyc in list(self._edge_cycles.get(drop, ())):
+            raise AssertionError("dropped edge still in a cycle")
+        self._drop_edge(drop)
+        self._adj[near][x] = keep
+        self._adj[x][near] = keep
+        self._ends[keep] = (near, x)
+        if self._w[keep] != wk:
+            self._w[keep] = wk
+            self._recompute_weights_through(keep)
+
+    def _fuse_graphs(self, u: Hashable, v: Hashable, new_w: dict[Hashable, float]) -> Hashable:
+        gu, gv = self._graphs[self._gid[u]], self._graphs[self._gid[v]]
+        s, a = (u, v) if gu["rank"] <= gv["rank"] else (v, u)
+        gs, ga = self._gid[s], self._gid[a]
+        # invert the tree path from the absorbed root to a
+        path = [a]
+        while self._parent[path[-1]] is not None:
+            path.append(self._parent[path[-1]])
+        for child, par in zip(path, path[1:]):
+            self._children[par].discard(child)
+            self._children[child].add(par)
+            self._parent[par] = child
+        self._parent[a] = None
+        # a merges into s
+        for x, ex in list(self._adj[a].items()):
+            del self._adj[x][a]
+            self._ends[ex] = (s, x)
+            self._adj[s][x] = ex
+            self._adj[x][s] = ex
+            self._dirty |= self._edge_cycles.get(ex, set())
+        moved = self._graphs[ga]["nodes"] - {a}
+        for ch in self._children.pop(a):
+            self._parent[ch] = s
+            self._children[s].add(ch)
+        for d in (self._adj, self._parent, self._depth, self._gid):
+            del d[a]
+        for x in moved:
+            self._gid[x] = gs
+        self._graphs[gs]["nodes"] |= moved
+        del self._graphs[ga]
+        stack = [ch for ch in self._children[s] if ch in moved]
+        for ch in stack:
+            self._depth[ch] = self._depth[s] + 1
+        while stack:
+            x = stack.pop()
+            for ch in self._children[x]:
+                self._depth[ch] = self._depth[x] + 1
+                stack.append(ch)
+        lighter = False
+        for x, wx in new_w.items():
+            ex = self._adj[s][x]
+            if wx < self._w[ex]:
+                lighter = True
+            if self._w[ex] != wx:
+                self._w[ex] = wx
+                self._recompute_weights_through(ex)
+        # a cut vertex adds no cycle: the bases concatenate (eqs. 18-20)
+        self._repair(s, forced_local=set(), new_cycles=lighter)
+        return s
+
+    def _cycleset(self, center: Hashable) -> set[int]:
+        """Witnesses that may have a lighter odd cycle through ``center`` (CycleSet(n_f)).
+
+        A cycle through the center lighter than ``length(C_k)`` lies in the ball of
+        radius ``length(C_k) / 2`` around it. A Dijkstra from the center builds a
+        shortest-path tree of the ball and the parity potentials of all witnesses
+        at once (one GF(2) vector over witness ids per node). The fundamental cycles
+        of that tree span the cycle space of the ball, so if every one of them
+        inside the radius of witness k is even for S_k, S_k restricted to the
+        ball is a cut and no odd cycle through the center can replace C_k. The
+        remaining witnesses are returned; the exact search decides for them.
+        """
+        tol = 1e-9
+        radius = self._max_cycle_weight() / 2.0
+        wm = self._edge_wmask
+        cw = self._cw
+        dist = {center: 0.0}
+        pot = {center: 0}
+        tree_edge: dict[Hashable, int] = {}
+        heap = [(0.0, 0, center)]
+        seq = 1
+        done: set = set()
+        out: set[int] = set()
+        while heap:
+            d, _, x = heapq.heappop(heap)
+            if x in done:
+                continue
+            if d >= radius:
+                break
+            done.add(x)
+            self.stats["filter_settled"] += 1
+            te = tree_edge.get(x)
+            if te is not None:
+                px = self._ends[te][0] if self._ends[te][1] == x else self._ends[te][1]
+                pot[x] = pot[px] ^ wm.get(te, 0)
+            px_pot = pot[x]
+            for y, ex in self._adj[x].items():
+                if y in done:
+                    if ex != te:
+                        odd = px_pot ^ pot[y] ^ wm.get(ex, 0)
+                        if odd:
+                            r2 = 2.0 * d  # d >= dist[y]: both ends inside radius d
+                            for k in bits(odd):
+                                if r2 < cw[k] * (1 + tol):
+                                    out.add(k)
+                    continue
+                nd = d + self._w[ex]
+                if nd < dist.get(y, math.inf) and nd < radius:
+                    dist[y] = nd
+                    tree_edge[y] = ex
+                    heapq.heappush(heap, (nd, seq, y))
+                    seq += 1
+        return out
+
+    def _repair(self, center: Hashable, forced_local: set[int], new_cycles: bool) -> None:
+        """Restore the certificate: each C_k a lightest cycle odd for S_k (section III-F)."""
+        tol = 1e-9
+        local = {c for c in self._s_changed if c in self._C}
+        full: set[int] = set()
+        if not self._paper_scope_only:
+            for c in set(self._old_w) | set(self._lb):
+                if c in self._C and self._cw[c] > self._lower_bound(c) * (1 + tol) + tol:
+                    full.add(c)
+        local -= full
+        if new_cycles and self._C:
+            local |= self._cycleset(center) - full
+        while full or local:
+            if full:
+                k = min(full)
+                full.discard(k)
+                sk = bits(self._S[k])
+                sources: list[Hashable] = []
+                cover: set[Hashable] = set()
+                for e in sk:
+                    a, b = self._ends[e]
+                    if a not in cover and b not in cover:
+                        cover.add(a)
+                        sources.append(a)
+            else:
+                k = min(local)
+                local.discard(k)
+                sk = bits(self._S[k])
+                sources = [center]
+            self.stats["reexamined"] += 1
+            res = min_odd_cycle(self._adj, self._w, self._ends, sources, set(sk), self._cw[k], self.stats)
+            if res is None:
+                self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
+                continue
+            w, es = res
+            mask = 0
+            for e in es:
+                mask |= 1 << e
+            self.stats["cycles_replaced"] += 1
+            odd = self._odd_witnesses(mask) - {k}
+            self._set_C(k, mask, w)
+            self._lb[k] = w
+            for j in odd:
+                self._merge_S(j, k)
+                if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol) + tol:
+                    local.add(j)
+                else:
+                    local.discard(j)
+                    full.add(j)

@@ -1,0 +1,406 @@
+"""Invariant, property and regression tests of mrslam.mcb, with networkx as the oracle."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import networkx as nx
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mrslam.errors import MrslamError
+from mrslam.mcb import Cycle, CycleBasis, depina
+from mrslam.mcb.random_graphs import SlamWorld, build_incrementally, slam_graph
+
+
+# ----------------------------------------------------------------- helpers
+def nx_mcb_weight(G: nx.Graph) -> float:
+    """Total weight of networkx's minimum cycle basis, over the components."""
+    total = 0.0
+    for comp in nx.connected_components(G):
+        H = G.subgraph(comp)
+        for c in nx.minimum_cycle_basis(H, weight="weight"):
+            total += sum(H[c[i]][c[(i + 1) % len(c)]]["weight"] for i in range(len(c)))
+    return total
+
+
+def gf2_rank(vectors: list[int]) -> int:
+    basis: list[int] = []
+    for v in vectors:
+        for b in basis:
+            v = min(v, v ^ b)
+        if v:
+            basis.append(v)
+    return len(basis)
+
+
+def edge_vectors(G: nx.Graph, cycles: list[Cycle]) -> list[int]:
+    index = {frozenset(e): i for i, e in enumerate(G.edges())}
+    out = []
+    for c in cycles:
+        v = 0
+        for e in c.edges:
+            v |= 1 << index[frozenset(e)]
+        out.append(v)
+    return out
+
+
+def assert_minimum_basis(b: CycleBasis, *, oracle: str = "depina") -> None:
+    """Everything the issue asks after every operation."""
+    b.check()
+    G = b.graph()
+    cycles = b.cycles()
+    n, m, c = G.number_of_nodes(), G.number_of_edges(), nx.number_connected_components(G)
+    assert len(cycles) == m - n + c
+    for cyc in cycles:
+        assert len(set(cyc.nodes)) == len(cyc.nodes) >= 3
+        for u, v in cyc.edges:
+            assert G.has_edge(u, v)
+        assert math.isclose(cyc.weight, sum(G[u][v]["weight"] for u, v in cyc.edges), rel_tol=1e-9)
+    assert gf2_rank(edge_vectors(G, cycles)) == len(cycles)
+    ref = nx_mcb_weight(G) if oracle == "networkx" else sum(x.weight for x in depina(G))
+    assert math.isclose(b.weight(), ref, rel_tol=1e-9, abs_tol=1e-9), (b.weight(), ref)
+
+
+def snapshot(b: CycleBasis):
+    G = b.graph()
+    return (
+        sorted((repr(sorted(map(repr, (u, v)))), d["weight"], d["kind"]) for u, v, d in G.edges(data=True)),
+        sorted(map(repr, G.nodes)),
+        sorted((repr(sorted(map(repr, c.nodes))), c.weight) for c in b.cycles()),
+        [(repr(n), repr(b.parent(n)), repr(b.root(n))) for n in b.nodes()],
+        b.weight(),
+        [repr(r) for r in b.graphs()],
+        [m.tolist() for m in b.matrices()[1:]],
+    )
+
+
+def chain(b: CycleBasis, keys, weights, root=True):
+    if root:
+        b.add_node(keys[0])
+    for p, k, w in zip(keys, keys[1:], weights):
+        b.add_node(k, parent=p, weight=w)
+
+
+# ---------------------------------------------------------- the paper's figures
+def fig2_basis() -> CycleBasis:
+    """Fig. 2: branches e1 e2 e3 e4 e6, chords e5 (n2-n5) and e7 (n6-n1)."""
+    b = CycleBasis()
+    chain(b, ["n1", "n2", "n3", "n4", "n5", "n6"], [1.0, 2.0, 2.0, 2.0, 1.0])  # e1 e2 e3 e4 e6
+    b.add_edge("n2", "n5", 1.5)  # e5
+    b.add_edge("n6", "n1", 1.0)  # e7
+    return b
+
+
+E = {
+    "e1": ("n1", "n2"), "e2": ("n2", "n3"), "e3": ("n3", "n4"), "e4": ("n4", "n5"),
+    "e5": ("n2", "n5"), "e6": ("n5", "n6"), "e7": ("n6", "n1"),
+}
+
+
+def named(*names: str) -> frozenset:
+    return frozenset(frozenset(E[n]) for n in names)
+
+
+def test_fig2_fundamental_and_minimum_basis():
+    b = fig2_basis()
+    G = b.graph()
+    assert {frozenset(e) for e in b.chords()} == {frozenset(E["e5"]), frozenset(E["e7"])}
+    # the fundamental basis w.r.t. the tree
+    tree = nx.Graph([(u, v) for u, v, d in G.edges(data=True) if d["kind"] == "branch"])
+    fundamental = set()
+    for u, v in b.chords():
+        path = nx.shortest_path(tree, u, v)
+        fundamental.add(frozenset(frozenset(p) for p in zip(path, path[1:])) | {frozenset((u, v))})
+    assert fundamental == {named("e7", "e1", "e2", "e3", "e4", "e6"), named("e5", "e2", "e3", "e4")}
+    # the minimum basis
+    assert {c.edge_set() for c in b.cycles()} == {named("e7", "e1", "e5", "e6"), named("e5", "e2", "e3", "e4")}
+    assert b.weight() == pytest.approx(4.5 + 7.5)
+    assert_minimum_basis(b, oracle="networkx")
+    chords, C, S = b.matrices()
+    assert C.shape == S.shape == (2, 2)
+
+
+def test_fig3_fusion_sequence():
+    """Fig. 3 a-e: fuse n1 and n6: chord n1n6 (a-b), swap with n5n6 (c), contraction
+    into n1f with a chord-chord pair n1f-n4 (d), one chord eliminated (e)."""
+    b = CycleBasis()
+    chain(b, ["n1", "n2", "n3", "n4", "n5", "n6"], [2.0, 2.0, 2.0, 1.5, 1.5])
+    b.add_edge("n1", "n4", 3.0)
+    b.add_edge("n4", "n6", 2.5)
+    assert_minimum_basis(b)
+    survivor = b.fuse("n1", "n6")
+    assert survivor == "n1"  # the node nearer the root (n_1f)
+    assert "n6" not in b
+    G = b.graph()
+    assert set(G.nodes) == {"n1", "n2", "n3", "n4", "n5"}
+    assert G["n1"]["n4"]["kind"] == "chord"  # one of the two parallel chords is left
+    assert G["n1"]["n4"]["weight"] == pytest.approx(2.5)  # the smaller of the two
+    assert G["n1"]["n5"]["kind"] == "chord"  # the swapped branch n5n6 became a chord
+    assert G["n4"]["n5"]["kind"] == "branch"
+    assert b.parent("n5") == "n4"
+    assert len(b.cycles()) == 2
+    assert {c.edge_set() for c in b.cycles()} == {
+        frozenset({frozenset(("n1", "n2")), frozenset(("n2", "n3")), frozenset(("n3", "n4")), frozenset(("n1", "n4"))}),
+        frozenset({frozenset(("n1", "n4")), frozenset(("n4", "n5")), frozenset(("n5", "n1"))}),
+    }
+    assert_minimum_basis(b, oracle="networkx")
+
+
+# ----------------------------------------------------------- named regressions
+def theta_basis() -> CycleBasis:
+    """Three paths p-q of weight 1 (P1 = p x1 x2 q), 2 (p y q) and 3 (p z q)."""
+    b = CycleBasis()
+    chain(b, ["p", "x1", "x2", "q"], [0.3, 0.4, 0.3])
+    b.add_node("y", parent="p", weight=1.0)
+    b.add_edge("y", "q", 1.0)
+    b.add_node("z", parent="p", weight=1.5)
+    b.add_edge("z", "q", 1.5)
+    return b
+
+
+def test_regression_weight_increase_theta_graph():
+    """The paper's III-F only searches cycles through n_f. A fusion on P1 that
+    makes its edges heavier turns P2+P3, which avoids n_f, into a basis cycle:
+    the paper's scope keeps {P1+P2, P1+P3} (25) instead of {P2+P3, P1+P2} (17)."""
+    paper = theta_basis()
+    paper._paper_scope_only = True
+    assert paper.weight() == pytest.approx(3.0 + 4.0)
+    paper.fuse("x1", "x2", weights={"p": 5.0, "q": 5.0})
+    paper.check()
+    G = paper.graph()
+    assert sum(c.weight for c in depina(G)) == pytest.approx(17.0)
+    assert paper.weight() == pytest.approx(25.0)  # not minimum: the case the issue asks to keep
+
+    ours = theta_basis()
+    ours.fuse("x1", "x2", weights={"p": 5.0, "q": 5.0})
+    assert_minimum_basis(ours, oracle="networkx")
+    assert ours.weight() == pytest.approx(17.0)
+    assert frozenset({"p", "y", "q", "z"}) in {frozenset(c.nodes) for c in ours.cycles()}
+
+
+def test_regression_branch_chord_pair_keeps_heavier_branch():
+    """Branch-chord elimination keeps the branch; a heavier named weight must be
+    able to push the basis onto a cycle that avoids the fused node."""
+    b = CycleBasis()
+    chain(b, ["r", "a", "m", "c"], [1.0, 0.5, 0.5])
+    b.add_edge("r", "m", 1.2)      # r-m chord; fusing m into a makes r-a / r-m parallel
+    b.add_node("d", parent="r", weight=1.5)
+    b.add_edge("d", "c", 1.5)
+    assert_minimum_basis(b)
+    s = b.fuse("a", "m", weights={"r": 6.0})
+    assert s == "a"
+    assert b.edge_kind("a", "r") == "branch"
+    assert b.edge_weight("a", "r") == 6.0
+    assert_minimum_basis(b, oracle="networkx")
+
+
+def test_regression_contraction_figure_eight():
+    """A basis cycle through both fused nodes becomes a closed walk through n_f
+    twice (a figure eight); it must be replaced by a simple cycle."""
+    b = CycleBasis()
+    chain(b, ["a", "b", "c", "d", "e", "f"], [1.0] * 5)
+    b.add_edge("f", "a", 1.0)
+    b.add_edge("b", "e", 2.9)
+    assert_minimum_basis(b)
+    b.fuse("b", "e")
+    assert_minimum_basis(b, oracle="networkx")
+
+
+# ------------------------------------------------------------ graph fusions
+def test_cross_graph_fusion_concatenates_and_inverts_path():
+    b = CycleBasis()
+    chain(b, ["a0", "a1", "a2", "a3"], [1.0, 1.0, 1.0])
+    b.add_edge("a3", "a0", 1.2)
+    b.add_node("b0", priority=5)
+    chain(b, ["b0", "b1", "b2", "b3", "b4"], [1.0, 1.1, 0.9, 1.3], root=False)
+    b.add_edge("b4", "b1", 1.7)
+    before = {c.edge_set(): c.weight for c in b.cycles()}
+    assert b.graphs() == ["a0", "b0"]
+    s = b.fuse("b3", "a2")  # argument order does not matter: graph a has priority
+    assert s == "a2"
+    assert b.graphs() == ["a0"]
+    assert b.root("b0") == "a0"
+    # the tree path b0 -> b3 is inverted and hangs from a2
+    assert b.parent("b2") == "a2" and b.parent("b1") == "b2" and b.parent("b0") == "b1"
+    assert b.parent("b4") == "a2"
+    after = {c.edge_set(): c.weight for c in b.cycles()}
+    rename = lambda es: frozenset(frozenset("a2" if x == "b3" else x for x in e) for e in es)
+    assert {rename(k): w for k, w in before.items()} == after
+    assert_minimum_basis(b, oracle="networkx")
+
+
+def test_priority_ranks_graphs_smaller_first():
+    b = CycleBasis()
+    b.add_node("x", priority=3)
+    b.add_node("y", priority=1)
+    b.add_node("z")  # default: order of creation (2)
+    assert b.graphs() == ["y", "z", "x"]
+    assert b.fuse("x", "y") == "y"
+    assert b.root("x" if "x" in b else "y") == "y"
+
+
+def test_fuse_roots_and_branch_and_chord_ends():
+    b = CycleBasis()
+    chain(b, list("abcdefg"), [1.0, 1.2, 0.9, 1.1, 1.3, 0.8])
+    b.add_edge("g", "a", 1.4)
+    b.add_edge("f", "b", 1.9)
+    b.add_edge("e", "c", 1.6)
+    assert b.fuse("b", "a") == "a"  # a root and its child: joined by a branch
+    assert_minimum_basis(b)
+    assert b.fuse("c", "e") == "c"  # joined by a chord
+    assert_minimum_basis(b)
+    assert b.fuse("g", "a") == "a"  # the root with a chord neighbour
+    assert_minimum_basis(b, oracle="networkx")
+
+
+# ------------------------------------------------------------- properties
+def run_world(seed: int, ops: int, oracle_every: int = 5) -> SlamWorld:
+    rng = random.Random(seed)
+    w = SlamWorld(seed=seed, robots=rng.randint(1, 3), park=rng.uniform(12.0, 35.0), p_edge_fuse=0.06)
+    for t in range(ops):
+        w.random_op()
+        assert_minimum_basis(w.basis, oracle="networkx" if t % oracle_every == 0 else "depina")
+    return w
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(min_value=0, max_value=2**31 - 1))
+def test_property_slam_sequences_stay_minimum(seed):
+    run_world(seed, ops=60)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(min_value=0, max_value=2**31 - 1))
+def test_property_generic_weights_give_depinas_cycle_set(seed):
+    w = SlamWorld(seed=seed, robots=2, park=20.0)
+    for _ in range(50):
+        w.random_op()
+        G = w.basis.graph()
+        assert {c.edge_set() for c in w.basis.cycles()} == {c.edge_set() for c in depina(G)}
+
+
+def test_seeded_sequences_cover_every_operation_kind():
+    """The generator really exercises every kind of fusion the issue lists."""
+    kinds = set()
+    for seed in range(12):
+        w = SlamWorld(seed=seed, robots=3, park=18.0, p_edge_fuse=0.08)
+        for _ in range(60):
+            b = w.basis
+            n_graphs = len(b.graphs())
+            op = w.random_op()
+            if op[0] == "fuse":
+                kinds.add("cross" if len(w.basis.graphs()) < n_graphs else "same")
+            kinds.add(op[0])
+        assert_minimum_basis(w.basis)
+    assert {"node", "edge", "fuse", "same", "cross"} <= kinds
+
+
+def test_depina_matches_networkx_on_random_graphs():
+    rng = random.Random(7)
+    for seed in range(25):
+        G = nx.gnm_random_graph(rng.randint(4, 30), rng.randint(4, 60), seed=seed)
+        for u, v in G.edges:
+            G[u][v]["weight"] = rng.uniform(0.1, 5.0)
+        cyc = depina(G)
+        assert len(cyc) == G.number_of_edges() - G.number_of_nodes() + nx.number_connected_components(G)
+        assert gf2_rank(edge_vectors(G, cyc)) == len(cyc)
+        assert sum(c.weight for c in cyc) == pytest.approx(nx_mcb_weight(G), rel=1e-9)
+
+
+def test_depina_on_slam_graph_and_errors():
+    G = slam_graph(150, seed=2)
+    assert sum(c.weight for c in depina(G)) == pytest.approx(nx_mcb_weight(G), rel=1e-9)
+    H = nx.Graph()
+    H.add_edge(1, 2, weight=-1.0)
+    with pytest.raises(ValueError, match="weight"):
+        depina(H)
+    with pytest.raises(ValueError):
+        depina(nx.DiGraph())
+
+
+def test_locality_of_updates_on_a_large_graph():
+    """Loop closures and fusions at the frontier of a 3,000-node SLAM graph touch a
+    neighbourhood of the new node, not the graph (stats count the work)."""
+    G = slam_graph(3200, seed=5)
+    b = build_incrementally(G, upto=3000)
+    assert b.weight() == pytest.approx(sum(c.weight for c in depina(b.graph())), rel=1e-9)
+    work = []
+    alias = {}
+    find = lambda x: find(alias[x]) if x in alias else x
+    for i in range(3000, 3200):
+        b.add_node(i, parent=find(i - 1), weight=G[i - 1][i]["weight"])
+        for j in G[i]:
+            u, v = find(i), find(j)
+            if j < i - 1 and u != v and v not in b.neighbors(u):
+                if j % 2:
+                    b.add_edge(u, v, G[i][j]["weight"])
+                else:
+                    s = b.fuse(u, v)
+                    alias[v if s == u else u] = s
+                work.append(b.stats["settled"] + b.stats["filter_settled"])
+    work.sort()
+    assert len(work) > 20 and work[len(work) // 2] < 0.1 * 3000, work
+    b.check()
+    assert b.weight() == pytest.approx(sum(c.weight for c in depina(b.graph())), rel=1e-9)
+
+
+# --------------------------------------------------------------- bad input
+def bad_input_basis() -> CycleBasis:
+    b = CycleBasis()
+    chain(b, list("abcde"), [1.0, 1.0, 1.0, 1.0])
+    b.add_edge("e", "a", 1.5)
+    b.add_edge("b", "d", 1.2)
+    b.add_node("z")
+    chain(b, ["z", "y"], [1.0], root=False)
+    return b
+
+
+BAD_CALLS = [
+    ("add_node", ("a",), {}, ValueError, "already exists"),
+    ("add_node", ("q",), {"parent": "a"}, ValueError, "weight"),
+    ("add_node", ("q",), {"weight": 1.0}, ValueError, "parent"),
+    ("add_node", ("q",), {"parent": "nope", "weight": 1.0}, KeyError, "nope"),
+    ("add_node", ("q",), {"parent": "a", "weight": 0.0}, ValueError, "weight"),
+    ("add_node", ("q",), {"parent": "a", "weight": -2.0}, ValueError, "weight"),
+    ("add_node", ("q",), {"parent": "a", "weight": float("nan")}, ValueError, "weight"),
+    ("add_node", ("q",), {"parent": "a", "weight": float("inf")}, ValueError, "weight"),
+    ("add_node", ("q",), {"parent": "a", "weight": "far"}, ValueError, "weight"),
+    ("add_edge", ("a", "a", 1.0), {}, ValueError, "self-loop"),
+    ("add_edge", ("a", "z", 1.0), {}, ValueError, "different graphs"),
+    ("add_edge", ("a", "ghost", 1.0), {}, KeyError, "ghost"),
+    ("add_edge", ("a", "c", float("nan")), {}, ValueError, "weight"),
+    ("add_edge", ("a", "c", 0), {}, ValueError, "weight"),
+    ("add_edge", ("a", "b", 1.0), {}, ValueError, "adjacent"),
+    ("fuse", ("a", "a"), {}, ValueError, "itself"),
+    ("fuse", ("a", "ghost"), {}, KeyError, "ghost"),
+    ("fuse", ("a", "c"), {"weights": {"z": 1.0}}, ValueError, "not adjacent"),
+    ("fuse", ("a", "c"), {"weights": {"b": -1.0}}, ValueError, "weight"),
+    ("fuse", ("a", "c"), {"weights": {"b": 1.0, "d": float("inf")}}, ValueError, "weight"),
+    ("root", ("ghost",), {}, KeyError, "ghost"),
+    ("parent", ("ghost",), {}, KeyError, "ghost"),
+]
+
+
+@pytest.mark.parametrize("method,args,kwargs,exc,match", BAD_CALLS, ids=[f"{c[0]}-{i}" for i, c in enumerate(BAD_CALLS)])
+def test_bad_input_is_rejected_and_leaves_the_basis_unchanged(method, args, kwargs, exc, match):
+    b = bad_input_basis()
+    before = snapshot(b)
+    with pytest.raises(exc, match=match) as info:
+        getattr(b, method)(*args, **kwargs)
+    assert isinstance(info.value, MrslamError)
+    assert snapshot(b) == before
+    b.check()
+    # and the basis still works afterwards
+    b.add_node("ok", parent="c", weight=1.0)
+    b.add_edge("ok", "e", 1.0)
+    assert_minimum_basis(b)
+
+
+def test_unknown_key_error_names_the_key():
+    b = bad_input_basis()
+    with pytest.raises(KeyError) as info:
+        b.fuse("a", ("robot", 9))
+    assert "('robot', 9)" in str(info.value)
