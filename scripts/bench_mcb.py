@@ -2,9 +2,11 @@
 
 For SLAM-like graphs of n nodes (N ~ n/5 loop closures; ``slam_graph``: a random
 walk at constant place density, closures between places close in space), the
-basis is built incrementally in time order, then the walk goes on and each new
-loop closure is applied either as ``add_edge`` or as ``fuse`` (the two maps are
-the same place). Each timed update is followed by a read of ``weight()``.
+basis is built incrementally in time order. Then revisits at random places of
+the graph (two non-adjacent maps less than 3 m apart) are applied, each to a
+fresh copy of that n-node basis, alternately as ``add_edge`` (a loop closure)
+and as ``fuse`` (the two maps are the same place). Each timed update is
+followed by a read of ``weight()``; ``stats`` gives the local work.
 Baselines, measured in the same run on the same final graph: our batch
 ``depina`` and networkx's ``minimum_cycle_basis`` (only where it takes under
 a minute). Prints a table and writes JSON.
@@ -16,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import random
 import statistics
 import time
 
@@ -27,49 +31,57 @@ from mrslam.mcb.random_graphs import build_incrementally, slam_graph
 NX_LIMIT_S = 60.0
 
 
+def revisit_pairs(G: nx.Graph, rng: random.Random, count: int) -> list[tuple[int, int, float]]:
+    """Pairs of places close in space (< 3 m) but not adjacent: candidate revisits."""
+    pos = nx.get_node_attributes(G, "pos")
+    cell: dict[tuple[int, int], list[int]] = {}
+    for i, (x, y) in pos.items():
+        cell.setdefault((int(x // 3), int(y // 3)), []).append(i)
+    out = []
+    for i, (x, y) in pos.items():
+        cx, cy = int(x // 3), int(y // 3)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for j in cell.get((cx + dx, cy + dy), ()):
+                    if j < i and not G.has_edge(i, j):
+                        d = math.hypot(x - pos[j][0], y - pos[j][1])
+                        if d < 3.0:
+                            out.append((i, j, max(d, 0.05)))
+    rng.shuffle(out)
+    return out[:count]
+
+
 def measure(n: int, updates: int, seed: int, nx_sizes: set[int]) -> dict:
-    extra = 60 * updates // 10 + 200
-    G = slam_graph(n + extra, cycles=(n + extra) // 5, seed=seed)
+    G = slam_graph(n, seed=seed)
     t0 = time.perf_counter()
-    b = build_incrementally(G, upto=n)
+    base = build_incrementally(G)
     build_s = time.perf_counter() - t0
-    alias: dict = {}
-
-    def find(x):
-        while x in alias:
-            x = alias[x]
-        return x
-
+    rng = random.Random(seed)
+    pairs = revisit_pairs(G, rng, 2 * updates)
     times = {"add_edge": [], "fuse": []}
     stats = {"add_edge": [], "fuse": []}
-    i = n
-    while (len(times["add_edge"]) < updates or len(times["fuse"]) < updates) and i < n + extra:
-        b.add_node(i, parent=find(i - 1), weight=G[i - 1][i]["weight"])
-        for j in sorted(G[i]):
-            u, v = find(i), find(j)
-            if j >= i - 1 or u == v or v in b.neighbors(u):
-                continue
-            kind = "fuse" if len(times["fuse"]) < len(times["add_edge"]) else "add_edge"
-            if len(times[kind]) >= updates:
-                kind = "add_edge" if kind == "fuse" else "fuse"
-            t = time.perf_counter()
-            if kind == "add_edge":
-                b.add_edge(u, v, G[i][j]["weight"])
-            else:
-                s = b.fuse(u, v)
-                alias[v if s == u else u] = s
-            b.weight()
-            times[kind].append(time.perf_counter() - t)
-            stats[kind].append(dict(b.stats))
-        i += 1
-    H = b.graph()
+    for t, (i, j, d) in enumerate(pairs):
+        kind = "add_edge" if t % 2 == 0 else "fuse"
+        b = base.copy()  # every update starts from the same n-node basis
+        t1 = time.perf_counter()
+        if kind == "add_edge":
+            b.add_edge(i, j, d)
+        else:
+            b.fuse(i, j)
+        b.weight()
+        times[kind].append(time.perf_counter() - t1)
+        stats[kind].append(dict(b.stats))
+    last = b
+    H = base.graph()
     reps = 3 if n <= 1000 else 1
     dp = []
     for _ in range(reps):
         t = time.perf_counter()
         ref = depina(H)
         dp.append(time.perf_counter() - t)
-    assert abs(sum(c.weight for c in ref) - b.weight()) < 1e-6 * max(1.0, b.weight()), "basis is not minimum"
+    assert abs(sum(c.weight for c in ref) - base.weight()) < 1e-6 * max(1.0, base.weight()), "basis is not minimum"
+    ref_last = depina(last.graph())
+    assert abs(sum(c.weight for c in ref_last) - last.weight()) < 1e-6 * max(1.0, last.weight()), "update not minimum"
     nx_s = None
     if n in nx_sizes:
         t = time.perf_counter()
@@ -78,7 +90,8 @@ def measure(n: int, updates: int, seed: int, nx_sizes: set[int]) -> dict:
     row = {
         "n": H.number_of_nodes(),
         "n_target": n,
-        "cycles": len(b.cycles()),
+        "cycles": len(base.cycles()),
+        "max_cycle_weight": max(c.weight for c in base.cycles()),
         "build_s": build_s,
         "depina_s": statistics.median(dp),
         "networkx_s": nx_s,

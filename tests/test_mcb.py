@@ -321,30 +321,50 @@ def test_depina_on_slam_graph_and_errors():
         depina(nx.DiGraph())
 
 
-def test_locality_of_updates_on_a_large_graph():
-    """Loop closures and fusions at the frontier of a 3,000-node SLAM graph touch a
-    neighbourhood of the new node, not the graph (stats count the work)."""
-    G = slam_graph(3200, seed=5)
-    b = build_incrementally(G, upto=3000)
-    assert b.weight() == pytest.approx(sum(c.weight for c in depina(b.graph())), rel=1e-9)
-    work = []
-    alias = {}
-    find = lambda x: find(alias[x]) if x in alias else x
-    for i in range(3000, 3200):
-        b.add_node(i, parent=find(i - 1), weight=G[i - 1][i]["weight"])
-        for j in G[i]:
-            u, v = find(i), find(j)
-            if j < i - 1 and u != v and v not in b.neighbors(u):
-                if j % 2:
-                    b.add_edge(u, v, G[i][j]["weight"])
-                else:
-                    s = b.fuse(u, v)
-                    alias[v if s == u else u] = s
-                work.append(b.stats["settled"] + b.stats["filter_settled"])
-    work.sort()
-    assert len(work) > 20 and work[len(work) // 2] < 0.1 * 3000, work
+def strip_basis(length: int, seed: int = 0) -> CycleBasis:
+    """A corridor three maps wide: every basis cycle is a short square."""
+    rng = random.Random(seed)
+    b = CycleBasis()
+    b.add_node((0, 0))
+    b.add_node((0, 1), parent=(0, 0), weight=rng.uniform(0.8, 1.2))
+    b.add_node((0, 2), parent=(0, 1), weight=rng.uniform(0.8, 1.2))
+    for i in range(1, length):
+        for j in range(3):
+            b.add_node((i, j), parent=(i - 1, j), weight=rng.uniform(0.8, 1.2))
+        b.add_edge((i, 0), (i, 1), rng.uniform(0.8, 1.2))
+        b.add_edge((i, 1), (i, 2), rng.uniform(0.8, 1.2))
+    return b
+
+
+def test_locality_work_does_not_grow_with_the_graph():
+    """With short basis cycles, an update's work (stats) is the same at 300 and 3,000 maps."""
+    work = {}
+    for length in (100, 1000):
+        base = strip_basis(length)
+        assert len(base) == 3 * length
+        w = []
+        for i in (length // 3, length // 2, 2 * length // 3):
+            b = base.copy()
+            b.add_edge((i, 0), (i + 1, 2), 1.3)
+            w.append(b.stats["settled"] + b.stats["filter_settled"])
+            b = base.copy()
+            b.fuse((i, 0), (i + 1, 1))
+            w.append(b.stats["settled"] + b.stats["filter_settled"])
+            assert_minimum_basis(b)
+        work[length] = sum(w)
+    assert work[1000] <= 1.3 * work[100], work
+    assert work[1000] < 0.05 * 3000 * 6, work
+
+
+def test_copy_is_independent():
+    a = strip_basis(20)
+    b = a.copy()
+    b.fuse((5, 0), (6, 1))
+    b.add_edge((10, 0), (11, 2), 1.1)
+    assert (6, 1) in a and (6, 1) not in b
+    a.check()
     b.check()
-    assert b.weight() == pytest.approx(sum(c.weight for c in depina(b.graph())), rel=1e-9)
+    assert a.weight() != b.weight()
 
 
 # --------------------------------------------------------------- bad input

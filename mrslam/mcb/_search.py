@@ -111,46 +111,49 @@ def min_odd_cycle(
     """
     best = bound
     tol = 1e-9 * (1.0 if not math.isfinite(bound) else max(1.0, abs(bound)))
+    lim = best - tol
     found: list[int] | None = None
     settled_total = 0
+    heappop, heappush = heapq.heappop, heapq.heappush
+    inf = math.inf
     for s in sources:
-        dist: dict[tuple[Hashable, int], float] = {(s, 0): 0.0}
-        pred: dict[tuple[Hashable, int], tuple[tuple[Hashable, int], int]] = {}
-        done: set[tuple[Hashable, int]] = set()
+        tent = ({s: 0.0}, {})  # tentative distances per parity
+        done: tuple[dict, dict] = ({}, {})  # final distances per parity
+        pred: tuple[dict, dict] = ({}, {})
         heap: list = [(0.0, 0, s, 0)]
         seq = 1
         meet = None
         while heap:
-            d, _, x, p = heapq.heappop(heap)
-            st = (x, p)
-            if st in done:
+            d, _, x, p = heappop(heap)
+            dp = done[p]
+            if x in dp:
                 continue
-            if 2.0 * d >= best - tol:
+            if d + d >= lim:
                 break
-            done.add(st)
+            dp[x] = d
             settled_total += 1
             for y, e in adj[x].items():
                 w = weight[e]
-                q = p ^ (1 if e in witness else 0)
-                other = (y, q ^ 1)
-                if other in done:
-                    cand = d + w + dist[other]
-                    if cand < best - tol:
-                        best = cand
-                        meet = (st, e, other)
+                q = p ^ (e in witness)
+                od = done[q ^ 1].get(y)
                 nd = d + w
-                ys = (y, q)
-                if 2.0 * nd < best and nd < dist.get(ys, math.inf):
-                    dist[ys] = nd
-                    pred[ys] = (st, e)
-                    heapq.heappush(heap, (nd, seq, y, q))
-                    seq += 1
+                if od is not None and nd + od < lim:
+                    best = nd + od
+                    lim = best - tol
+                    meet = (x, p, e, y, q ^ 1)
+                if nd + nd < best:
+                    tq = tent[q]
+                    if nd < tq.get(y, inf):
+                        tq[y] = nd
+                        pred[q][y] = (x, p, e)
+                        heappush(heap, (nd, seq, y, q))
+                        seq += 1
         if meet is not None:
-            a, e, b = meet
+            x, p, e, y, r = meet
             walk = [e]
-            for st in (a, b):
-                while st in pred:
-                    st, pe = pred[st]
+            for node, par in ((x, p), (y, r)):
+                while node != s or par != 0:
+                    node, par, pe = pred[par][node]
                     walk.append(pe)
             odd: dict[int, int] = {}
             for pe in walk:
@@ -164,7 +167,9 @@ def min_odd_cycle(
                     if cyc_best is None or wt < cyc_best[0]:
                         cyc_best = (wt, piece)
             assert cyc_best is not None, "odd walk without an odd cycle"
-            best = min(best, cyc_best[0])
+            if cyc_best[0] < best:
+                best = cyc_best[0]
+                lim = best - tol
             found = cyc_best[1]
     if counters is not None:
         counters["settled"] = counters.get("settled", 0) + settled_total

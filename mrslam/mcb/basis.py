@@ -62,7 +62,6 @@ so the ints stay short); ``&`` and ``int.bit_count`` give inner products.
 from __future__ import annotations
 
 import heapq
-import itertools
 import math
 from typing import Any, Hashable, Iterable, Mapping
 
@@ -138,7 +137,7 @@ class CycleBasis:
         self._depth: dict[Hashable, int] = {}
         self._gid: dict[Hashable, int] = {}
         self._graphs: dict[int, dict[str, Any]] = {}
-        self._gseq = itertools.count()
+        self._next_gid = 0
         self._C: dict[int, int] = {}
         self._S: dict[int, int] = {}
         self._cw: dict[int, float] = {}
@@ -265,6 +264,19 @@ class CycleBasis:
                 S[i, j] = (fc & self._S[c]).bit_count() & 1
         return [self._ends[e] for e in chord_ids], C, S
 
+    def copy(self) -> "CycleBasis":
+        """An independent copy (for what-if updates); O(n + m + N)."""
+        new = CycleBasis.__new__(CycleBasis)
+        for k, v in self.__dict__.items():
+            if isinstance(v, dict):
+                v = {a: (b.copy() if isinstance(b, (dict, set)) else b) for a, b in v.items()}
+            elif isinstance(v, (list, set)):
+                v = v.copy()
+            new.__dict__[k] = v
+        for g in new._graphs.values():
+            g["nodes"] = set(g["nodes"])
+        return new
+
     # ------------------------------------------------------------- mutations
     def add_node(
         self,
@@ -300,7 +312,8 @@ class CycleBasis:
                 if math.isnan(pr):
                     raise GraphError(f"add_node({key!r}): priority is NaN")
             self._reset_stats()
-            seq = next(self._gseq)
+            seq = self._next_gid
+            self._next_gid += 1
             rank = (float(priority) if priority is not None else float(seq), seq)
             self._graphs[seq] = {"root": key, "rank": rank, "nodes": {key}}
             self._adj[key] = {}
@@ -836,9 +849,14 @@ class CycleBasis:
         remaining witnesses are returned; the exact search decides for them.
         """
         tol = 1e-9
-        radius = self._max_cycle_weight() / 2.0
         wm = self._edge_wmask
         cw = self._cw
+        # witnesses still undecided, heaviest cycles last to retire
+        by_weight = sorted(cw.items(), key=lambda kv: kv[1])
+        alive = 0
+        for k, _ in by_weight:
+            alive |= 1 << k
+        retire = 0  # index into by_weight of the next witness to retire
         dist = {center: 0.0}
         pot = {center: 0}
         tree_edge: dict[Hashable, int] = {}
@@ -846,31 +864,34 @@ class CycleBasis:
         seq = 1
         done: set = set()
         out: set[int] = set()
-        while heap:
+        while heap and alive:
             d, _, x = heapq.heappop(heap)
             if x in done:
                 continue
-            if d >= radius:
+            # a witness k needs the ball of radius length(C_k) / 2 only
+            while retire < len(by_weight) and 2.0 * d >= by_weight[retire][1] * (1 + tol):
+                alive &= ~(1 << by_weight[retire][0])
+                retire += 1
+            if not alive:
                 break
             done.add(x)
             self.stats["filter_settled"] += 1
             te = tree_edge.get(x)
             if te is not None:
-                px = self._ends[te][0] if self._ends[te][1] == x else self._ends[te][1]
-                pot[x] = pot[px] ^ wm.get(te, 0)
+                a_, b_ = self._ends[te]
+                pot[x] = pot[b_ if a_ == x else a_] ^ wm.get(te, 0)
             px_pot = pot[x]
             for y, ex in self._adj[x].items():
                 if y in done:
                     if ex != te:
-                        odd = px_pot ^ pot[y] ^ wm.get(ex, 0)
+                        odd = (px_pot ^ pot[y] ^ wm.get(ex, 0)) & alive
                         if odd:
-                            r2 = 2.0 * d  # d >= dist[y]: both ends inside radius d
-                            for k in bits(odd):
-                                if r2 < cw[k] * (1 + tol):
-                                    out.add(k)
+                            found = bits(odd)
+                            out.update(found)
+                            alive &= ~odd
                     continue
                 nd = d + self._w[ex]
-                if nd < dist.get(y, math.inf) and nd < radius:
+                if nd < dist.get(y, math.inf):
                     dist[y] = nd
                     tree_edge[y] = ex
                     heapq.heappush(heap, (nd, seq, y))
