@@ -26,7 +26,7 @@ import time
 import networkx as nx
 
 from mrslam.mcb import depina
-from mrslam.mcb.random_graphs import build_incrementally, slam_graph
+from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph
 
 NX_LIMIT_S = 60.0
 
@@ -51,8 +51,8 @@ def revisit_pairs(G: nx.Graph, rng: random.Random, count: int) -> list[tuple[int
     return out[:count]
 
 
-def measure(n: int, updates: int, seed: int, nx_sizes: set[int]) -> dict:
-    G = slam_graph(n, seed=seed)
+def measure(n: int, updates: int, seed: int, nx_sizes: set[int], family: str = "slam") -> dict:
+    G = (slam_graph if family == "slam" else corridor_graph)(n, seed=seed)
     t0 = time.perf_counter()
     base = build_incrementally(G)
     build_s = time.perf_counter() - t0
@@ -90,6 +90,7 @@ def measure(n: int, updates: int, seed: int, nx_sizes: set[int]) -> dict:
     row = {
         "n": H.number_of_nodes(),
         "n_target": n,
+        "family": family,
         "cycles": len(base.cycles()),
         "max_cycle_weight": max(c.weight for c in base.cycles()),
         "build_s": build_s,
@@ -112,6 +113,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--networkx", type=int, nargs="*", default=[100, 300],
                     help="sizes at which to time networkx (about 6.6 s at 300, 250 s at 1,000 here)")
+    ap.add_argument("--family", choices=["slam", "corridor"], default="slam",
+                    help="slam: random walk at constant density (largest cycles grow with n); "
+                         "corridor: out and back along a corridor (all cycles short)")
     ap.add_argument("--json", default="bench_mcb.json")
     args = ap.parse_args()
     rows = []
@@ -119,7 +123,7 @@ def main() -> None:
            f"{'nx/upd':>8} {'dp/upd':>7} {'settled':>8} {'reexam':>6}")
     print(hdr)
     for n in args.sizes:
-        r = measure(n, args.updates, args.seed, set(args.networkx))
+        r = measure(n, args.updates, args.seed, set(args.networkx), args.family)
         rows.append(r)
         upd = statistics.median([r["add_edge_median_s"], r["fuse_median_s"]])
         r["update_median_s"] = upd
@@ -142,6 +146,7 @@ def main() -> None:
         print(f"n=300: networkx / median update = {r['networkx_s'] / r['update_median_s']:.0f}x (target >= 1000x); "
               f"depina / median update = {r['depina_s'] / r['update_median_s']:.0f}x (target >= 50x); "
               f"networkx / depina = {r['networkx_s'] / r['depina_s']:.0f}x (target >= 10x)")
+    print("max basis cycle weight by n: " + ", ".join(f"{r['n']}: {r['max_cycle_weight']:.0f}" for r in rows))
     with open(args.json, "w") as f:
         json.dump({"rows": rows}, f, indent=2)
     print(f"wrote {args.json}")

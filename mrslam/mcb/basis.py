@@ -69,7 +69,7 @@ import networkx as nx
 import numpy as np
 
 from ..errors import GraphError, UnknownKeyError
-from ._search import bits, min_odd_cycle
+from ._search import bits, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
@@ -139,7 +139,7 @@ class CycleBasis:
         self._graphs: dict[int, dict[str, Any]] = {}
         self._next_gid = 0
         self._C: dict[int, int] = {}
-        self._S: dict[int, int] = {}
+        self._S: dict[int, set[int]] = {}  # witness id -> edge ids (sparse toggles)
         self._cw: dict[int, float] = {}
         self._cobj: dict[int, Cycle] = {}
         self._cfree: list[int] = []
@@ -261,7 +261,7 @@ class CycleBasis:
             fc = self._fundamental_mask(e)
             for j, c in enumerate(cids):
                 C[i, j] = (self._C[c] >> e) & 1
-                S[i, j] = (fc & self._S[c]).bit_count() & 1
+                S[i, j] = sum(1 for e in self._S[c] if (fc >> e) & 1) & 1
         return [self._ends[e] for e in chord_ids], C, S
 
     def copy(self) -> "CycleBasis":
@@ -471,12 +471,13 @@ class CycleBasis:
             assert self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale"
             for e in es:
                 assert c in self._edge_cycles.get(e, ()), "edge->cycle index stale"
-            for e in bits(self._S[c]):
+            for e in self._S[c]:
                 assert e in self._ends, "witness uses a removed edge"
                 assert (self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale"
+        smask = {j: mask_of(self._S[j]) for j in cids}
         for j in cids:
             for k in cids:
-                ip = (self._S[j] & self._C[k]).bit_count() & 1
+                ip = (smask[j] & self._C[k]).bit_count() & 1
                 assert ip == (1 if j == k else 0), "witnesses are not the dual basis of the cycles"
         assert abs(self._total - math.fsum(self._cw.values())) <= 1e-6 * max(1.0, self._total), "total stale"
         if len(cids) <= 400:
@@ -574,26 +575,37 @@ class CycleBasis:
             return self._lb[c]
         return self._old_w.get(c, self._cw[c])
 
-    def _merge_S(self, j: int, k: int) -> None:
-        """``S_j += S_k``: odd cycles of the sum are odd for S_j or for S_k."""
-        lb = min(self._lower_bound(j), self._lower_bound(k))
-        self._set_S(j, self._S[j] ^ self._S[k])
-        self._lb[j] = lb
+    def _merge_S(self, targets: Iterable[int], k: int) -> None:
+        """``S_j += S_k`` for every j in ``targets``: odd cycles of a sum are odd
+        for S_j or for S_k, so the lower bounds combine by ``min``."""
+        targets = [j for j in targets if j != k]
+        if not targets:
+            return
+        lbk = self._lower_bound(k)
+        for j in targets:
+            self._lb[j] = min(self._lower_bound(j), lbk)
+        self._toggle_S(targets, list(self._S[k]), functional_changed=True)
 
-    def _set_S(self, c: int, mask: int, functional_changed: bool = True) -> None:
-        old = self._S.get(c, 0)
-        bit = 1 << c
+    def _toggle_S(self, targets: list[int], edges: list[int], functional_changed: bool) -> None:
+        """Add the edge set ``edges`` to the witnesses ``targets`` (GF(2))."""
+        if not targets or not edges:
+            return
+        jmask = 0
+        for j in targets:
+            jmask |= 1 << j
         wm = self._edge_wmask
-        for e in bits(old ^ mask):
-            wm[e] = wm.get(e, 0) ^ bit
-        self._S[c] = mask
-        self.stats["witnesses_updated"] += 1
+        for e in edges:
+            wm[e] = wm.get(e, 0) ^ jmask
+        es = set(edges)
+        for j in targets:
+            self._S[j] ^= es
+        self.stats["witnesses_updated"] += len(targets)
         if functional_changed:
-            self._s_changed.add(c)
+            self._s_changed.update(targets)
 
     def _drop_cycle(self, c: int) -> None:
         self._set_C_empty(c)
-        self._set_S(c, 0, functional_changed=False)
+        self._toggle_S([c], list(self._S[c]), functional_changed=False)
         del self._S[c]
         self._s_changed.discard(c)
         self._old_w.pop(c, None)
@@ -654,11 +666,11 @@ class CycleBasis:
             self._next_cid += 1
         others = self._odd_witnesses(mask)
         self._set_C(c, mask, w)
-        self._set_S(c, 1 << e, functional_changed=False)
+        self._S[c] = set()
+        self._toggle_S([c], [e], functional_changed=False)
         self._lb[c] = math.inf  # every odd cycle of {e} uses e, so passes through u
         # keep the dual basis: <S_j, C_new> = 0 for the old witnesses
-        for j in others:
-            self._set_S(j, self._S[j] ^ (1 << e), functional_changed=False)
+        self._toggle_S(sorted(others), [e], functional_changed=False)
         return others | {c}
 
     def _fundamental_mask(self, e: int) -> int:
@@ -709,11 +721,9 @@ class CycleBasis:
         # III-C: contract the branch near-far into near
         for c in list(self._edge_cycles.get(e, ())):
             self._set_C(c, self._C[c] ^ (1 << e))
-        star = 0
-        for x, ex in self._adj[far].items():
-            star |= 1 << ex
-        for j in self._wits_on(e):  # add a cut: same functional, no contracted edge
-            self._set_S(j, self._S[j] ^ star, functional_changed=False)
+        star = list(self._adj[far].values())
+        # add a cut (the star of far): same functional, no contracted edge
+        self._toggle_S(self._wits_on(e), star, functional_changed=False)
         forced |= self._edge_cycles_at(far)
         self._children[near].discard(far)
         self._drop_edge(e)
@@ -770,12 +780,10 @@ class CycleBasis:
         for mcyc in list(self._edge_cycles.get(drop, ())):
             if mcyc != k:
                 self._set_C(mcyc, self._C[mcyc] ^ D)
-        for j in odd:
-            if j != k:
-                self._merge_S(j, k)
+        self._merge_S(sorted(odd), k)
         self._drop_cycle(k)
-        for j in self._wits_on(drop):  # coordinate of a removed edge: irrelevant
-            self._set_S(j, self._S[j] & ~(1 << drop), functional_changed=False)
+        # the coordinate of a removed edge is irrelevant to every remaining cycle
+        self._toggle_S(self._wits_on(drop), [drop], functional_changed=False)
         for mcyc in list(self._edge_cycles.get(drop, ())):
             raise AssertionError("dropped edge still in a cycle")
         self._drop_edge(drop)
@@ -851,12 +859,10 @@ class CycleBasis:
         tol = 1e-9
         wm = self._edge_wmask
         cw = self._cw
-        # witnesses still undecided, heaviest cycles last to retire
-        by_weight = sorted(cw.items(), key=lambda kv: kv[1])
-        alive = 0
-        for k, _ in by_weight:
-            alive |= 1 << k
-        retire = 0  # index into by_weight of the next witness to retire
+        # the heaviest undecided witness sets the radius: length(C_k) / 2
+        heaviest = sorted(self._top_weights(), reverse=True)
+        top = 0
+        found_mask = 0
         dist = {center: 0.0}
         pot = {center: 0}
         tree_edge: dict[Hashable, int] = {}
@@ -864,15 +870,21 @@ class CycleBasis:
         seq = 1
         done: set = set()
         out: set[int] = set()
-        while heap and alive:
+        while heap:
             d, _, x = heapq.heappop(heap)
             if x in done:
                 continue
-            # a witness k needs the ball of radius length(C_k) / 2 only
-            while retire < len(by_weight) and 2.0 * d >= by_weight[retire][1] * (1 + tol):
-                alive &= ~(1 << by_weight[retire][0])
-                retire += 1
-            if not alive:
+            while top < len(heaviest) and heaviest[top][1] in out:
+                top += 1
+            if top < len(heaviest):
+                limit = heaviest[top][0]
+            else:  # all of the heaviest are decided: fall back to the global bound
+                heaviest = sorted(((w, k) for k, w in cw.items() if k not in out), reverse=True)
+                top = 0
+                if not heaviest:
+                    break
+                limit = heaviest[0][0]
+            if 2.0 * d >= limit * (1 + tol):
                 break
             done.add(x)
             self.stats["filter_settled"] += 1
@@ -884,11 +896,13 @@ class CycleBasis:
             for y, ex in self._adj[x].items():
                 if y in done:
                     if ex != te:
-                        odd = (px_pot ^ pot[y] ^ wm.get(ex, 0)) & alive
+                        odd = (px_pot ^ pot[y] ^ wm.get(ex, 0)) & ~found_mask
                         if odd:
-                            found = bits(odd)
-                            out.update(found)
-                            alive &= ~odd
+                            r2 = 2.0 * d  # both ends are within d of the center
+                            for k in bits(odd):
+                                if r2 < cw[k] * (1 + tol):
+                                    out.add(k)
+                                    found_mask |= 1 << k
                     continue
                 nd = d + self._w[ex]
                 if nd < dist.get(y, math.inf):
@@ -896,6 +910,24 @@ class CycleBasis:
                     tree_edge[y] = ex
                     heapq.heappush(heap, (nd, seq, y))
                     seq += 1
+        return out
+
+    def _top_weights(self, count: int = 16) -> list[tuple[float, int]]:
+        """The ``count`` heaviest cycles ``(weight, id)``, read off the lazy max-heap
+        best-first (O(count log count), not O(N))."""
+        h = self._maxheap
+        out: list[tuple[float, int]] = []
+        seen: set[int] = set()
+        frontier = [(h[0][0], 0)] if h else []
+        while frontier and len(out) < count:
+            negw, i = heapq.heappop(frontier)
+            c = h[i][1]
+            if c not in seen and self._cw.get(c) == -negw:
+                seen.add(c)
+                out.append((-negw, c))
+            for j in (2 * i + 1, 2 * i + 2):
+                if j < len(h):
+                    heapq.heappush(frontier, (h[j][0], j))
         return out
 
     def _repair(self, center: Hashable, forced_local: set[int], new_cycles: bool) -> None:
@@ -914,7 +946,7 @@ class CycleBasis:
             if full:
                 k = min(full)
                 full.discard(k)
-                sk = bits(self._S[k])
+                sk = self._S[k]
                 sources: list[Hashable] = []
                 cover: set[Hashable] = set()
                 for e in sk:
@@ -925,10 +957,10 @@ class CycleBasis:
             else:
                 k = min(local)
                 local.discard(k)
-                sk = bits(self._S[k])
+                sk = self._S[k]
                 sources = [center]
             self.stats["reexamined"] += 1
-            res = min_odd_cycle(self._adj, self._w, self._ends, sources, set(sk), self._cw[k], self.stats)
+            res = min_odd_cycle(self._adj, self._w, self._ends, sources, sk, self._cw[k], self.stats)
             if res is None:
                 self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
                 continue
@@ -940,8 +972,8 @@ class CycleBasis:
             odd = self._odd_witnesses(mask) - {k}
             self._set_C(k, mask, w)
             self._lb[k] = w
+            self._merge_S(sorted(odd), k)
             for j in odd:
-                self._merge_S(j, k)
                 if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol) + tol:
                     local.add(j)
                 else:

@@ -17,7 +17,7 @@ import networkx as nx
 
 from .basis import CycleBasis
 
-__all__ = ["SlamWorld", "slam_graph", "build_incrementally"]
+__all__ = ["SlamWorld", "slam_graph", "corridor_graph", "build_incrementally"]
 
 
 @dataclass
@@ -207,3 +207,40 @@ def build_incrementally(G: nx.Graph, upto: int | None = None, basis: CycleBasis 
             if j < i - 1:
                 b.add_edge(i, j, G[i][j]["weight"])
     return b
+
+
+def corridor_graph(n: int, seed: int = 0, rung_every: float = 2.5) -> nx.Graph:
+    """A robot driving down a corridor and back: every cycle is short.
+
+    The walk goes out along one side (nodes ``0..n/2-1``, 1 m apart) and back
+    along the other, 2 m away; on the way back it closes a loop with the place
+    across about every ``rung_every`` maps (so about n/5 cycles by default). It
+    isolates how update cost depends on the number of maps when cycle lengths
+    are bounded (compare :func:`slam_graph`, whose largest cycles grow with n).
+
+    Examples
+    --------
+    >>> G = corridor_graph(100, seed=1)
+    >>> G.number_of_nodes(), 15 <= G.number_of_edges() - 99 <= 25
+    (100, True)
+    """
+    rng = random.Random(seed)
+    half = n // 2
+    G = nx.Graph()
+    pos = []
+    for i in range(n):
+        if i < half:
+            pos.append((i * 1.0 + rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1)))
+        else:
+            j = n - 1 - i
+            pos.append((j * 1.0 + rng.uniform(-0.1, 0.1), 2.0 + rng.uniform(-0.1, 0.1)))
+    for i, p in enumerate(pos):
+        G.add_node(i, pos=p)
+    d = lambda a, b: max(math.hypot(pos[a][0] - pos[b][0], pos[a][1] - pos[b][1]), 0.05)
+    for i in range(1, n):
+        G.add_edge(i - 1, i, weight=d(i - 1, i))
+    for i in range(half + 1, n):
+        j = n - 1 - i
+        if j < half - 1 and rng.random() < 1.0 / rung_every:
+            G.add_edge(i, j, weight=d(i, j))
+    return G
