@@ -39,7 +39,9 @@ SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
     ("maps", "maps"),
     ("robots", "robots"),
     ("steps", "steps"),
-    ("fusions_accepted", "fusions accepted"),
+    ("fusions_accepted", "fusions accepted (applied)"),
+    ("loop_closures", "loop closures"),
+    ("chords", "  of which new basis chords"),
     ("fusions_rejected", "fusions rejected"),
     ("fusions_redundant", "fusions redundant"),
     ("pairs_pending", "cross-graph pairs pending"),
@@ -71,10 +73,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D401 - argparse's signature
         raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
-
-
-class _StopReplay(Exception):
-    """Raised from ``on_step`` to stop a replay that has no ``max_steps`` of its own."""
 
 
 # --- argument types ------------------------------------------------------------
@@ -303,27 +301,11 @@ def _config_robots(config) -> list[int]:
     return []
 
 
-def _first_steps(stream, steps: int):
-    """The stream cut after its first ``steps`` protocol steps (a map's step is its index)."""
-    import dataclasses
-
-    return dataclasses.replace(
-        stream,
-        order=[(k, m) for k, m in stream.order if k < steps],
-        maps_by_robot={r: list(ms[:steps]) for r, ms in stream.maps_by_robot.items()},
-    )
-
-
 def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callable, progress=None):
-    """Call :func:`mrslam.replay`; for ``max_steps``, on the protocol's first steps only."""
+    """Call :func:`mrslam.replay` (which stops after ``max_steps`` protocol steps itself)."""
     from . import replay
 
-    if max_steps is None:
-        return replay(config, verify=verify, on_step=on_step, progress=progress)
-    from .protocol import load_stream
-
-    stream = _first_steps(load_stream(config, progress=progress), max_steps)
-    return replay(config, verify=verify, on_step=on_step, stream=stream)
+    return replay(config, verify=verify, on_step=on_step, max_steps=max_steps, progress=progress)
 
 
 def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verify: bool):
@@ -361,10 +343,8 @@ def _expected_submissions(config, steps: int | None) -> int | None:
 
 
 def _summary(result, viewer) -> dict:
-    """The replay's summary, with per-phase times summed from the step reports if it lacks them."""
+    """The replay's summary (per-phase times included), plus the viewer's time and errors."""
     summary = dict(result.summary)
-    for phase in ("match", "basis", "solve"):
-        summary.setdefault(f"seconds_{phase}", sum(float(r.timings.get(phase, 0.0)) for r in result.steps))
     if viewer is not None:
         summary["seconds_viewer"] = viewer.seconds
         if viewer.errors:

@@ -28,6 +28,7 @@ Example file (every key optional; these are the defaults)::
     [local_maps]
     segment_length = 40.0
     keep_remainder = false
+    odometry_sigma_scale = 10.0  # calibrated for Victoria Park (README); synthetic: 1
 
     [protocol]
     maps_per_robot = [21, 14, 13, 13, 17, 21]
@@ -36,6 +37,7 @@ Example file (every key optional; these are the defaults)::
     [fusion]
     min_shared_trees = 4
     min_shared_ratio = 0.3
+    fuse_overlap = 0.5           # fuse when the nodes share half their trees; else a loop closure
     confidence = 0.99
     min_paired_nodes = 2
 
@@ -166,9 +168,17 @@ class LocalMapsConfig:
 
     segment_length: float = 40.0
     keep_remainder: bool = False
+    #: Multiplies the data set's odometry standard deviations when local maps are solved.
+    #: The default is Victoria Park's calibration (README); the synthetic configs set 1.
+    odometry_sigma_scale: float = 10.0
 
     def _validate(self) -> None:
         _require(self.segment_length > 0, "segment_length", f"must be > 0 metres, got {self.segment_length!r}")
+        _require(
+            self.odometry_sigma_scale > 0,
+            "odometry_sigma_scale",
+            f"must be > 0, got {self.odometry_sigma_scale!r}",
+        )
 
 
 @dataclass(frozen=True)
@@ -200,7 +210,8 @@ class FusionConfig:
     """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV)."""
 
     min_shared_trees: int = 4
-    min_shared_ratio: float = 0.3  # shared / min(trees in a, trees in b)
+    min_shared_ratio: float = 0.3  # shared / min(trees in a, trees in b): a candidate at all
+    fuse_overlap: float = 0.5  # nodes' shared / all trees at or above which maps fuse; below: a loop closure
     confidence: float = 0.99
     min_paired_nodes: int = 2
 
@@ -211,6 +222,7 @@ class FusionConfig:
         )
         _require(0 < self.confidence < 1, "confidence", f"must be in (0, 1), got {self.confidence!r}")
         _require(self.min_paired_nodes >= 1, "min_paired_nodes", f"must be >= 1, got {self.min_paired_nodes!r}")
+        _require(0 < self.fuse_overlap <= 1, "fuse_overlap", f"must be in (0, 1], got {self.fuse_overlap!r}")
 
 
 @dataclass(frozen=True)

@@ -172,8 +172,14 @@ class _NoiseCache:
         return model
 
 
-def _solve_segment(gtsam, data: "Dataset", seg: Segment, obs: np.ndarray, noise: _NoiseCache, robot: int, index: int):
-    """Solve one segment as its own SLAM problem; return its :class:`LocalMap`."""
+def _solve_segment(
+    gtsam, data: "Dataset", seg: Segment, obs: np.ndarray, noise: _NoiseCache, robot: int, index: int, odo_var: float
+):
+    """Solve one segment as its own SLAM problem; return its :class:`LocalMap`.
+
+    ``odo_var`` multiplies the data set's odometry covariances (the square of
+    ``odometry_sigma_scale``).
+    """
     X = lambda i: gtsam.symbol("x", i)  # noqa: E731  (local pose index within the segment)
     L = lambda t: gtsam.symbol("l", t)  # noqa: E731  (data-set tree id)
     p = seg.end - seg.start + 1
@@ -190,7 +196,7 @@ def _solve_segment(gtsam, data: "Dataset", seg: Segment, obs: np.ndarray, noise:
     for j in range(p - 1):
         graph.add(
             gtsam.BetweenFactorPose2(
-                X(j), X(j + 1), gtsam.Pose2(*steps[j]), noise.pose(data.odometry_covariances[seg.start + j])
+                X(j), X(j + 1), gtsam.Pose2(*steps[j]), noise.pose(data.odometry_covariances[seg.start + j] * odo_var)
             )
         )
     for j in range(p):
@@ -260,6 +266,7 @@ def build_local_maps(
     progress: Callable[[int, int], None] | None = None,
     *,
     keep_remainder: bool = True,
+    odometry_sigma_scale: float = 1.0,
 ) -> list[LocalMap]:
     """Cut a run into local maps and solve each as its own SLAM problem.
 
@@ -285,6 +292,12 @@ def build_local_maps(
     keep_remainder : bool
         Whether the short stretch left at the end of the run (less than
         ``segment_length``) becomes a last, shorter map.
+    odometry_sigma_scale : float
+        Multiplies the standard deviations of the data set's odometry (its
+        covariances by the square) in every segment's problem. 1 uses the data
+        set's own noise; Victoria Park's file states noise about ten times
+        smaller than the drift its runs show, and its configuration sets 10
+        (README, "Data and local maps": calibrated on same-robot revisits).
 
     Returns
     -------
@@ -296,7 +309,7 @@ def build_local_maps(
     DataError
         If a segment's problem is indeterminate.
     ValueError
-        If ``segment_length`` is not a positive number.
+        If ``segment_length`` or ``odometry_sigma_scale`` is not a positive number.
 
     Notes
     -----
@@ -316,6 +329,9 @@ def build_local_maps(
     """
     import gtsam
 
+    scale = odometry_sigma_scale
+    if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+        raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
     segments = segment_run(data, segment_length)
     obs = data.observations
     # Sightings at pose i go to the segment with start <= i < next start; the run's last pose to the last segment.
@@ -326,7 +342,7 @@ def build_local_maps(
     maps: list[LocalMap] = []
     total = len(parts)
     for k, (seg, seg_obs) in enumerate(parts):
-        maps.append(_solve_segment(gtsam, data, seg, seg_obs, noise, int(robot), k))
+        maps.append(_solve_segment(gtsam, data, seg, seg_obs, noise, int(robot), k, float(scale) ** 2))
         if progress is not None:
             progress(k + 1, total)
     return maps

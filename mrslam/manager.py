@@ -29,10 +29,11 @@ gtsam is used here and in :mod:`mrslam.backend` only.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Hashable, Iterable, Mapping
 
 import gtsam
@@ -64,6 +65,25 @@ class _Pair:
     b: MapKey
     measured: np.ndarray
     covariance: np.ndarray
+    shared: int = 0
+    ratio: float = 1.0
+
+    def flipped(self, covariance: np.ndarray) -> "_Pair":
+        """The same pair seen from ``b`` (``covariance`` is that of ``bTa``)."""
+        return _Pair(self.b, self.a, as_xyt(pose2(self.measured).inverse()), covariance, self.shared, self.ratio)
+
+
+@dataclass(eq=False)
+class _Step:
+    """What one submission (or proposal) did so far; filled by the decision helpers."""
+
+    candidates: list = field(default_factory=list)
+    fusions: list = field(default_factory=list)
+    graph_fusions: list = field(default_factory=list)
+    loops: list = field(default_factory=list)
+    chords: int = 0
+    stats: Counter = field(default_factory=Counter)
+    timings: Counter = field(default_factory=lambda: Counter({"match": 0.0, "basis": 0.0, "solve": 0.0}))
 
 
 @dataclass(eq=False)
@@ -99,7 +119,7 @@ class MapManager:
     ----------
     config : Config
         Reads ``config.fusion`` (``min_shared_trees``, ``min_shared_ratio``,
-        ``confidence``, ``min_paired_nodes``), ``config.regional.hops`` and
+        ``fuse_overlap``, ``confidence``, ``min_paired_nodes``), ``config.regional.hops`` and
         ``config.solver`` (``relinearize_threshold``, ``relinearize_skip``,
         ``root_prior_sigmas``). Missing keys take the paper's defaults.
     robots : iterable of int, optional
@@ -129,6 +149,9 @@ class MapManager:
         self.config = config
         self.min_shared_trees = int(_cfg(fusion, "min_shared_trees", 4))
         self.min_shared_ratio = float(_cfg(fusion, "min_shared_ratio", 0.3))
+        self.fuse_overlap = float(_cfg(fusion, "fuse_overlap", 0.5))
+        if not 0.0 < self.fuse_overlap <= 1.0:
+            raise ValueError(f"fuse_overlap must be in (0, 1], got {self.fuse_overlap!r}")
         self.confidence = float(_cfg(fusion, "confidence", 0.99))
         self.min_paired_nodes = int(_cfg(fusion, "min_paired_nodes", 2))
         self.regional_hops = int(_cfg(regional, "hops", 2))
@@ -154,6 +177,8 @@ class MapManager:
         self._internal: dict[MapKey, set[int]] = {}  # node -> factor ids between its members
         self._trees: dict[int, set[MapKey]] = {}  # tree id -> maps that saw it
         self._tree_sets: dict[MapKey, dict[int, int]] = {}  # map -> tree id -> row
+        self._node_trees: dict[MapKey, frozenset[int]] = {}  # basis node -> trees of its members
+        self._tree_cache: tuple | None = None  # (maps counted, rows, positions, covariances, ids)
         self._pending: list[_Pair] = []
         self._regions: dict[tuple, _RegionCache] = {}
         self._submissions = 0
@@ -194,6 +219,16 @@ class MapManager:
             raise UnknownKeyError(f"{node} is not a basis node")
         return tuple(self._members[node])
 
+    def node_overlap(self, a: MapKey, b: MapKey) -> float:
+        """Overlap of the basis nodes of maps a and b: shared trees / all their trees (Jaccard).
+
+        A node's trees are those of every map fused into it. An accepted
+        same-graph candidate fuses the two nodes when this reaches
+        ``fuse_overlap``; below it, it becomes a loop closure.
+        """
+        ta, tb = self._node_trees[self.node_of(a)], self._node_trees[self.node_of(b)]
+        return len(ta & tb) / max(1, len(ta | tb))
+
     def root_of(self, key: MapKey) -> MapKey:
         """Root key of the graph a map belongs to."""
         return self._graph_of[self._known(key)]
@@ -223,7 +258,7 @@ class MapManager:
         poses: dict[MapKey, gtsam.Pose2] = {}
         for root, solver in self._solvers.items():
             poses.update(solver.estimates())
-        landmarks, landmark_graph = self._landmarks(self._maps, poses, lambda k: self._graph_of[k])
+        landmarks, landmark_graph = self._landmarks(self._maps, poses, self._graph_of.__getitem__)
         return GlobalMap(poses=poses, landmarks=landmarks, graph_of=dict(self._graph_of), landmark_graph=landmark_graph)
 
     # --------------------------------------------------------------- validation
@@ -300,26 +335,21 @@ class MapManager:
         """
         self._validate(local_map)
         t0 = time.perf_counter()
-        timings = Counter({"match": 0.0, "basis": 0.0, "solve": 0.0})
-        stats: Counter = Counter()
+        st = _Step()
+        timings = st.timings
         m = local_map
         key = m.key
         cycles_before = self._cycle_set()
 
         ts = time.perf_counter()
-        self._add_node(m, stats)
+        self._add_node(m, st.stats)
         timings["solve"] += time.perf_counter() - ts  # mostly the iSAM2 update of the new branch
 
         tm = time.perf_counter()
         overlaps = self._overlaps(m)
         solve_basis_before = timings["solve"] + timings["basis"]
-
-        candidates: list[FusionCandidate] = []
-        fusions: list[tuple[MapKey, MapKey, MapKey]] = []
-        graph_fusions: list[GraphFusion] = []
         for other, shared, ratio in overlaps:
-            cand = self._consider(other, key, shared, ratio, fusions, graph_fusions, candidates, stats, timings)
-            candidates.append(cand)
+            st.candidates.append(self._consider(other, key, shared, ratio, st))
         timings["match"] = time.perf_counter() - tm - (timings["solve"] + timings["basis"] - solve_basis_before)
 
         self._submissions += 1
@@ -333,27 +363,35 @@ class MapManager:
             index=int(m.index),
             key=key,
             node=self._node_of[key],
-            candidates=tuple(candidates),
-            fusions=tuple(fusions),
-            graph_fusions=tuple(graph_fusions),
+            candidates=tuple(st.candidates),
+            fusions=tuple(st.fusions),
+            graph_fusions=tuple(st.graph_fusions),
             cycles_before=len(cycles_before),
             cycles_after=len(cycles_after),
             basis_weight=float(self._basis.weight()),
             cycles_added=tuple(cycles_after[c] for c in cycles_after.keys() - cycles_before.keys()),
             cycles_removed=tuple(cycles_before[c] for c in cycles_before.keys() - cycles_after.keys()),
-            basis_stats=dict(stats),
+            basis_stats=dict(st.stats),
             timings=dict(timings),
+            loop_closures=tuple(st.loops),
+            chords_added=st.chords,
         )
 
     def propose_fusion(
-        self, a: MapKey, b: MapKey, measured: gtsam.Pose2 | np.ndarray, covariance: np.ndarray
+        self,
+        a: MapKey,
+        b: MapKey,
+        measured: gtsam.Pose2 | np.ndarray,
+        covariance: np.ndarray,
     ) -> FusionCandidate:
-        """Test (and, if consistent, apply) an externally proposed fusion of maps ``a`` and ``b``.
+        """Test (and, if consistent, apply) an externally proposed match of maps ``a`` and ``b``.
 
         ``measured`` is ``aTb``. The same tests as for overlap candidates
         apply; this is how an outside matcher (or a test injecting wrong
         matches) feeds the manager. A rejected or pending proposal leaves the
         map unchanged (a pending cross-graph pair is remembered).
+        Whether an accepted same-graph match fuses the maps or becomes a loop
+        closure follows ``fuse_overlap``, as for overlap candidates.
         """
         a, b = self._known(a), self._known(b)
         if a == b:
@@ -362,7 +400,7 @@ class MapManager:
         if z.shape != (3,) or not np.isfinite(z).all():
             raise ValueError(f"propose_fusion {a}–{b}: measured must be a finite (x, y, theta)")
         cov = check_covariance(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance")
-        return self._decide(a, b, z, cov, 0, 0.0, [], [], [], Counter(), Counter())
+        return self._decide(a, b, z, cov, 0, 0.0, _Step())
 
     # ----------------------------------------------------------- graph building
     def _new_fid(self) -> int:
@@ -412,6 +450,7 @@ class MapManager:
         self._next_index[robot] = int(m.index) + 1
         rows = {int(t): i for i, t in enumerate(np.asarray(m.tree_ids).tolist())}
         self._tree_sets[key] = rows
+        self._node_trees[key] = frozenset(rows)
         for t in rows:
             self._trees.setdefault(t, set()).add(key)
 
@@ -452,16 +491,17 @@ class MapManager:
         return res.pose, res.covariance * scale
 
     # ------------------------------------------------------------- decisions
-    def _consider(self, a, b, shared, ratio, fusions, graph_fusions, candidates, stats, timings):
+    def _consider(self, a, b, shared, ratio, st: _Step) -> FusionCandidate:
         try:
             z, cov = self._align(a, b)
         except (ValueError, np.linalg.LinAlgError) as e:
             kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
             self.counters["fusions_rejected"] += 1
             return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
-        return self._decide(a, b, z, cov, shared, ratio, fusions, graph_fusions, candidates, stats, timings)
+        return self._decide(a, b, z, cov, shared, ratio, st)
 
-    def _decide(self, a, b, z, cov, shared, ratio, fusions, graph_fusions, candidates, stats, timings):
+    def _decide(self, a, b, z, cov, shared, ratio, st: _Step) -> FusionCandidate:
+        """χ² test of a candidate; apply it as a fusion or a loop closure, or wait (cross-graph)."""
         same = self._graph_of[a] == self._graph_of[b]
         kind = "same-graph" if same else "cross-graph"
         if self._node_of[a] == self._node_of[b]:
@@ -473,10 +513,19 @@ class MapManager:
                 self.counters["fusions_rejected"] += 1
                 why = "test failed (singular covariance)" if chi2 is None else "inconsistent with the current estimate"
                 return FusionCandidate(a, b, kind, shared, ratio, chi2, self.threshold, "rejected", why)
-            self._fuse_same_graph(a, b, z, cov, fusions, stats, timings)
-            return FusionCandidate(a, b, kind, shared, ratio, chi2, self.threshold, "accepted")
+            overlap = self.node_overlap(a, b)
+            if overlap >= self.fuse_overlap:
+                self._fuse_same_graph(a, b, z, cov, st)
+                return FusionCandidate(
+                    a, b, kind, shared, ratio, chi2, self.threshold, "accepted", "", "fusion", overlap
+                )
+            chord = self._loop_closure(a, b, z, cov, st)
+            why = "partial overlap: a new basis chord" if chord else "partial overlap: on an existing basis edge"
+            return FusionCandidate(
+                a, b, kind, shared, ratio, chi2, self.threshold, "accepted", why, "loop closure", overlap
+            )
         # cross-graph (section IV-A): wait for min_paired_nodes agreeing pairs
-        pair = _Pair(a, b, z, cov)
+        pair = _Pair(a, b, z, cov, int(shared), float(ratio))
         group, worst = self._agreeing_pairs(pair)
         if len(group) < self.min_paired_nodes:
             self._pending.append(pair)
@@ -485,8 +534,11 @@ class MapManager:
                 a, b, kind, shared, ratio, worst if len(group) > 1 else None, self.threshold, "pending",
                 f"{len(group)} of {self.min_paired_nodes} agreeing pairs",
             )
-        self._fuse_graphs(group, worst, fusions, graph_fusions, candidates, stats, timings)
-        return FusionCandidate(a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion")
+        overlap = self.node_overlap(a, b)
+        _, actions = self._fuse_graphs(group, worst, st)
+        return FusionCandidate(
+            a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion", actions[id(pair)], overlap
+        )
 
     def _chi2_same_graph(self, a, b, z, cov) -> float | None:
         solver = self._solvers[self._graph_of[a]]
@@ -505,7 +557,7 @@ class MapManager:
         by ``a1Tb1 · b1Tb2 · (a2Tb2)⁻¹`` (graph Y's estimate and the two alignments).
         """
         if self._graph_of[p.a] != self._graph_of[q.a]:
-            p = _Pair(p.b, p.a, as_xyt(pose2(p.measured).inverse()), self._inverse_cov(p))
+            p = p.flipped(self._inverse_cov(p))
         sx, sy = self._solvers[self._graph_of[p.a]], self._solvers[self._graph_of[p.b]]
         if (p.a, p.b) == (q.a, q.b):
             return None
@@ -549,17 +601,47 @@ class MapManager:
         return group, worst
 
     # ---------------------------------------------------------------- fusing
-    def _fuse_same_graph(self, a, b, z, cov, fusions, stats, timings) -> MapKey:
+    def _fuse_same_graph(self, a, b, z, cov, st: _Step) -> MapKey:
         ts = time.perf_counter()
         solver = self._solvers[self._graph_of[a]]
         fid = self._new_fid()
         f = PoseFactor("fusion", a, b, np.asarray(z, float), np.asarray(cov, float))
         solver.update({fid: f})
         self._factors[fid] = f
-        timings["solve"] += time.perf_counter() - ts
-        return self._contract(a, b, fid, fusions, stats, timings)
+        st.timings["solve"] += time.perf_counter() - ts
+        return self._contract(a, b, fid, st)
 
-    def _contract(self, a, b, fid, fusions, stats, timings) -> MapKey:
+    def _loop_closure(self, a, b, z, cov, st: _Step) -> bool:
+        """Add a loop-closure factor between maps of distinct nodes; True if it became a new basis chord."""
+        ts = time.perf_counter()
+        solver = self._solvers[self._graph_of[a]]
+        fid = self._new_fid()
+        f = PoseFactor("loop", a, b, np.asarray(z, float), np.asarray(cov, float))
+        solver.update({fid: f})
+        self._factors[fid] = f
+        st.timings["solve"] += time.perf_counter() - ts
+        return self._link(a, b, fid, st)
+
+    def _link(self, a, b, fid, st: _Step) -> bool:
+        """Record loop factor ``fid`` on the basis edge between the nodes of maps a and b (a chord if new)."""
+        na, nb = self._node_of[a], self._node_of[b]
+        st.loops.append((a, b))
+        self.counters["loop_closures"] += 1
+        if nb in self._adjacent[na]:  # the basis already relates the two nodes: one more factor on that edge
+            self._adjacent[na][nb].add(fid)
+            self._adjacent[nb][na].add(fid)
+            return False
+        tb = time.perf_counter()
+        self._basis.add_edge(na, nb, self._edge_weight([fid]))
+        st.timings["basis"] += time.perf_counter() - tb
+        st.stats.update(self._basis.stats)
+        self._adjacent[na][nb] = {fid}
+        self._adjacent[nb][na] = {fid}
+        st.chords += 1
+        self.counters["chords"] += 1
+        return True
+
+    def _contract(self, a, b, fid, st: _Step) -> MapKey:
         """Fuse the basis nodes of maps a and b (their variables are already tied by factor ``fid``)."""
         na, nb = self._node_of[a], self._node_of[b]
         neighbours: dict[MapKey, set[int]] = {}
@@ -573,8 +655,8 @@ class MapManager:
         weights = {x: self._edge_weight(fids) for x, fids in neighbours.items()}
         tb = time.perf_counter()
         survivor = self._basis.fuse(na, nb, weights=weights)
-        timings["basis"] += time.perf_counter() - tb
-        stats.update(self._basis.stats)
+        st.timings["basis"] += time.perf_counter() - tb
+        st.stats.update(self._basis.stats)
         gone = nb if survivor == na else na
         for x in neighbours:
             self._adjacent[x].pop(na, None)
@@ -584,9 +666,10 @@ class MapManager:
         self._adjacent[survivor] = neighbours
         self._internal[survivor] = self._internal.pop(na) | self._internal.pop(nb) | between | {fid}
         self._members[survivor] = self._members.pop(na) + self._members.pop(nb)
+        self._node_trees[survivor] = self._node_trees.pop(na) | self._node_trees.pop(nb)
         for k in self._members[survivor]:
             self._node_of[k] = survivor
-        fusions.append((na, nb, survivor))
+        st.fusions.append((na, nb, survivor))
         self.counters["fusions_accepted"] += 1
         return survivor
 
@@ -600,21 +683,41 @@ class MapManager:
             best = min(best, math.hypot(d.x(), d.y()))
         return max(MIN_EDGE_WEIGHT, best)
 
-    def _fuse_graphs(self, group, worst, fusions, graph_fusions, candidates, stats, timings) -> None:
-        """Section IV-A: merge two graphs through the agreeing pairs in ``group``."""
+    def _fuse_graphs(self, group: list[_Pair], worst: float, st: _Step) -> tuple[_Pair, dict[int, str]]:
+        """Section IV-A: merge two graphs through the agreeing pairs in ``group``.
+
+        The pair whose nodes overlap most fuses its two nodes, which joins the
+        graphs (``CycleBasis.fuse`` across graphs: the only way the basis joins
+        two graphs). The other agreeing pairs, now within one graph, are
+        fusions when their nodes' overlap (after the fusions before them)
+        reaches ``fuse_overlap`` and loop closures below it. Returns the
+        joining pair and each pair's action, by ``id(pair)``.
+        """
         ts = time.perf_counter()
         roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
         kept = min(roots, key=lambda r: (r.robot, r.index))  # robot 1 has the highest priority
         (absorbed,) = roots - {kept}
-        # orient every pair as (map in kept graph, map in absorbed graph)
-        oriented = []
-        for p in group:
-            if self._graph_of[p.a] != kept:
-                p = _Pair(p.b, p.a, as_xyt(pose2(p.measured).inverse()), self._inverse_cov(p))
-            oriented.append(p)
-        first = oriented[0]
+        overlaps = [self.node_overlap(p.a, p.b) for p in group]
+        order = sorted(range(len(group)), key=lambda i: (-overlaps[i], -group[i].ratio, i))
+        # decide every pair's kind up front, following the node fusions the earlier pairs make
+        trees = {}
+        node = dict(self._node_of)
+        plan = []  # (pair in the group, pair oriented kept -> absorbed, fuse?)
+        for j, i in enumerate(order):
+            p = group[i]
+            q = p if self._graph_of[p.a] == kept else p.flipped(self._inverse_cov(p))
+            na, nb = node[q.a], node[q.b]
+            ta, tb = trees.get(na, self._node_trees[na]), trees.get(nb, self._node_trees[nb])
+            fuse = na == nb or j == 0 or len(ta & tb) / max(1, len(ta | tb)) >= self.fuse_overlap
+            if fuse and na != nb:
+                trees[na] = trees[nb] = ta | tb
+                for k, n in node.items():
+                    if n == nb:
+                        node[k] = na
+            plan.append((p, q, fuse))
+        first = plan[0][1]
         sk, sa = self._solvers[kept], self._solvers[absorbed]
-        # kTa: the absorbed graph's frame in the kept graph's frame, from the first pair
+        # kTa: the absorbed graph's frame in the kept graph's frame, from the joining pair
         kTa = sk.estimate(first.a).compose(pose2(first.measured)).compose(sa.estimate(first.b).inverse())
         moved = {fid: f for fid, f in sa.factors.items() if f.kind != "prior"}
         values = {k: kTa.compose(p) for k, p in sa.estimates().items()}
@@ -623,8 +726,9 @@ class MapManager:
             for s in self._internal.values():
                 s.discard(fid)
         new = {}
-        for p in oriented:
-            new[self._new_fid()] = PoseFactor("fusion", p.a, p.b, np.asarray(p.measured), np.asarray(p.covariance))
+        for _, q, fuse in plan:
+            kind = "fusion" if fuse else "loop"
+            new[self._new_fid()] = PoseFactor(kind, q.a, q.b, np.asarray(q.measured), np.asarray(q.covariance))
         sk.update({**moved, **new}, values, iterate=True)
         self._factors.update(new)
         for k, r in self._graph_of.items():
@@ -632,25 +736,28 @@ class MapManager:
                 self._graph_of[k] = kept
         del self._solvers[absorbed]
         self._pending = [q for q in self._pending if q not in group]
-        timings["solve"] += time.perf_counter() - ts
-        pairs = []
-        for (fid, f), p in zip(new.items(), oriented):
-            pairs.append((p.a, p.b))
-            if self._node_of[p.a] != self._node_of[p.b]:
-                self._contract(p.a, p.b, fid, fusions, stats, timings)
+        st.timings["solve"] += time.perf_counter() - ts
+        actions: dict[int, str] = {}
+        for (fid, f), (p, q, fuse) in zip(new.items(), plan):
+            actions[id(p)] = "fusion" if fuse else "loop closure"
+            if self._node_of[q.a] == self._node_of[q.b]:
+                self._internal[self._node_of[q.a]].add(fid)
+            elif fuse:
+                self._contract(q.a, q.b, fid, st)
             else:
-                self._internal[self._node_of[p.a]].add(fid)
+                self._link(q.a, q.b, fid, st)
         self.counters["graph_fusions"] += 1
-        graph_fusions.append(GraphFusion(kept_root=kept, absorbed_root=absorbed, pairs=tuple(pairs), chi2=float(worst)))
+        st.graph_fusions.append(
+            GraphFusion(kept_root=kept, absorbed_root=absorbed, pairs=tuple((q.a, q.b) for _, q, _ in plan), chi2=float(worst))
+        )
         # pairs left waiting between these two graphs are now same-graph candidates
         leftovers = [q for q in self._pending if self._graph_of[q.a] == self._graph_of[q.b]]
         self._pending = [q for q in self._pending if q not in leftovers]
         for q in leftovers:
-            cand = self._decide(q.a, q.b, q.measured, q.covariance, 0, 0.0, fusions, graph_fusions, candidates, stats, timings)
-            candidates.append(
-                FusionCandidate(cand.a, cand.b, cand.kind, cand.shared_trees, cand.shared_ratio, cand.chi2,
-                                cand.threshold, cand.decision, "waiting pair re-tested after graph fusion")
-            )
+            cand = self._decide(q.a, q.b, q.measured, q.covariance, q.shared, q.ratio, st)
+            note = "waiting pair re-tested after graph fusion"
+            st.candidates.append(dataclasses.replace(cand, reason=f"{note}: {cand.reason}" if cand.reason else note))
+        return plan[0][0], actions
 
     # ---------------------------------------------------------------- basis
     def _cycle_set(self) -> dict[frozenset, tuple]:
@@ -758,7 +865,7 @@ class MapManager:
         est = solver.estimates()
         poses = {k: out_corr.compose(p) for k, p in est.items()}
         covs = {k: solver.marginal_covariance(k) for k in est} if covariances else {}
-        landmarks, _ = self._landmarks({k: self._maps[k] for k in est}, poses, lambda k: root)
+        landmarks, _ = self._landmarks(est, poses, lambda k: root)
         return RegionalMap(
             center=node,
             nodes=region.nodes,
@@ -772,27 +879,68 @@ class MapManager:
         )
 
     # --------------------------------------------------------------- helpers
-    def _landmarks(self, maps: Mapping[MapKey, LocalMap], poses, graph_of) -> tuple[dict, dict]:
-        """Information-weighted mean of each tree over the maps that saw it, per graph (highest priority wins)."""
-        acc: dict[tuple[MapKey, int], list] = {}
-        for k, m in maps.items():
-            if k not in poses:
-                continue
-            T = poses[k]
-            R = T.rotation().matrix()
-            t = np.array([T.x(), T.y()])
-            g = graph_of(k)
-            for tid, p, c in zip(np.asarray(m.tree_ids).tolist(), np.asarray(m.trees), np.asarray(m.tree_covariances)):
-                info = np.linalg.inv(R @ c @ R.T)
-                slot = acc.setdefault((g, int(tid)), [np.zeros((2, 2)), np.zeros(2)])
-                slot[0] += info
-                slot[1] += info @ (R @ p + t)
-        landmarks: dict[int, np.ndarray] = {}
-        landmark_graph: dict[int, MapKey] = {}
-        for (g, tid), (info, vec) in sorted(acc.items(), key=lambda x: ((x[0][0].robot, x[0][0].index), x[0][1])):
-            if tid not in landmarks:
-                landmarks[tid] = np.linalg.solve(info, vec)
-                landmark_graph[tid] = g
+    def _tree_table(self) -> tuple[dict[MapKey, tuple[int, int]], np.ndarray, np.ndarray, np.ndarray]:
+        """Every map's trees in one table: (rows of each map, positions, covariances, tree ids); cached."""
+        if self._tree_cache is None or self._tree_cache[0] != len(self._maps):
+            rows, start = {}, 0
+            for k, m in self._maps.items():
+                n = len(m.tree_ids)
+                rows[k] = (start, start + n)
+                start += n
+            maps = list(self._maps.values())
+            pts = np.concatenate([np.asarray(m.trees, float).reshape(-1, 2) for m in maps]) if maps else np.zeros((0, 2))
+            covs = (
+                np.concatenate([np.asarray(m.tree_covariances, float).reshape(-1, 2, 2) for m in maps])
+                if maps else np.zeros((0, 2, 2))
+            )
+            ids = np.concatenate([np.asarray(m.tree_ids, np.int64) for m in maps]) if maps else np.zeros(0, np.int64)
+            self._tree_cache = (len(self._maps), rows, pts, covs, ids)
+        return self._tree_cache[1:]
+
+    def _landmarks(self, keys: Iterable[MapKey], poses, graph_of) -> tuple[dict, dict]:
+        """Information-weighted mean of each tree over the maps that saw it, per graph (highest priority wins).
+
+        ``graph_of(key)`` names the graph (its root) a map's trees are pooled in.
+        Vectorised over all sightings: O(total trees of ``keys``).
+        """
+        keys = [k for k in keys if k in poses]
+        if not keys:
+            return {}, {}
+        rows, pts, covs, ids = self._tree_table()
+        spans = [rows[k] for k in keys]
+        counts = np.array([b - a for a, b in spans])
+        if counts.sum() == 0:
+            return {}, {}
+        sel = np.concatenate([np.arange(a, b) for a, b in spans])
+        xyt = np.array([(poses[k].x(), poses[k].y(), poses[k].theta()) for k in keys])
+        roots = [graph_of(k) for k in keys]
+        ranked = sorted(set(roots), key=lambda r: (r.robot, r.index))
+        rank = {r: i for i, r in enumerate(ranked)}
+        g = np.repeat(np.array([rank[r] for r in roots]), counts)
+        c, s_ = np.repeat(np.cos(xyt[:, 2]), counts), np.repeat(np.sin(xyt[:, 2]), counts)
+        p, cv, tid = pts[sel], covs[sel], ids[sel]
+        world = np.stack(
+            [c * p[:, 0] - s_ * p[:, 1] + np.repeat(xyt[:, 0], counts), s_ * p[:, 0] + c * p[:, 1] + np.repeat(xyt[:, 1], counts)],
+            axis=1,
+        )
+        R = np.stack([np.stack([c, -s_], 1), np.stack([s_, c], 1)], 1)  # (n, 2, 2)
+        W = np.einsum("nij,njk,nlk->nil", R, cv, R)  # R Σ Rᵀ
+        det = W[:, 0, 0] * W[:, 1, 1] - W[:, 0, 1] * W[:, 1, 0]
+        info = np.stack([np.stack([W[:, 1, 1], -W[:, 0, 1]], 1), np.stack([-W[:, 1, 0], W[:, 0, 0]], 1)], 1) / det[:, None, None]
+        vec = np.einsum("nij,nj->ni", info, world)
+        group_key = g * (int(tid.max()) + 1) + tid
+        groups, inv = np.unique(group_key, return_inverse=True)
+        n = len(groups)
+        I = np.stack([np.bincount(inv, info[:, i, j], n) for i in range(2) for j in range(2)], 1).reshape(n, 2, 2)
+        v = np.stack([np.bincount(inv, vec[:, i], n) for i in range(2)], 1)
+        det = I[:, 0, 0] * I[:, 1, 1] - I[:, 0, 1] * I[:, 1, 0]
+        mean = np.stack([I[:, 1, 1] * v[:, 0] - I[:, 0, 1] * v[:, 1], I[:, 0, 0] * v[:, 1] - I[:, 1, 0] * v[:, 0]], 1)
+        mean /= det[:, None]
+        group_tid = groups % (int(tid.max()) + 1)
+        group_rank = groups // (int(tid.max()) + 1)
+        # groups are sorted by (graph rank, tree id): the first group of a tree is its highest-priority graph
+        _, first = np.unique(group_tid, return_index=True)
+        first.sort()
+        landmarks = {int(group_tid[i]): mean[i] for i in first}
+        landmark_graph = {int(group_tid[i]): ranked[int(group_rank[i])] for i in first}
         return landmarks, landmark_graph
-
-

@@ -229,11 +229,14 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
 
     seg_len = config.local_maps.segment_length
     keep = config.local_maps.keep_remainder
+    odo = getattr(config.local_maps, "odometry_sigma_scale", 1.0)
     counts = tuple(config.protocol.maps_per_robot)
     if config.data.source == "victoria_park":
         data = victoria_park(config.data.path or None)
         t0 = time.perf_counter()
-        maps = build_local_maps(data, seg_len, robot=1, progress=progress, keep_remainder=keep)
+        maps = build_local_maps(
+            data, seg_len, robot=1, progress=progress, keep_remainder=keep, odometry_sigma_scale=odo
+        )
         seconds = time.perf_counter() - t0
         by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
         return Stream(by_robot, schedule(by_robot), "victoria_park", seconds)
@@ -263,7 +266,9 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     seconds = 0.0
     for r, run in enumerate(park.runs, start=1):
         t0 = time.perf_counter()
-        maps = build_local_maps(run, seg_len, robot=r, progress=_progress, keep_remainder=keep)
+        maps = build_local_maps(
+            run, seg_len, robot=r, progress=_progress, keep_remainder=keep, odometry_sigma_scale=odo
+        )
         seconds += time.perf_counter() - t0
         if counts:
             maps = maps[: counts[r - 1]]

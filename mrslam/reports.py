@@ -33,7 +33,14 @@ class FusionCandidate:
     test could be made, e.g. a cross-graph pair still waiting for partners),
     ``threshold`` the χ² bound at the configured confidence. ``decision`` is one
     of ``"accepted"``, ``"rejected"``, ``"pending"`` (cross-graph pair waiting for
-    ``min_paired_nodes``) or ``"redundant"`` (already the same node).
+    ``min_paired_nodes``) or ``"redundant"`` (already the same node). ``action``
+    says what an accepted candidate became: ``"fusion"`` (the two maps' nodes
+    fused: their overlap at or above ``fusion.fuse_overlap``, or the pair that
+    joined two graphs), ``"loop closure"`` (a partial overlap: a
+    BetweenFactorPose2 between two nodes that stay distinct, a basis chord
+    unless the nodes were already adjacent); empty otherwise. ``node_overlap``
+    is that overlap (shared / all trees of the two nodes, see
+    ``MapManager.node_overlap``) when it was read.
     """
 
     a: Hashable
@@ -45,6 +52,8 @@ class FusionCandidate:
     threshold: float | None
     decision: Literal["accepted", "rejected", "pending", "redundant"]
     reason: str = ""
+    action: Literal["fusion", "loop closure", ""] = ""
+    node_overlap: float | None = None
 
 
 @dataclass(frozen=True)
@@ -76,7 +85,7 @@ class StepReport:
     candidates : tuple[FusionCandidate, ...]
         Every fusion candidate examined.
     fusions : tuple[tuple[Hashable, Hashable, Hashable], ...]
-        Accepted node fusions ``(u, v, survivor)`` in the order applied.
+        Node fusions applied ``(u, v, survivor)``, in order.
     graph_fusions : tuple[GraphFusion, ...]
         Graph (robot) fusions made in this step.
     cycles_before, cycles_after : int
@@ -89,6 +98,12 @@ class StepReport:
         ``CycleBasis.stats`` summed over the step's basis operations.
     timings : Mapping[str, float]
         Seconds spent per phase: ``"match"``, ``"basis"``, ``"solve"``, ``"total"``.
+    loop_closures : tuple[tuple[Hashable, Hashable], ...]
+        Loop-closure factors added ``(map a, map b)``, in order (partial overlaps
+        accepted as constraints between distinct nodes).
+    chords_added : int
+        How many of them became a new basis chord (the others joined an existing
+        basis edge between the same two nodes).
     """
 
     submission: int
@@ -107,6 +122,8 @@ class StepReport:
     cycles_removed: tuple[tuple[Hashable, ...], ...] = ()
     basis_stats: Mapping[str, int] = field(default_factory=dict)
     timings: Mapping[str, float] = field(default_factory=dict)
+    loop_closures: tuple[tuple[Hashable, Hashable], ...] = ()
+    chords_added: int = 0
 
     @property
     def accepted(self) -> int:

@@ -43,6 +43,7 @@ def replay(
     verify: bool = False,
     on_step: Callable[[StepReport, Any], None] | None = None,
     *,
+    max_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     stream: Any = None,
 ) -> ReplayResult:
@@ -55,6 +56,9 @@ def replay(
         After each submission compare the incremental basis with :func:`mrslam.mcb.depina`.
     on_step : callable(StepReport, MapManager), optional
         Called after each submission (e.g. the rerun viewer). Its exceptions propagate.
+    max_steps : int, optional
+        Stop after this many protocol steps (every robot's first ``max_steps``
+        maps); ``summary["steps"]`` is then the number of steps run.
     progress : callable(done, total), optional
         Passed to :func:`mrslam.protocol.load_stream` while local maps are built.
     stream : mrslam.protocol.Stream, optional
@@ -63,9 +67,30 @@ def replay(
     Returns
     -------
     ReplayResult
-        ``summary`` has ``maps, robots, steps, fusions_accepted, fusions_rejected,
-        graph_fusions, graphs, cycles, basis_weight, verify_checks,
-        verify_mismatches, seconds`` and a few more.
+        ``summary`` has
+
+        - ``maps`` (submissions), ``robots``, ``steps`` (protocol steps run);
+        - ``fusions_accepted``: node fusions applied (strong overlaps, and the
+          pairs that joined or followed a graph fusion), the sum of
+          ``len(report.fusions)``; ``loop_closures``: partial overlaps accepted
+          as loop-closure factors between distinct nodes, of which ``chords``
+          became new basis chords; ``fusions_rejected``: candidates the χ²
+          test (or the alignment) refused; ``fusions_redundant``: candidates
+          whose maps were already one node; ``pairs_pending``;
+        - ``graph_fusions``, ``graphs`` (left), ``nodes``, ``cycles``,
+          ``basis_weight``;
+        - ``verify_checks``, ``verify_mismatches`` (basis weight differs from
+          de Pina's), ``verify_identical`` (same cycle sets too);
+        - seconds: ``seconds_local_maps`` (building the local maps),
+          ``seconds_match`` (overlaps, alignments, χ² tests),
+          ``seconds_basis`` (``CycleBasis`` updates), ``seconds_solve``
+          (iSAM2 updates), ``seconds_submit`` (all of ``submit``),
+          ``seconds_verify``, ``seconds`` (the whole call).
+
+    Raises
+    ------
+    ValueError
+        ``max_steps`` is not a positive integer.
 
     Examples
     --------
@@ -77,6 +102,8 @@ def replay(
     from .manager import MapManager
     from .protocol import load_stream
 
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+        raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()
     if stream is None:
         stream = load_stream(config, progress=progress)
@@ -84,11 +111,18 @@ def replay(
     steps = []
     checks = mismatches = identical = 0
     t_submit = t_verify = 0.0
+    phases = {"match": 0.0, "basis": 0.0, "solve": 0.0}
+    steps_run = 0
     for step, local_map in stream.order:
+        if max_steps is not None and step >= max_steps:
+            break
+        steps_run = max(steps_run, step + 1)
         ts = time.perf_counter()
         report = manager.submit(local_map, step=step)
         t_submit += time.perf_counter() - ts
         steps.append(report)
+        for phase in phases:
+            phases[phase] += float(report.timings.get(phase, 0.0))
         if verify:
             tv = time.perf_counter()
             same_weight, same_cycles = verify_basis(manager)
@@ -103,8 +137,10 @@ def replay(
         "source": stream.source,
         "maps": len(steps),
         "robots": len(stream.maps_by_robot),
-        "steps": stream.steps,
+        "steps": steps_run,
         "fusions_accepted": int(c["fusions_accepted"]),
+        "loop_closures": int(c["loop_closures"]),
+        "chords": int(c["chords"]),
         "fusions_rejected": int(c["fusions_rejected"]),
         "fusions_redundant": int(c["fusions_redundant"]),
         "pairs_pending": len(manager.pending),
@@ -117,6 +153,9 @@ def replay(
         "verify_mismatches": mismatches,
         "verify_identical": identical,
         "seconds_local_maps": float(stream.seconds),
+        "seconds_match": phases["match"],
+        "seconds_basis": phases["basis"],
+        "seconds_solve": phases["solve"],
         "seconds_submit": t_submit,
         "seconds_verify": t_verify,
         "seconds": time.perf_counter() - t0,

@@ -39,12 +39,20 @@ def test_fixed_sections_have_the_agreed_defaults():
     for name in DEFAULT_CONFIG_NAMES:
         cfg = default_config(name)
         assert dataclasses.asdict(cfg.fusion) == {
-            "min_shared_trees": 4, "min_shared_ratio": 0.3, "confidence": 0.99, "min_paired_nodes": 2,
+            "min_shared_trees": 4, "min_shared_ratio": 0.3, "fuse_overlap": 0.5, "confidence": 0.99,
+            "min_paired_nodes": 2,
         }
         assert cfg.regional.hops == 2
         assert cfg.solver.relinearize_threshold == 0.01 and cfg.solver.relinearize_skip == 1
         assert cfg.solver.root_prior_sigmas == (0.001, 0.001, 0.0001)
         assert isinstance(cfg.fusion.min_shared_ratio, float) and isinstance(cfg.fusion.min_shared_trees, int)
+
+
+def test_odometry_noise_scale_is_the_data_sets_calibration():
+    # Victoria Park's file states odometry noise about 10x smaller than its drift (README); synthetic noise is true
+    assert default_config("victoria_park").local_maps.odometry_sigma_scale == 10.0
+    assert default_config("synthetic").local_maps.odometry_sigma_scale == 1.0
+    assert default_config("synthetic_large").local_maps.odometry_sigma_scale == 1.0
 
 
 def test_synthetic_defaults():
@@ -114,6 +122,9 @@ def _write(tmp_path, text: str) -> Path:
         ("[fusion]\nmin_shared_ratio = 1.5\n", ["min_shared_ratio", "[0, 1]"]),
         ("[fusion]\nmin_paired_nodes = 0\n", ["min_paired_nodes", ">= 1"]),
         ("[local_maps]\nsegment_length = 0\n", ["[local_maps]", "segment_length", "> 0"]),
+        ("[local_maps]\nodometry_sigma_scale = 0\n", ["[local_maps]", "odometry_sigma_scale", "> 0"]),
+        ("[fusion]\nfuse_overlap = 0\n", ["[fusion]", "fuse_overlap", "(0, 1]"]),
+        ("[fusion]\nfuse_overlap = 1.5\n", ["[fusion]", "fuse_overlap", "(0, 1]"]),
         ("[regional]\nhops = -1\n", ["[regional]", "hops", ">= 0"]),
         ("[protocol]\nremainder = 'keep'\n", ["[protocol]", "remainder", "drop", "last_robot", "extra_robot"]),
         ("[protocol]\nmaps_per_robot = [21, 0]\n", ["maps_per_robot", "positive"]),
@@ -159,10 +170,12 @@ def test_configs_are_frozen():
     st.floats(0.001, 0.999),
     st.integers(1, 10),
     st.lists(st.integers(1, 30), max_size=8),
+    st.floats(0.001, 1.0),
 )
-def test_valid_values_round_trip(trees, ratio, confidence, paired, counts):
+def test_valid_values_round_trip(trees, ratio, confidence, paired, counts, overlap):
     table = {
-        "fusion": {"min_shared_trees": trees, "min_shared_ratio": ratio, "confidence": confidence, "min_paired_nodes": paired},
+        "fusion": {"min_shared_trees": trees, "min_shared_ratio": ratio, "fuse_overlap": overlap,
+                   "confidence": confidence, "min_paired_nodes": paired},
         "protocol": {"maps_per_robot": counts},
     }
     cfg = config_from_dict(table)

@@ -87,9 +87,10 @@ def _bad_inputs(stream, mgr):
      "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
-    # 40 submissions in: several graphs fused, some fusions accepted and rejected
+    # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
     mgr = _manager_after(vp_stream, 40)
-    assert mgr.counters["graph_fusions"] >= 1 and mgr.counters["fusions_rejected"] >= 1
+    c = mgr.counters
+    assert c["graph_fusions"] >= 1 and c["fusions_accepted"] >= 1 and c["chords"] >= 1 and mgr.basis.cycles()
     before = snapshot(mgr)
     bad, message = _bad_inputs(vp_stream, mgr)[case]
     with pytest.raises(SubmitError, match=message) as info:

@@ -16,7 +16,7 @@ import numpy as np
 
 __all__ = ["PoseFactor", "check_covariance"]
 
-FactorKind = Literal["branch", "fusion", "prior"]
+FactorKind = Literal["branch", "fusion", "loop", "prior"]
 
 
 def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "covariance") -> np.ndarray:
@@ -57,9 +57,12 @@ class PoseFactor:
 
     Attributes
     ----------
-    kind : {"branch", "fusion", "prior"}
+    kind : {"branch", "fusion", "loop", "prior"}
         ``branch``: a map's ``to_next`` (``a`` = the map, ``b`` = the next map);
-        ``fusion``: an accepted tree alignment between two overlapping maps;
+        ``fusion``: an accepted tree alignment between two strongly overlapping
+        maps, which share one basis node;
+        ``loop``: an accepted tree alignment between two partially overlapping
+        maps, which stay distinct nodes (a loop-closure chord of the basis);
         ``prior``: anchors a graph's root (``b`` is None, ``measured`` is the pose).
     a, b : Hashable
         Map keys; the factor measures ``aTb``.
