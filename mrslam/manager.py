@@ -789,10 +789,12 @@ class MapManager:
             when ``radius`` is not given either).
         covariances : bool
             Compute the marginal covariance of each pose.
-        cycle_basis : {"minimum", "fundamental"}
+        cycle_basis : {"minimum", "fundamental", "all"}
             Which cycle basis supplies the constraints: the incremental MCB
             (default), or the fundamental basis of the same spanning tree (for
-            comparison).
+            comparison); ``"all"`` takes every basis edge among the region's
+            nodes whatever its cycles (the most a region of these nodes can
+            know; a reference for benchmarks).
 
         Returns
         -------
@@ -810,8 +812,8 @@ class MapManager:
         """
         t0 = time.perf_counter()
         ckey = self._known(center)
-        if cycle_basis not in ("minimum", "fundamental"):
-            raise ValueError(f"cycle_basis must be 'minimum' or 'fundamental', got {cycle_basis!r}")
+        if cycle_basis not in ("minimum", "fundamental", "all"):
+            raise ValueError(f"cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
         if hops is None and radius is None:
             hops = self.regional_hops
         node = self._node_of[ckey]
@@ -824,11 +826,15 @@ class MapManager:
             return math.hypot(d.x(), d.y())
 
         nodes = region_nodes(graph, node, hops=hops, radius=radius, distance=distance)
-        if cycle_basis == "minimum":
-            cycles = [tuple(c.nodes) for c in self._basis.cycles()]
-        else:
+        if cycle_basis == "fundamental":
             cycles = fundamental_cycles(graph.subgraph(nx.node_connected_component(graph, node)))
-        region = select_region(graph, cycles, node, nodes)
+        else:
+            cycles = [tuple(c.nodes) for c in self._basis.cycles()]
+        if cycle_basis == "all":  # every edge among the region's nodes, as a two-node "cycle"
+            region = select_region(graph, cycles + list(graph.subgraph(nodes).edges()), node, nodes)
+            region = dataclasses.replace(region, cycles=tuple(c for c in region.cycles if len(c) > 2))
+        else:
+            region = select_region(graph, cycles, node, nodes)
         fids: set[int] = set()
         for u, v in region.edges:
             fids |= self._adjacent[u][v]

@@ -9,8 +9,15 @@ fundamental cycle basis of the same graph, and compares
 - the time of a regional solve (from scratch) with a full batch
   Levenberg–Marquardt solve of the whole graph (same initial values).
 
-Usage: python scripts/bench_regional.py [--robots 4] [--distance 5200] [--size 500]
-       [--trees 5000] [--sensor-range 8] [--centres 20] [--hops 2] [--seed 0]
+A third row per park, ``all``, solves the same hop region from every basis edge
+among its nodes, whatever the cycles: the most a region of those nodes can
+know, so the error no cycle selection can beat.
+
+One park per ``--sensor-range`` (the sensor range sets how much maps overlap,
+hence how many loop closures and cycles a region holds).
+
+Usage: python scripts/bench_regional.py [--robots 8] [--distance 2600] [--size 700]
+       [--trees 10000] [--sensor-range 8 10 12 14] [--centres 20] [--hops 2] [--seed 0]
 """
 
 from __future__ import annotations
@@ -27,7 +34,11 @@ from mrslam.backend.solver import as_xyt, batch_solve
 from mrslam.config import default_config
 from mrslam.protocol import load_stream
 
-__all__ = ["park_config", "relative_errors", "evaluate", "main"]
+#: Regional maps compared: from the MCB, from the fundamental basis of the same spanning
+#: tree, and from every basis edge among the region's nodes (the most those nodes can know).
+BASES = ("minimum", "fundamental", "all")
+
+__all__ = ["park_config", "relative_errors", "evaluate", "run_world", "main"]
 
 
 def park_config(robots=4, distance=5200.0, size=500.0, trees=5000, sensor_range=8.0, seed=0):
@@ -62,7 +73,7 @@ def evaluate(manager, truth, centres, hops=2):
     rows = []
     for c in centres:
         row = {"center": str(c)}
-        for basis in ("minimum", "fundamental"):
+        for basis in BASES:
             manager._regions.clear()  # time a solve from scratch
             reg = manager.regional_map(c, hops=hops, covariances=False, cycle_basis=basis)
             err = relative_errors(reg.poses, truth, reg.center)
@@ -76,24 +87,13 @@ def evaluate(manager, truth, centres, hops=2):
     return rows
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", type=int, default=4)
-    ap.add_argument("--distance", type=float, default=5200.0)
-    ap.add_argument("--size", type=float, default=500.0)
-    ap.add_argument("--trees", type=int, default=5000)
-    ap.add_argument("--sensor-range", type=float, default=8.0)
-    ap.add_argument("--centres", type=int, default=20)
-    ap.add_argument("--hops", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    a = ap.parse_args(argv)
-    cfg = park_config(a.robots, a.distance, a.size, a.trees, a.sensor_range, a.seed)
+def run_world(a, sensor_range):
+    """Replay one park and measure it: (summary line, table rows, batch seconds)."""
+    cfg = park_config(a.robots, a.distance, a.size, a.trees, sensor_range, a.seed)
     stream = load_stream(cfg)
     res = mrslam.replay(cfg, stream=stream)
     mgr = res.manager
     s = res.summary
-    print(f"maps {s['maps']}  nodes {s['nodes']}  cycles {s['cycles']}  graphs {s['graphs']}  "
-          f"fusions {s['fusions_accepted']} accepted / {s['fusions_rejected']} rejected  submit {s['seconds_submit']:.1f} s")
     root = mgr.graphs()[0]
     nodes = sorted((n for n in mgr.basis.graph() if mgr.root_of(n) == root), key=str)
     rng = np.random.default_rng(a.seed)
@@ -102,25 +102,49 @@ def main(argv=None):
     keys = [k for k in mgr.global_map().poses if mgr.root_of(k) == root]
     factors = [f for f in mgr.factors.values() if mgr.root_of(f.a) == root]
     initial = {k: mgr.estimate(k) for k in keys}
-    t_batch = []
-    for _ in range(3):
-        _, sec = batch_solve(factors, initial)
-        t_batch.append(sec)
-    batch = min(t_batch)
+    batch = min(batch_solve(factors, initial)[1] for _ in range(3))
+    line = (
+        f"sensor range {sensor_range:g} m: maps {s['maps']}, basis nodes {s['nodes']}, cycles {s['cycles']}, "
+        f"graphs {s['graphs']}; {s['fusions_accepted']} fusions, {s['loop_closures']} loop closures "
+        f"({s['chords']} chords), {s['fusions_rejected']} rejected; submit {s['seconds_submit']:.1f} s; "
+        f"full batch solve ({len(keys)} poses, {len(factors)} factors) {batch * 1e3:.1f} ms"
+    )
+    return line, rows, batch
 
-    def mean(basis, field):
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robots", type=int, default=8)
+    ap.add_argument("--distance", type=float, default=2600.0)
+    ap.add_argument("--size", type=float, default=700.0)
+    ap.add_argument("--trees", type=int, default=10000)
+    ap.add_argument("--sensor-range", type=float, nargs="+", default=[8.0, 10.0, 12.0, 14.0])
+    ap.add_argument("--centres", type=int, default=20)
+    ap.add_argument("--hops", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    results = []
+    for sr in a.sensor_range:
+        line, rows, batch = run_world(a, sr)
+        print(line, flush=True)
+        results.append((sr, rows, batch))
+
+    def mean(rows, basis, field):
         return float(np.mean([r[basis][field] for r in rows]))
 
-    print(f"\nfull batch solve ({len(keys)} poses, {len(factors)} factors): {batch * 1e3:.1f} ms\n")
-    print("| cycle basis | centres | poses per region | cycles per region | regional error (m) | "
+    print(f"\n{a.robots} robots x {a.distance:g} m in a {a.size:g} m park with {a.trees} trees; "
+          f"{a.hops}-hop regions around {a.centres} random centres\n")
+    print("| sensor range (m) | cycle basis | poses per region | cycles per region | regional error (m) | "
           "global error, same poses (m) | ratio | regional solve (ms) | speed-up vs batch |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for basis in ("minimum", "fundamental"):
-        err, gerr = mean(basis, "error"), mean(basis, "global_error")
-        sec = mean(basis, "seconds")
-        print(f"| {basis} | {len(rows)} | {mean(basis, 'poses'):.1f} | {mean(basis, 'cycles'):.1f} | {err:.3f} | "
-              f"{gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | {batch / sec:.0f}x |")
-    return rows
+    for sr, rows, batch in results:
+        for basis in BASES:
+            err, gerr = mean(rows, basis, "error"), mean(rows, basis, "global_error")
+            sec = mean(rows, basis, "seconds")
+            print(f"| {sr:g} | {basis} | {mean(rows, basis, 'poses'):.1f} | {mean(rows, basis, 'cycles'):.1f} | "
+                  f"{err:.3f} | {gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | "
+                  f"{batch / sec:.0f}x |")
+    return results
 
 
 if __name__ == "__main__":

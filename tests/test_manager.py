@@ -16,7 +16,8 @@ from mrslam.errors import SubmitError, UnknownKeyError
 from mrslam.keys import MapKey
 from mrslam.manager import MapManager
 from mrslam.protocol import load_stream
-from mrslam.runner import replay
+from mrslam.backend.chi2 import chi2_quantile
+from mrslam.runner import replay, verify_basis
 
 
 @pytest.fixture(scope="module")
@@ -183,3 +184,125 @@ def test_regional_map_is_updated_incrementally(vp_stream):
     assert set(fresh.poses) == set(again.poses)
     for k in fresh.poses:
         assert fresh.poses[k].equals(again.poses[k], 1e-2)
+
+
+# --------------------------------------------------------------------------- synthetic park (ground truth)
+def _truth_chi2(f, truth) -> float:
+    """χ² of a fusion / loop-closure factor's measurement against the true relative pose."""
+    true = gtsam.Pose2(*truth[f.a]).between(gtsam.Pose2(*truth[f.b]))
+    nu = gtsam.Pose2.Logmap(true.between(gtsam.Pose2(*f.measured)))
+    return float(nu @ np.linalg.solve(f.covariance, nu))
+
+
+@pytest.fixture(scope="module")
+def syn_stream():
+    return load_stream(default_config("synthetic"))
+
+
+@pytest.fixture(scope="module")
+def syn_clean(syn_stream):
+    return replay(default_config("synthetic"), stream=syn_stream, verify=True)
+
+
+def test_synthetic_park_fusions_and_loop_closures_agree_with_ground_truth(syn_stream, syn_clean):
+    mgr = syn_clean.manager
+    s = syn_clean.summary
+    assert s["graphs"] == 1 and s["verify_mismatches"] == 0
+    # not collapsed: distinct nodes with loop-closure chords, many basis cycles
+    assert s["nodes"] >= 20 and s["cycles"] >= 20 and s["loop_closures"] > s["fusions_accepted"]
+    matches = [f for f in mgr.factors.values() if f.kind in ("fusion", "loop")]
+    assert {f.kind for f in matches} == {"fusion", "loop"}
+    bound = chi2_quantile(0.999, 3)
+    worst = max(_truth_chi2(f, syn_stream.truth) for f in matches)
+    assert worst < bound, f"a fusion or loop closure contradicts the ground truth (chi2 {worst:.1f})"
+
+
+def test_accepted_candidates_fuse_or_close_loops_by_node_overlap(syn_clean):
+    mgr = syn_clean.manager
+    seen = set()
+    for r in syn_clean.steps:
+        assert len(r.loop_closures) >= r.chords_added
+        for c in r.candidates:
+            if c.decision != "accepted":
+                assert c.action == ""
+                continue
+            seen.add(c.action)
+            if c.reason != "graph fusion":  # the joining pair of a graph fusion always fuses
+                assert (c.action == "fusion") == (c.node_overlap >= mgr.fuse_overlap), c
+    assert seen == {"fusion", "loop closure"}
+    assert syn_clean.summary["fusions_accepted"] == sum(len(r.fusions) for r in syn_clean.steps)
+    assert syn_clean.summary["loop_closures"] == sum(len(r.loop_closures) for r in syn_clean.steps)
+
+
+def test_a_partial_overlap_adds_a_chord_between_distinct_nodes(syn_stream):
+    mgr = MapManager(default_config("synthetic"), robots=syn_stream.maps_by_robot.keys())
+    for _, m in syn_stream.order[:40]:
+        mgr.submit(m)
+    graph = mgr.basis.graph()
+    a = MapKey(1, 0)
+    # a map of robot 1 far along its own chain, whose node is not adjacent to r1:0's and shares no tree with it
+    b = next(
+        k for k in sorted(mgr.maps) if k.robot == 1 and k.index > 3 and mgr.node_of(k) != mgr.node_of(a)
+        and mgr.node_of(k) not in graph[mgr.node_of(a)] and mgr.node_overlap(a, k) == 0.0
+    )
+    cycles, factors = len(mgr.basis.cycles()), len(mgr.factors)
+    t = syn_stream.truth
+    aTb = gtsam.Pose2(*t[a]).between(gtsam.Pose2(*t[b]))
+    cand = mgr.propose_fusion(a, b, aTb, np.diag([0.3, 0.3, 0.02]) ** 2)
+    assert (cand.decision, cand.action, cand.node_overlap) == ("accepted", "loop closure", 0.0)
+    assert mgr.node_of(a) != mgr.node_of(b)  # the two maps stay distinct nodes
+    assert mgr.basis.edge_kind(mgr.node_of(a), mgr.node_of(b)) == "chord"
+    assert len(mgr.basis.cycles()) == cycles + 1 and len(mgr.factors) == factors + 1
+    (f,) = [f for f in mgr.factors.values() if f.kind == "loop" and {f.a, f.b} == {a, b}]
+    assert mgr.factors_of_edge(mgr.node_of(a), mgr.node_of(b)) == (f,)
+    mgr.basis.check()
+    assert verify_basis(mgr)[0]
+
+
+def test_false_candidates_are_never_accepted_synthetic_park(syn_stream, syn_clean):
+    cfg = default_config("synthetic")
+    on_step, proposed = _inject_false_candidates(seed=11, every=2)
+    dirty = replay(cfg, stream=syn_stream, on_step=on_step)
+    assert len(proposed) >= 30
+    assert {c.decision for c in proposed} <= {"rejected", "pending"}
+    assert sum(c.decision == "rejected" for c in proposed) >= 20
+    assert dirty.summary["graph_fusions"] == syn_clean.summary["graph_fusions"]
+    assert snapshot(dirty.manager, counters=False) == snapshot(syn_clean.manager, counters=False)
+
+
+def _relative_errors(poses, truth, center):
+    c, tc = poses[center], gtsam.Pose2(*truth[center])
+    return [
+        float(np.linalg.norm(c.between(p).translation() - tc.between(gtsam.Pose2(*truth[k])).translation()))
+        for k, p in poses.items() if k != center
+    ]
+
+
+@pytest.mark.slow
+def test_regional_maps_from_the_mcb_are_nearly_as_accurate_as_the_global_solve():
+    # a sparser park than the default: 2-hop regions are a small part of the map (README, regional benchmark)
+    cfg = default_config("synthetic")
+    syn = dataclasses.replace(cfg.data.synthetic, robots=4, distance=1300.0, size=(400.0, 400.0), trees=3300,
+                              sensor_range=10.0)
+    cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, synthetic=syn))
+    stream = load_stream(cfg)
+    mgr = replay(cfg, stream=stream).manager
+    assert mgr.graphs() == (MapKey(1, 0),)
+    gm = mgr.global_map()
+    nodes = sorted(mgr.basis.graph(), key=str)
+    centres = [nodes[i] for i in np.random.default_rng(0).choice(len(nodes), 20, replace=False)]
+    err = {"minimum": [], "fundamental": []}
+    glob = {"minimum": [], "fundamental": []}
+    size = {"minimum": [], "fundamental": []}
+    for c in centres:
+        for basis in err:
+            reg = mgr.regional_map(c, hops=2, covariances=False, cycle_basis=basis)
+            assert len(reg.poses) < len(gm.poses) / 4  # regional, not global
+            err[basis] += _relative_errors(reg.poses, stream.truth, reg.center)
+            glob[basis] += _relative_errors({k: gm.poses[k] for k in reg.poses}, stream.truth, reg.center)
+            size[basis].append(len(reg.poses))
+    ratio = {b: np.mean(err[b]) / np.mean(glob[b]) for b in err}
+    assert ratio["minimum"] <= 1.25, ratio
+    # the fundamental basis of the same graph gives fewer local cycles: smaller, less accurate regions
+    assert ratio["fundamental"] > ratio["minimum"]
+    assert np.mean(size["fundamental"]) < np.mean(size["minimum"])

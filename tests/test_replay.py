@@ -11,6 +11,7 @@ from mrslam.reports import ReplayResult, to_jsonable
 SUMMARY_KEYS = {
     "maps", "robots", "steps", "fusions_accepted", "fusions_rejected", "graph_fusions", "graphs",
     "cycles", "basis_weight", "verify_checks", "verify_mismatches", "seconds",
+    "loop_closures", "chords", "seconds_local_maps", "seconds_match", "seconds_basis", "seconds_solve",
 }
 
 
@@ -57,3 +58,48 @@ def test_replay_with_the_same_stream_is_deterministic(vp):
     again = mrslam.replay(mrslam.default_config("victoria_park"))
     keys = ("fusions_accepted", "fusions_rejected", "graph_fusions", "cycles", "basis_weight")
     assert {k: again.summary[k] for k in keys} == {k: res.summary[k] for k in keys}
+
+
+def test_victoria_park_keeps_distinct_nodes_and_several_cycles(vp):
+    res, _ = vp
+    s = res.summary
+    # partial overlaps are loop closures, not fusions: the graph keeps its places apart
+    assert s["nodes"] >= 30 and s["cycles"] >= 10
+    assert s["loop_closures"] >= s["chords"] >= 10
+    assert s["fusions_accepted"] == sum(len(r.fusions) for r in res.steps)
+
+
+def test_victoria_park_fusions_and_loop_closures_are_consistent_with_the_final_map(vp):
+    # no ground truth here: every accepted match must fit the final estimate within the chi2 bound
+    import gtsam
+    import numpy as np
+
+    from mrslam.backend.chi2 import chi2_quantile
+
+    mgr = vp[0].manager
+    matches = [f for f in mgr.factors.values() if f.kind in ("fusion", "loop")]
+    assert len(matches) >= 100
+    for f in matches:
+        est = mgr.estimate(f.a).between(mgr.estimate(f.b))
+        nu = gtsam.Pose2.Logmap(est.between(gtsam.Pose2(*f.measured)))
+        assert float(nu @ np.linalg.solve(f.covariance, nu)) < chi2_quantile(0.99, 3)
+
+
+def test_summary_reports_time_per_phase(vp):
+    s = vp[0].summary
+    phases = [s[k] for k in ("seconds_match", "seconds_basis", "seconds_solve")]
+    assert all(t > 0 for t in phases) and s["seconds_local_maps"] > 0
+    assert sum(phases) <= s["seconds_submit"] + 1e-6
+    assert s["seconds_solve"] == pytest.approx(sum(r.timings["solve"] for r in vp[0].steps))
+
+
+def test_max_steps_stops_after_that_many_protocol_steps(vp):
+    res = mrslam.replay(mrslam.default_config("victoria_park"), max_steps=3)
+    assert res.summary["steps"] == 3 and res.summary["maps"] == 18 == len(res.steps)
+    assert {r.step for r in res.steps} == {0, 1, 2}
+    # the first 18 reports are those of the full run
+    full = vp[0].steps[:18]
+    assert [(r.key, r.node, len(r.fusions)) for r in res.steps] == [(r.key, r.node, len(r.fusions)) for r in full]
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="max_steps"):
+            mrslam.replay(mrslam.default_config("victoria_park"), max_steps=bad)
