@@ -10,17 +10,20 @@
    alignment with a χ² test against the current estimate (same graph) or
    against the other pairs waiting between the same two graphs (across graphs,
    section IV-A, ``min_paired_nodes``);
-4. fuses what passes: a fusion factor in gtsam, ``CycleBasis.fuse`` in the
-   basis; two graphs fuse when enough pairs agree, the lower-priority graph
-   being re-expressed in the frame of the higher-priority one;
+4. applies what passes: maps whose nodes overlap strongly (``fusion.fuse_overlap``,
+   shared / all trees of the two nodes) fuse (a fusion factor in gtsam,
+   ``CycleBasis.fuse`` in the basis); a partial overlap is a loop closure (a
+   ``BetweenFactorPose2`` and a basis chord, ``CycleBasis.add_edge``, between
+   nodes that stay distinct); two graphs fuse when enough pairs agree, the
+   lower-priority graph being re-expressed in the frame of the higher-priority one;
 5. updates iSAM2 incrementally.
 
 Mapping between the basis and gtsam (README, "Central manager and regional maps"):
 every local map is one ``Pose2`` variable, never removed. A basis node stands
 for the set of maps fused into it (its *members*); its key is the surviving
 map's key, whose variable is the node's reference. A basis edge stands for the
-branch factors between members of its two nodes (several after parallel
-edges collapse); fusion factors are internal to a node. Each robot graph has
+branch and loop-closure factors between members of its two nodes (several
+after parallel edges collapse); fusion factors are internal to a node. Each robot graph has
 one iSAM2 with a prior on its root; fusing graphs moves the absorbed graph's
 factors (without its prior) into the kept graph's iSAM2.
 
@@ -222,9 +225,22 @@ class MapManager:
     def node_overlap(self, a: MapKey, b: MapKey) -> float:
         """Overlap of the basis nodes of maps a and b: shared trees / all their trees (Jaccard).
 
+        Parameters
+        ----------
+        a, b : MapKey
+            Submitted maps.
+
+        Returns
+        -------
+        float
+            In [0, 1]; 1 when the two nodes saw exactly the same trees (or are one node).
+
+        Notes
+        -----
         A node's trees are those of every map fused into it. An accepted
         same-graph candidate fuses the two nodes when this reaches
-        ``fuse_overlap``; below it, it becomes a loop closure.
+        ``fuse_overlap``; below it, it becomes a loop closure. O(trees of the
+        two nodes).
         """
         ta, tb = self._node_trees[self.node_of(a)], self._node_trees[self.node_of(b)]
         return len(ta & tb) / max(1, len(ta | tb))
