@@ -26,6 +26,16 @@ class MapKey:
     robot: int
     index: int
 
+    def __hash__(self) -> int:
+        # keys are hashed in every graph and solver lookup: cache it (the generated
+        # dataclass hash rebuilds a tuple in Python on every call)
+        try:
+            return self._hash  # type: ignore[attr-defined]
+        except AttributeError:
+            h = hash((self.robot, self.index))
+            object.__setattr__(self, "_hash", h)
+            return h
+
     def __str__(self) -> str:
         return f"r{self.robot}:{self.index}"
 

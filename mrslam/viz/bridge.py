@@ -92,7 +92,7 @@ def open_recording(
 
 
 #: Position changes below this (metres) are invisible in the viewer and are not re-logged.
-RESOLUTION = 0.01
+RESOLUTION = 0.05
 
 
 def _fingerprint(*arrays) -> int:
@@ -246,9 +246,15 @@ class Viewer:
         V.set_step(rec, report.step, report.submission)
 
         basis = manager.basis
-        scene = build_scene(self._global_map(report, manager), basis, self._members(manager, basis.graph()))
+        graph = basis.graph()
+        scene = build_scene(self._global_map(report, manager), basis, self._members(manager, graph), graph=graph)
+        # every robot's poses drift a little with each iSAM2 update: the submitting
+        # robot is redrawn every step, all of them when the trees are refreshed
+        everyone = self._stale is None
         changed_robots = {
-            r for r, (keys, pts) in scene.trajectories.items() if self._changed(f"robot/{r}", pts)
+            r
+            for r, (keys, pts) in scene.trajectories.items()
+            if (everyone or r == report.robot) and self._changed(f"robot/{r}", pts)
         }
         if changed_robots:
             V.log_robots(rec, scene, changed_robots)
@@ -258,9 +264,8 @@ class Viewer:
             V.log_world_graph(rec, scene)
         if self._changed("cycles", *scene.cycle_strips):
             V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
-        if self._changed(
-            "graph_view", scene.node_xy, scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)
-        ):
+        # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
+        if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)
         V.log_basis_series(rec, report.cycles_after, report.basis_weight, report.timings.get("basis"))
         V.log_events(rec, report)

@@ -183,7 +183,7 @@ def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
 
 
 def build_scene(
-    global_map, basis, members: Mapping[Hashable, frozenset] | None = None
+    global_map, basis, members: Mapping[Hashable, frozenset] | None = None, graph=None
 ) -> Scene:
     """Read the global map and the cycle basis into a :class:`Scene`.
 
@@ -195,10 +195,12 @@ def build_scene(
         ``manager.basis``: ``graph()`` (edges with ``kind``), ``cycles()``, ``root(key)``.
     members : Mapping, optional
         Node -> every map key fused into it; nodes with more than one member are marked.
+    graph : networkx.Graph, optional
+        ``basis.graph()`` when the caller has it already.
     """
     members = members or {}
     pos = positions(global_map.poses)
-    graph = basis.graph()
+    graph = basis.graph() if graph is None else graph
 
     ids = list(global_map.landmarks)
     lxy = np.array([global_map.landmarks[i] for i in ids], dtype=float).reshape(-1, 2)
