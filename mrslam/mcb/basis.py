@@ -69,7 +69,7 @@ import networkx as nx
 import numpy as np
 
 from ..errors import GraphError, UnknownKeyError
-from ._search import bits, mask_of, min_odd_cycle
+from ._search import bits, decompose, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
@@ -159,6 +159,7 @@ class CycleBasis:
         self._s_changed: set[int] = set()
         # lb[c]: every odd cycle of S_c that avoids the operation's center weighs at least lb[c]
         self._lb: dict[int, float] = {}
+        self._ball: dict | None = None  # the last CycleSet Dijkstra, reused by the searches
         self._dirty: set[int] = set()
 
     # ------------------------------------------------------------------ reads
@@ -854,7 +855,8 @@ class CycleBasis:
         of that tree span the cycle space of the ball, so if every one of them
         inside the radius of witness k is even for S_k, S_k restricted to the
         ball is a cut and no odd cycle through the center can replace C_k. The
-        remaining witnesses are returned; the exact search decides for them.
+        remaining witnesses are returned; the exact search decides for them,
+        reusing the tree (``self._ball``) as its even-parity layer.
         """
         tol = 1e-9
         wm = self._edge_wmask
@@ -863,13 +865,16 @@ class CycleBasis:
         heaviest = sorted(self._top_weights(), reverse=True)
         top = 0
         found_mask = 0
+        found_w = 0.0  # the searches of found witnesses reuse the ball: cover them too
         dist = {center: 0.0}
         pot = {center: 0}
         tree_edge: dict[Hashable, int] = {}
+        nontree: list[tuple[Hashable, Hashable, int, int]] = []
         heap = [(0.0, 0, center)]
         seq = 1
         done: set = set()
         out: set[int] = set()
+        radius = 0.0
         while heap:
             d, _, x = heapq.heappop(heap)
             if x in done:
@@ -881,11 +886,12 @@ class CycleBasis:
             else:  # all of the heaviest are decided: fall back to the global bound
                 heaviest = sorted(((w, k) for k, w in cw.items() if k not in out), reverse=True)
                 top = 0
-                if not heaviest:
-                    break
-                limit = heaviest[0][0]
+                limit = heaviest[0][0] if heaviest else 0.0
+            limit = max(limit, found_w)
             if 2.0 * d >= limit * (1 + tol):
+                radius = d
                 break
+            radius = d
             done.add(x)
             self.stats["filter_settled"] += 1
             te = tree_edge.get(x)
@@ -896,13 +902,18 @@ class CycleBasis:
             for y, ex in self._adj[x].items():
                 if y in done:
                     if ex != te:
-                        odd = (px_pot ^ pot[y] ^ wm.get(ex, 0)) & ~found_mask
+                        odd_all = px_pot ^ pot[y] ^ wm.get(ex, 0)
+                        if odd_all:
+                            nontree.append((x, y, ex, odd_all))
+                        odd = odd_all & ~found_mask
                         if odd:
                             r2 = 2.0 * d  # both ends are within d of the center
                             for k in bits(odd):
                                 if r2 < cw[k] * (1 + tol):
                                     out.add(k)
                                     found_mask |= 1 << k
+                                    if cw[k] > found_w:
+                                        found_w = cw[k]
                     continue
                 nd = d + self._w[ex]
                 if nd < dist.get(y, math.inf):
@@ -910,7 +921,115 @@ class CycleBasis:
                     tree_edge[y] = ex
                     heapq.heappush(heap, (nd, seq, y))
                     seq += 1
+        else:
+            radius = math.inf  # the whole component is in the ball
+        self._ball = {
+            "center": center, "dist": {x: dist[x] for x in done}, "pot": pot, "tree_edge": tree_edge,
+            "nontree": nontree, "radius": radius, "combo": {},
+        }
         return out
+
+    def _ball_search(self, k: int, bound: float) -> tuple[float, list[int]] | None:
+        """Lightest odd cycle of S_k through the ball's center lighter than ``bound``.
+
+        Same result as ``min_odd_cycle`` from the center, but the even-parity
+        layer is the ball's shortest-path tree (a plain shortest path to x has
+        parity ``pot[x]`` bit k) and only the other parity is searched, seeded
+        by the odd non-tree edges of witness k. Meet in the middle as there.
+        """
+        ball = self._ball
+        dist, pot, nontree = ball["dist"], ball["pot"], ball["nontree"]
+        wgt, adj, S = self._w, self._adj, self._S[k]
+        # S_k as a sum of the witnesses the potentials were computed for
+        M = ball["combo"].get(k, 1 << k)
+        tol = 1e-9 * max(1.0, abs(bound))
+        best = bound
+        lim = best - tol
+        meet = None
+        heap: list = []
+        seq = 0
+        wrong: dict[Hashable, float] = {}
+        pred: dict[Hashable, tuple[Hashable, int, int]] = {}  # node -> (prev node, prev layer, edge)
+        for x, y, e, odd in nontree:
+            if not (odd & M).bit_count() & 1:
+                continue
+            dx, dy, w = dist[x], dist[y], wgt[e]
+            if dx + w + dy < lim:
+                best = dx + w + dy
+                lim = best - tol
+                meet = (x, 0, e, y, 0)
+            for a, b, da in ((x, y, dx), (y, x, dy)):
+                nd = da + w
+                if 2.0 * nd < best and nd < wrong.get(b, math.inf):
+                    wrong[b] = nd
+                    pred[b] = (a, 0, e)
+                    heapq.heappush(heap, (nd, seq, b))
+                    seq += 1
+        done: dict[Hashable, float] = {}
+        settled = 0
+        while heap:
+            d, _, y = heapq.heappop(heap)
+            if y in done:
+                continue
+            if d + d >= lim:
+                break
+            done[y] = d
+            settled += 1
+            py = ((pot[y] & M).bit_count() & 1) ^ 1  # y is in the odd layer
+            for z, e in adj[y].items():
+                dz = dist.get(z)
+                if dz is None:
+                    continue  # beyond the ball: any walk through z is too heavy
+                w = wgt[e]
+                land = py ^ (1 if e in S else 0)
+                nd = d + w
+                if land == (pot[z] & M).bit_count() & 1:  # lands on z's tree parity
+                    od = done.get(z)  # odd + edge + odd(z) is odd
+                    if od is not None and nd + od < lim:
+                        best = nd + od
+                        lim = best - tol
+                        meet = (y, 1, e, z, 1)
+                else:  # lands on z's other parity: odd + edge + tree path of z is odd
+                    if nd + dz < lim:
+                        best = nd + dz
+                        lim = best - tol
+                        meet = (y, 1, e, z, 0)
+                    if 2.0 * nd < best and nd < wrong.get(z, math.inf):
+                        wrong[z] = nd
+                        pred[z] = (y, 1, e)
+                        heapq.heappush(heap, (nd, seq, z))
+                        seq += 1
+        self.stats["settled"] += settled
+        if meet is None:
+            return None
+        tree_edge, ends, center = ball["tree_edge"], self._ends, ball["center"]
+        walk = [meet[2]]
+        for node, layer in ((meet[0], meet[1]), (meet[3], meet[4])):
+            while True:
+                if layer == 1:
+                    node, layer, pe = pred[node]
+                    walk.append(pe)
+                    continue
+                if node == center:
+                    break
+                pe = tree_edge[node]
+                walk.append(pe)
+                a_, b_ = ends[pe]
+                node = b_ if a_ == node else a_
+        odd_edges: dict[int, int] = {}
+        for pe in walk:
+            odd_edges[pe] = odd_edges.get(pe, 0) ^ 1
+        pieces = decompose([pe for pe, c in odd_edges.items() if c], ends)
+        cyc = None
+        for piece in pieces:
+            if sum(1 for pe in piece if pe in S) & 1:
+                wt = math.fsum(wgt[pe] for pe in piece)
+                if cyc is None or wt < cyc[0]:
+                    cyc = (wt, piece)
+        assert cyc is not None, "odd walk without an odd cycle"
+        if cyc[0] >= bound - tol:
+            return None
+        return cyc
 
     def _top_weights(self, count: int = 16) -> list[tuple[float, int]]:
         """The ``count`` heaviest cycles ``(weight, id)``, read off the lazy max-heap
@@ -940,6 +1059,7 @@ class CycleBasis:
                 if c in self._C and self._cw[c] > self._lower_bound(c) * (1 + tol) + tol:
                     full.add(c)
         local -= full
+        self._ball = None
         if new_cycles and self._C:
             local |= self._cycleset(center) - full
         while full or local:
@@ -960,7 +1080,16 @@ class CycleBasis:
                 sk = self._S[k]
                 sources = [center]
             self.stats["reexamined"] += 1
-            res = min_odd_cycle(self._adj, self._w, self._ends, sources, sk, self._cw[k], self.stats)
+            ball = self._ball
+            if (
+                sources == [center]
+                and ball is not None
+                and ball["center"] == center
+                and 2.0 * ball["radius"] >= self._cw[k]
+            ):
+                res = self._ball_search(k, self._cw[k])
+            else:
+                res = min_odd_cycle(self._adj, self._w, self._ends, sources, sk, self._cw[k], self.stats)
             if res is None:
                 self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
                 continue
@@ -973,6 +1102,11 @@ class CycleBasis:
             self._set_C(k, mask, w)
             self._lb[k] = w
             self._merge_S(sorted(odd), k)
+            if self._ball is not None:  # S_j += S_k: so do their potentials
+                combo = self._ball["combo"]
+                mk = combo.get(k, 1 << k)
+                for j in odd:
+                    combo[j] = combo.get(j, 1 << j) ^ mk
             for j in odd:
                 if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol) + tol:
                     local.add(j)
