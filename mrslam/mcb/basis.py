@@ -46,11 +46,16 @@ fused node is inverted (IV). Three things differ:
    ``S_j += S_i`` is a new functional whose lightest odd cycle can be anywhere.
    Here every witness is classified after the structural steps: unchanged
    functional and no heavier cycle -> only cycles through ``n_f`` can improve
-   it, so a Dijkstra from ``n_f`` on the signed graph, bounded by
-   ``length(C_i)``, decides (the paper's local search; witnesses are selected
-   by a bounded Dijkstra from ``n_f``, the role of CycleSet/DSet); changed
-   functional or heavier cycle -> a search from the witness's own edges,
-   bounded by ``length(C_i)`` (local to the witness, not to ``n_f``). A
+   it, so a search from ``n_f`` on the signed graph, bounded by
+   ``length(C_i)``, decides (the paper's local search). Which witnesses need
+   it (the role of CycleSet/DSet) is decided exactly by one Dijkstra from
+   ``n_f`` carrying every witness's parity potential as one GF(2) word: a
+   witness whose restriction to the ball of radius ``length(C_i) / 2`` is a cut
+   has no odd cycle there. The searches then reuse that shortest-path tree as
+   their even-parity layer. Changed functional or heavier cycle -> a search
+   from the witness's own edges, bounded by ``length(C_i)`` (local to the
+   witness, not to ``n_f``); a lower bound per witness on its odd cycles that
+   avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. A
    replacement ``C_i := C'`` updates every ``S_j`` with ``<C', S_j> = 1`` and
    queues it. Every replacement lowers the total weight, so the loop ends, and
    it ends with the certificate true for every cycle: the basis is minimum.
@@ -371,7 +376,7 @@ class CycleBasis:
         self._begin()
         e = self._new_edge(u, v, w)
         self._add_cycle_for_chord(e, u)
-        self._repair(u, forced_local=set(), new_cycles=True)
+        self._repair(u, new_cycles=True)
         self._end()
 
     def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Hashable, float] | None = None) -> Hashable:
@@ -702,11 +707,10 @@ class CycleBasis:
             stack.extend(self._children[x])
 
     def _fuse_same(self, u: Hashable, v: Hashable, new_w: dict[Hashable, float]) -> Hashable:
-        forced: set[int] = set()
         e = self._adj[u].get(v)
         if e is None:  # III-A: connect them with a chord (its weight vanishes on contraction)
             e = self._new_edge(u, v, 1.0)
-            forced |= self._add_cycle_for_chord(e, u)
+            self._add_cycle_for_chord(e, u)
         if e not in self._branches:  # III-B: swap the chord with the branch of the far node
             far, near = (u, v) if self._depth[u] > self._depth[v] else (v, u)
             p = self._parent[far]
@@ -725,7 +729,6 @@ class CycleBasis:
         star = list(self._adj[far].values())
         # add a cut (the star of far): same functional, no contracted edge
         self._toggle_S(self._wits_on(e), star, functional_changed=False)
-        forced |= self._edge_cycles_at(far)
         self._children[near].discard(far)
         self._drop_edge(e)
         pairs: list[tuple[Hashable, int, int]] = []
@@ -755,14 +758,8 @@ class CycleBasis:
                 self._recompute_weights_through(ex)
         for x, ex in self._adj[near].items():
             self._dirty |= self._edge_cycles.get(ex, set())
-        self._repair(near, forced_local=set(), new_cycles=True)
+        self._repair(near, new_cycles=True)
         return near
-
-    def _edge_cycles_at(self, x: Hashable) -> set[int]:
-        out: set[int] = set()
-        for ex in self._adj[x].values():
-            out |= self._edge_cycles.get(ex, set())
-        return out
 
     def _eliminate_parallel(self, near: Hashable, x: Hashable, e1: int, e2: int, named: float | None) -> None:
         if e2 in self._branches:
@@ -842,7 +839,7 @@ class CycleBasis:
                 self._w[ex] = wx
                 self._recompute_weights_through(ex)
         # a cut vertex adds no cycle: the bases concatenate (eqs. 18-20)
-        self._repair(s, forced_local=set(), new_cycles=lighter)
+        self._repair(s, new_cycles=lighter)
         return s
 
     def _cycleset(self, center: Hashable) -> set[int]:
@@ -1049,7 +1046,7 @@ class CycleBasis:
                     heapq.heappush(frontier, (h[j][0], j))
         return out
 
-    def _repair(self, center: Hashable, forced_local: set[int], new_cycles: bool) -> None:
+    def _repair(self, center: Hashable, new_cycles: bool) -> None:
         """Restore the certificate: each C_k a lightest cycle odd for S_k (section III-F)."""
         tol = 1e-9
         local = {c for c in self._s_changed if c in self._C}
