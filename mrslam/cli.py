@@ -8,7 +8,11 @@ SLAM; everything the command does, the API does too.
 
 Every error mrslam raises on purpose (:class:`mrslam.errors.MrslamError`), a
 missing config file and a bad option become one line on stderr and exit code 2;
-``--debug`` shows the traceback instead.
+so do the data and numeric failures that can still escape the API (a gtsam
+``RuntimeError`` such as an indeterminate system, an ``OverflowError``, a
+``UnicodeDecodeError``): they come from the input, not from a bug. ``--debug``
+shows the traceback instead. Outputs (``--save``, ``--json``) and a
+``--connect`` viewer are checked before the replay starts.
 
 Examples
 --------
@@ -20,13 +24,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import __version__
-from .errors import MrslamError
+from .errors import ConfigError, MrslamError
 from .keys import MapKey
 
 __all__ = ["main", "build_parser", "SUMMARY_ROWS"]
@@ -223,13 +228,39 @@ def summary_table(summary: dict, title: str = "replay"):
 
 
 def _check_writable(args) -> None:
-    """Refuse an output file in a missing folder before spending a replay on it."""
+    """Refuse an output file that cannot be written before spending a replay on it.
+
+    The file is opened for appending (nothing in an existing file changes); one
+    created only to ask is removed again.
+    """
     for opt in ("json", "save"):
         path = getattr(args, opt, None)
-        if path:
-            parent = Path(path).resolve().parent
-            if not parent.is_dir():
-                raise MrslamError(f"cannot write --{opt} {path}: no such directory {parent}")
+        if not path:
+            continue
+        target = Path(path)
+        parent = target.resolve().parent
+        if not parent.is_dir():
+            raise MrslamError(f"cannot write --{opt} {path}: no such directory {parent}")
+        if target.is_dir():
+            raise MrslamError(f"cannot write --{opt} {path}: it is a directory")
+        existed = target.exists()
+        try:  # O_NONBLOCK: a FIFO without a reader fails instead of hanging
+            os.close(os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o666))
+        except OSError as exc:
+            raise MrslamError(f"cannot write --{opt} {path}: {exc.strerror or exc}") from None
+        if not existed:
+            target.unlink(missing_ok=True)
+
+
+def _check_viewer(args) -> None:
+    """Refuse ``--connect URL`` when nothing listens there (rerun would only warn and drop the data)."""
+    url = getattr(args, "connect", None)
+    if url:
+        from .viz.spawn import viewer_listening
+
+        ok, why = viewer_listening(url)
+        if not ok:
+            raise MrslamError(f"--connect {url}: {why}")
 
 
 def _write_json(path: str, data: Any) -> None:
@@ -242,6 +273,11 @@ def _write_json(path: str, data: Any) -> None:
 
 
 # --- shared steps -------------------------------------------------------------------
+
+
+def _config_origin(path: str | None) -> str:
+    """What to call the config in messages: the file, or the built-in name."""
+    return path if path is not None else "victoria_park"
 
 
 def _load_config(path: str | None):
@@ -308,6 +344,17 @@ def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callabl
     return replay(config, verify=verify, on_step=on_step, max_steps=max_steps, progress=progress)
 
 
+def _replay_config(origin: str, run: Callable[[], Any]) -> Any:
+    """``run()``; a ConfigError found only while replaying (``[protocol] ...``) gets the config's name in front."""
+    try:
+        return run()
+    except ConfigError as exc:
+        text = str(exc)
+        if text.startswith(origin):
+            raise
+        raise ConfigError(f"{origin}{' ' if text.startswith('[') else ': '}{text}") from exc
+
+
 def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verify: bool):
     """The replay under a progress bar, feeding the viewer; returns the ReplayResult."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -367,8 +414,12 @@ def _serve_forever(out: _Out, sinks) -> None:
 def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args)
+    _check_viewer(args)
     viewer, sinks = _open_viewer(args, out, config)
-    result = _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify)
+    result = _replay_config(
+        _config_origin(args.config),
+        lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
+    )
     if viewer is not None:
         viewer.close()
     summary = _summary(result, viewer)
@@ -416,7 +467,9 @@ def regional_table(region, asked=None):
 def _cmd_region(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args)
-    result = _replay_with_progress(out, config, None, steps=args.steps, verify=False)
+    result = _replay_config(
+        _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
+    )
     manager = result.manager
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
@@ -447,6 +500,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    args = None
     try:
         args = build_parser().parse_args(argv)
         debug = debug or getattr(args, "debug", False)
@@ -459,11 +513,42 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except (RuntimeError, OverflowError, UnicodeDecodeError) as exc:
+        what = _input_failure(exc)
+        if debug or what is None:  # a RuntimeError subclass (RecursionError, ...) is a bug: keep its traceback
+            raise
+        origin = _config_origin(getattr(args, "config", None))
+        print(f"{PROG}: error: {origin}: {what}: {_first_paragraph(exc)} (--debug shows the traceback)",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         if debug:
             raise
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+
+
+def _input_failure(exc: BaseException) -> str | None:
+    """What kind of input failure ``exc`` is, or None when it looks like a bug.
+
+    gtsam's C++ exceptions (an indeterminate system, a singular matrix) arrive
+    as plain ``RuntimeError``; overflow and undecodable text come from the
+    numbers and files given. None of them is an MrslamError because they escape
+    from libraries, but all of them are caused by the input.
+    """
+    if isinstance(exc, UnicodeDecodeError):
+        return "a file is not UTF-8 text"
+    if isinstance(exc, OverflowError):
+        return "numeric overflow (a value out of range?)"
+    if type(exc) is RuntimeError:
+        return "the solver failed (an ill-posed or ill-conditioned problem?)"
+    return None
+
+
+def _first_paragraph(exc: BaseException) -> str:
+    """The message up to its first blank line, on one line (gtsam appends a page of advice)."""
+    text = str(exc).strip()
+    return " ".join(text.split("\n\n")[0].split()) or type(exc).__name__
 
 
 def _one_line(exc: BaseException) -> str:

@@ -48,6 +48,25 @@ Example file (every key optional; these are the defaults)::
     relinearize_threshold = 0.01
     relinearize_skip = 1
     root_prior_sigmas = [0.001, 0.001, 0.0001]
+
+``name`` left out is the file's stem (``my_run.toml`` -> ``"my_run"``); in
+:func:`config_from_dict` it is the data source. It titles the CLI's summary.
+
+Noise values have sane ranges, so a value that would only break the solver
+later (an information of ``1/sigma**2`` that overflows, or an iSAM2 system too
+ill-conditioned to factor) is refused when the file is read:
+
+- standard deviations of the synthetic park's noise (``[data.synthetic]``
+  ``odometry_sigmas``, ``bearing_sigma``, ``range_sigma``): :data:`SIGMA_RANGE`,
+  1e-4 .. 1e3 (at 1e-6 its local maps, or iSAM2's system, are indeterminate);
+- ``[solver] root_prior_sigmas``: :data:`ROOT_PRIOR_SIGMA_RANGE`, 1e-9 .. 10
+  (it anchors a graph; above about 300 iSAM2 finds Victoria Park's system
+  indeterminate);
+- ``[local_maps] odometry_sigma_scale``: :data:`SIGMA_SCALE_RANGE`, 0.01 .. 1e3
+  (at 1e-3 iSAM2 finds Victoria Park's system indeterminate).
+
+A synthetic park's ``[protocol] maps_per_robot``, when not empty, needs one
+count per ``[data.synthetic] robots``.
 """
 
 from __future__ import annotations
@@ -76,6 +95,9 @@ __all__ = [
     "DEFAULT_CONFIG_NAMES",
     "DATA_SOURCES",
     "REMAINDER_POLICIES",
+    "SIGMA_RANGE",
+    "ROOT_PRIOR_SIGMA_RANGE",
+    "SIGMA_SCALE_RANGE",
     "load_config",
     "default_config",
     "default_config_path",
@@ -90,20 +112,36 @@ DATA_SOURCES = ("victoria_park", "synthetic")
 #: ``drop`` discards them (the paper uses 99 maps), ``last_robot`` gives them to the
 #: last robot, ``extra_robot`` makes them one more robot's run.
 REMAINDER_POLICIES = ("drop", "last_robot", "extra_robot")
+#: Accepted standard deviations (metres or radians) of the synthetic park's noise.
+SIGMA_RANGE = (1e-4, 1e3)
+#: Accepted ``[solver] root_prior_sigmas``: beyond 10 a root prior anchors nothing and iSAM2 may not factor.
+ROOT_PRIOR_SIGMA_RANGE = (1e-9, 10.0)
+#: Accepted ``[local_maps] odometry_sigma_scale``.
+SIGMA_SCALE_RANGE = (1e-2, 1e3)
 
 
 class _Invalid(Exception):
     """Raised by ``_check`` helpers; the loader adds file and section."""
 
-    def __init__(self, key: str, message: str):
+    def __init__(self, key: str, message: str, section: str | None = None):
         super().__init__(message)
         self.key = key
         self.message = message
+        self.section = section  # when a check of one section names a key of another
 
 
-def _require(cond: bool, key: str, message: str) -> None:
+def _require(cond: bool, key: str, message: str, section: str | None = None) -> None:
     if not cond:
-        raise _Invalid(key, message)
+        raise _Invalid(key, message, section)
+
+
+def _require_within(values: float | tuple[float, ...], bounds: tuple[float, float], key: str, what: str) -> None:
+    """Every value in ``bounds`` (inclusive); ``what`` says what the values are."""
+    lo, hi = bounds
+    many = isinstance(values, tuple)
+    if not all(lo <= v <= hi for v in (values if many else (values,))):
+        got = list(values) if many else values
+        raise _Invalid(key, f"must be {what} in [{lo:g}, {hi:g}], got {got!r}")
 
 
 @dataclass(frozen=True)
@@ -139,6 +177,9 @@ class SyntheticConfig:
         )
         for k in ("distance", "step_length", "sensor_range", "field_of_view", "bearing_sigma", "range_sigma"):
             _require(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)!r}")
+        _require_within(self.odometry_sigmas, SIGMA_RANGE, "odometry_sigmas", "standard deviations")
+        for k in ("bearing_sigma", "range_sigma"):
+            _require_within(getattr(self, k), SIGMA_RANGE, k, "a standard deviation")
         _require(
             0 < self.detection_probability <= 1,
             "detection_probability",
@@ -179,6 +220,7 @@ class LocalMapsConfig:
             "odometry_sigma_scale",
             f"must be > 0, got {self.odometry_sigma_scale!r}",
         )
+        _require_within(self.odometry_sigma_scale, SIGMA_SCALE_RANGE, "odometry_sigma_scale", "a factor")
 
 
 @dataclass(frozen=True)
@@ -255,6 +297,7 @@ class SolverConfig:
             "root_prior_sigmas",
             f"must be three positive numbers (x m, y m, theta rad), got {list(self.root_prior_sigmas)}",
         )
+        _require_within(self.root_prior_sigmas, ROOT_PRIOR_SIGMA_RANGE, "root_prior_sigmas", "standard deviations")
 
 
 @dataclass(frozen=True)
@@ -280,6 +323,14 @@ class Config:
 
     def _validate(self) -> None:
         _require(bool(self.name.strip()), "name", "must not be empty")
+        counts, robots = self.protocol.maps_per_robot, self.data.synthetic.robots
+        _require(
+            self.data.source != "synthetic" or not counts or len(counts) == robots,
+            "maps_per_robot",
+            f"{len(counts)} counts for {robots} synthetic robots ([data.synthetic] robots = {robots}); "
+            "give one count per robot, or [] for as many as each run gives",
+            section="protocol",
+        )
 
 
 # --- reading ---------------------------------------------------------------------------------
@@ -363,7 +414,8 @@ def _build(cls: type, table: Mapping[str, Any], source: str, section: str = "") 
     try:
         obj._validate()
     except _Invalid as exc:
-        raise ConfigError(f"{where}: {exc.key}: {exc.message}") from None
+        at = f"{source} [{exc.section}]" if exc.section else where
+        raise ConfigError(f"{at}: {exc.key}: {exc.message}") from None
     return obj
 
 
@@ -373,7 +425,8 @@ def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config
     Parameters
     ----------
     table : mapping
-        Top-level key ``name`` and the sections; what is left out takes its default.
+        Top-level key ``name`` and the sections; what is left out takes its
+        default (``name``: the data source).
     source : str
         What to call the origin in error messages.
 
@@ -390,8 +443,13 @@ def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config
     Traceback (most recent call last):
     ...
     mrslam.errors.ConfigError: <dict> [regional]: unknown key 'hopz'; valid keys: hops
+    >>> config_from_dict({"data": {"source": "synthetic"}, "protocol": {"maps_per_robot": []}}).name
+    'synthetic'
     """
-    return _build(Config, table, str(source))
+    config = _build(Config, table, str(source))
+    if "name" not in table:
+        config = dataclasses.replace(config, name=config.data.source)
+    return config
 
 
 def load_config(path: str | os.PathLike) -> Config:
@@ -400,7 +458,8 @@ def load_config(path: str | os.PathLike) -> Config:
     Parameters
     ----------
     path : path-like
-        A TOML file; keys it leaves out take their defaults.
+        A TOML file (UTF-8, as TOML requires); keys it leaves out take their
+        defaults, and ``name`` is then the file's stem.
 
     Returns
     -------
@@ -409,7 +468,7 @@ def load_config(path: str | os.PathLike) -> Config:
     Raises
     ------
     ConfigError
-        If the file is missing or not TOML, or on an unknown section or key,
+        If the file is missing, not UTF-8 or not TOML, or on an unknown section or key,
         a wrong type or an out-of-range value (the message names the file,
         the section and the key, and lists the valid keys).
 
@@ -427,9 +486,13 @@ def load_config(path: str | os.PathLike) -> Config:
         raise ConfigError(f"{path}: configuration file not found") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read configuration: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself, before parsing
+        raise ConfigError(
+            f"{path}: not a text file (TOML must be UTF-8): byte 0x{exc.object[exc.start]:02x} at offset {exc.start}"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return config_from_dict(table, str(path))
+    return config_from_dict({"name": path.stem, **table}, str(path))
 
 
 def default_config_path(name: str = "victoria_park"):

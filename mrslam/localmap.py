@@ -309,7 +309,8 @@ def build_local_maps(
     DataError
         If a segment's problem is indeterminate.
     ValueError
-        If ``segment_length`` or ``odometry_sigma_scale`` is not a positive number.
+        If ``segment_length`` or ``odometry_sigma_scale`` is not a positive
+        number, or ``odometry_sigma_scale`` squared is not finite and positive.
 
     Notes
     -----
@@ -332,6 +333,9 @@ def build_local_maps(
     scale = odometry_sigma_scale
     if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
+    variance_scale = float(scale) * float(scale)  # not ** 2: that raises OverflowError instead of giving inf
+    if not 0.0 < variance_scale < math.inf:
+        raise ValueError(f"odometry_sigma_scale {scale!r}: its square (the covariance factor) is not finite, > 0")
     segments = segment_run(data, segment_length)
     obs = data.observations
     # Sightings at pose i go to the segment with start <= i < next start; the run's last pose to the last segment.
@@ -342,7 +346,7 @@ def build_local_maps(
     maps: list[LocalMap] = []
     total = len(parts)
     for k, (seg, seg_obs) in enumerate(parts):
-        maps.append(_solve_segment(gtsam, data, seg, seg_obs, noise, int(robot), k, float(scale) ** 2))
+        maps.append(_solve_segment(gtsam, data, seg, seg_obs, noise, int(robot), k, variance_scale))
         if progress is not None:
             progress(k + 1, total)
     return maps

@@ -111,6 +111,164 @@ def test_unwritable_outputs_are_refused_before_the_replay(tmp_path, capsys):
         assert err.count("\n") == 0 and opt in err and "no such directory" in err, err
 
 
+def test_config_that_is_not_utf8_is_one_line(elsewhere):
+    (elsewhere / "b.toml").write_bytes(b"\xff\xfe")
+    _one_line_error(mrslam("replay", "b.toml", "--viewer", "none", cwd=elsewhere), "b.toml", "UTF-8")
+
+
+def test_data_file_that_is_not_utf8_is_one_line(elsewhere):
+    (elsewhere / "park.bin").write_bytes(b"ODOMETRY \xff\xfe\x00\x01\n")
+    (elsewhere / "d.toml").write_text('[data]\npath = "park.bin"\n')
+    _one_line_error(mrslam("replay", "d.toml", "--viewer", "none", cwd=elsewhere), "park.bin", "UTF-8")
+
+
+@pytest.mark.parametrize(
+    "text, needles",
+    [
+        ("[solver]\nroot_prior_sigmas = [1e-200, 1e-200, 1e-200]\n", ["[solver]", "root_prior_sigmas"]),
+        ("[local_maps]\nodometry_sigma_scale = 1e200\n", ["[local_maps]", "odometry_sigma_scale"]),
+    ],
+)
+def test_values_that_would_break_the_solver_are_refused_up_front(elsewhere, text, needles):
+    # regression: these validated, then gave a gtsam RuntimeError / an OverflowError traceback
+    (elsewhere / "n.toml").write_text(text)
+    _one_line_error(mrslam("replay", "n.toml", "--viewer", "none", "--steps", "1", cwd=elsewhere), "n.toml", *needles)
+
+
+def test_synthetic_protocol_error_names_the_file(tmp_path, capsys):
+    counts = tmp_path / "counts.toml"
+    counts.write_text("[data]\nsource = 'synthetic'\n")  # the default protocol deals to six robots
+    assert main(["replay", str(counts), "--viewer", "none", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(counts) in err and "[protocol]" in err and "6 counts for 4" in err, err
+    # found only while replaying: the file is named too
+    short = tmp_path / "short.toml"
+    short.write_text("[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\ndistance = 130.0\n"
+                     "[protocol]\nmaps_per_robot = [3, 9]\n")
+    assert main(["replay", str(short), "--viewer", "none", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith(f"mrslam: error: {short} [protocol]") and "needs 9 maps" in err, err
+
+
+_GTSAM_MESSAGE = (
+    "\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).\n\n"
+    "Thrown when a linear system is ill-posed.  The most common cause for this\nerror is ..."
+)
+
+
+@pytest.mark.parametrize(
+    "exc, needles",
+    [
+        (RuntimeError(_GTSAM_MESSAGE), ["the solver failed", "Indeterminate linear system", "near variable 1"]),
+        (OverflowError(34, "Numerical result out of range"), ["overflow"]),
+        (UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte"), ["UTF-8"]),
+    ],
+)
+def test_input_failures_escaping_the_api_are_one_line(monkeypatch, capsys, exc, needles):
+    import mrslam.cli as cli
+
+    def fail(*args, **kwargs):
+        raise exc
+
+    monkeypatch.setattr(cli, "_run_replay", fail)
+    assert main(["replay", "synthetic", "--viewer", "none", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("mrslam: error: synthetic: ") and "--debug" in lines[0], lines[0]
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    assert "Thrown when" not in lines[0]  # gtsam's page of advice is left out
+    with pytest.raises(type(exc)):
+        main(["replay", "synthetic", "--viewer", "none", "--quiet", "--debug"])
+
+
+@pytest.mark.parametrize("exc", [RecursionError("maximum recursion depth exceeded"), NotImplementedError("todo")])
+def test_programming_errors_keep_their_traceback(monkeypatch, exc):
+    import mrslam.cli as cli
+
+    def fail(*args, **kwargs):
+        raise exc
+
+    monkeypatch.setattr(cli, "_run_replay", fail)
+    with pytest.raises(type(exc)):
+        main(["replay", "synthetic", "--viewer", "none", "--quiet"])
+
+
+def test_interrupt_still_interrupts(monkeypatch, capsys):
+    import mrslam.cli as cli
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_run_replay", interrupted)
+    assert main(["replay", "synthetic", "--viewer", "none", "--quiet"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("opt", ["--json", "--save"])
+def test_outputs_that_are_directories_are_refused_before_the_replay(tmp_path, monkeypatch, capsys, opt):
+    import mrslam.cli as cli
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the replay ran")
+
+    monkeypatch.setattr(cli, "_run_replay", must_not_run)
+    assert main(["replay", "--viewer", "none", opt, str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and opt in err and "is a directory" in err, err
+
+
+def test_an_output_check_leaves_nothing_behind_and_nothing_changed(tmp_path, monkeypatch):
+    import mrslam.cli as cli
+
+    class Args:
+        json = str(tmp_path / "new.json")
+        save = str(tmp_path / "old.rrd")
+
+    (tmp_path / "old.rrd").write_bytes(b"keep me")
+    cli._check_writable(Args())
+    assert not (tmp_path / "new.json").exists()
+    assert (tmp_path / "old.rrd").read_bytes() == b"keep me"
+
+
+@pytest.mark.parametrize("target", ["DIR", "/proc/mrslam-test.rrd"])
+def test_unwritable_save_is_one_line_without_rerun_warnings(elsewhere, target):
+    # regression: rerun's FileSink added "WARN re_sdk::log_sink: Dropping data in MemorySink"
+    if target.startswith("/proc") and not Path("/proc/self").exists():
+        pytest.skip("no /proc here")
+    target = str(elsewhere) if target == "DIR" else target
+    proc = mrslam("replay", "--viewer", "none", "--steps", "1", "--save", target, cwd=elsewhere)
+    _one_line_error(proc, "--save", target)
+
+
+def test_connect_to_a_dead_viewer_is_one_line(elsewhere):
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"  # nothing listens there any more
+    line = _one_line_error(mrslam("replay", "--connect", url, "--steps", "1", "--quiet", cwd=elsewhere), url)
+    assert "no viewer at 127.0.0.1" in line, line
+
+
+@pytest.mark.parametrize("url", ["not-a-url", "rerun+http://127.0.0.1:99999/proxy", "ftp://127.0.0.1:9876/x"])
+def test_connect_to_a_malformed_url_is_one_line(url, monkeypatch, capsys):
+    import mrslam.cli as cli
+
+    monkeypatch.setattr(cli, "_run_replay", lambda *a, **k: pytest.fail("the replay ran"))
+    assert main(["replay", "--connect", url, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and url in err and "not a viewer URL" in err, err
+
+
+def test_summary_title_is_the_file_stem_without_a_name(elsewhere):
+    # regression: titled "mrslam replay: victoria_park" whatever the source
+    (elsewhere / "tiny_park.toml").write_text(
+        "[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\ndistance = 70.0\n"
+        "[protocol]\nmaps_per_robot = []\n"
+    )
+    proc = mrslam("replay", "tiny_park.toml", "--viewer", "none", cwd=elsewhere)
+    assert proc.returncode == 0, proc.stderr
+    assert "mrslam replay: tiny_park" in proc.stdout and "victoria_park" not in proc.stdout, proc.stdout
+
+
 def test_debug_shows_the_traceback(tmp_path):
     bad = tmp_path / "typo.toml"
     bad.write_text("[regional]\nhopz = 3\n")

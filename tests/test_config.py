@@ -133,6 +133,18 @@ def _write(tmp_path, text: str) -> Path:
         ("[data.synthetic]\ndetection_probability = 0.0\n", ["detection_probability", "(0, 1]"]),
         ("[solver]\nrelinearize_threshold = nan\n", ["relinearize_threshold", "finite"]),
         ("[fusion\n", ["not valid TOML"]),
+        # sane ranges: values that validated but broke gtsam (RuntimeError) or localmap (OverflowError) later
+        ("[solver]\nroot_prior_sigmas = [1e-200, 1e-200, 1e-200]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
+        ("[solver]\nroot_prior_sigmas = [0.001, 0.001, 1e3]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
+        ("[local_maps]\nodometry_sigma_scale = 1e200\n", ["[local_maps]", "odometry_sigma_scale", "[0.01, 1000]"]),
+        ("[local_maps]\nodometry_sigma_scale = 1e-3\n", ["[local_maps]", "odometry_sigma_scale", "[0.01, 1000]"]),
+        ("[data.synthetic]\nodometry_sigmas = [1e-9, 0.01, 0.004]\n", ["[data.synthetic]", "odometry_sigmas", "[0.0001, 1000]"]),
+        ("[data.synthetic]\nbearing_sigma = 1e-200\n", ["[data.synthetic]", "bearing_sigma", "[0.0001, 1000]"]),
+        ("[data.synthetic]\nrange_sigma = 1e200\n", ["[data.synthetic]", "range_sigma", "[0.0001, 1000]"]),
+        # a cross-section check, reported under the section whose key is wrong
+        ("[data]\nsource = 'synthetic'\n", ["[protocol]", "maps_per_robot", "6 counts for 4 synthetic robots"]),
+        ("[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\n[protocol]\nmaps_per_robot = [3]\n",
+         ["[protocol]", "maps_per_robot", "1 counts for 2 synthetic robots"]),
     ],
 )
 def test_bad_config_names_file_section_and_key(tmp_path, text, words):
@@ -143,6 +155,43 @@ def test_bad_config_names_file_section_and_key(tmp_path, text, words):
     assert msg.startswith(str(path)), msg
     for w in words:
         assert w in msg, (w, msg)
+
+
+def test_a_file_that_is_not_utf8_is_a_config_error_naming_it(tmp_path):
+    path = tmp_path / "b.toml"
+    path.write_bytes(b"\xff\xfe")
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)) and "UTF-8" in msg and "0xff" in msg, msg
+
+
+def test_range_bounds_are_accepted(tmp_path):
+    cfg = load_config(_write(tmp_path, "[solver]\nroot_prior_sigmas = [1e-9, 10, 10]\n"
+                                       "[local_maps]\nodometry_sigma_scale = 0.01\n"))
+    assert cfg.solver.root_prior_sigmas == (1e-9, 10.0, 10.0) and cfg.local_maps.odometry_sigma_scale == 0.01
+    cfg = load_config(_write(tmp_path, "[local_maps]\nodometry_sigma_scale = 1000\n"
+                                       "[data.synthetic]\nodometry_sigmas = [1e-4, 1e3, 1e3]\nrange_sigma = 1e-4\n"))
+    assert cfg.local_maps.odometry_sigma_scale == 1000.0 and cfg.data.synthetic.range_sigma == 1e-4
+
+
+def test_a_synthetic_protocol_with_one_count_per_robot_validates(tmp_path):
+    cfg = load_config(_write(tmp_path, "[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\n"
+                                       "[protocol]\nmaps_per_robot = [3, 1]\n"))
+    assert cfg.protocol.maps_per_robot == (3, 1)
+    # Victoria Park has one run, dealt to as many robots as there are counts
+    assert load_config(_write(tmp_path, "[protocol]\nmaps_per_robot = [50, 49]\n")).protocol.maps_per_robot == (50, 49)
+
+
+def test_name_defaults_to_the_file_stem(tmp_path):
+    # regression: a synthetic config without a name was titled "victoria_park"
+    path = tmp_path / "my_park.toml"
+    path.write_text("[data]\nsource = 'synthetic'\n[protocol]\nmaps_per_robot = []\n")
+    assert load_config(path).name == "my_park"
+    assert config_from_dict({"data": {"source": "synthetic"}, "protocol": {"maps_per_robot": []}}).name == "synthetic"
+    assert config_from_dict({}).name == "victoria_park" and config_from_dict({"name": "x"}).name == "x"
+    for name in DEFAULT_CONFIG_NAMES:  # the built-in files name themselves
+        assert default_config(name).name == name
 
 
 def test_missing_file(tmp_path):

@@ -7,7 +7,7 @@ import math
 import gtsam
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mrslam.datasets import (
@@ -136,6 +136,16 @@ def test_empty_and_missing_files(tmp_path):
         victoria_park(tmp_path / "missing.txt")
 
 
+def test_a_file_that_is_not_utf8_is_a_data_error_naming_it(tmp_path):
+    binary = tmp_path / "victoria.bin"
+    binary.write_bytes(b"ODOMETRY 0 1 \xff\xfe\x00\n")
+    for read in (read_dataset, victoria_park):
+        with pytest.raises(DataError) as info:
+            read(binary)
+        msg = str(info.value)
+        assert msg.startswith(str(binary)) and "UTF-8" in msg and "0xff" in msg, msg
+
+
 def test_dataset_checks_its_shapes():
     none = make_observations([], [], [], [], [], [])
     with pytest.raises(DataError, match="odometry"):
@@ -236,8 +246,14 @@ def test_compose_and_between_agree_with_gtsam(a, b):
 
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.0, 3.0)))
+@example(xi=(1.6875, 1.0, 1e-10))  # gtsam's Expmap is off by 1e-6 here (cancellation below its small-angle cut)
 def test_expmap_logmap_agree_with_gtsam(xi):
-    _close_pose(se2.expmap(xi), _vec(gtsam.Pose2.Expmap(np.array(xi))))
+    if 0 < abs(xi[2]) < 1e-6:  # gtsam is the inaccurate one: compare with the first-order series instead
+        t = xi[2]
+        series = [xi[0] - xi[1] * t / 2, xi[1] + xi[0] * t / 2, t]
+        np.testing.assert_allclose(se2.expmap(xi)[:2], series[:2], atol=1e-9)
+    else:
+        _close_pose(se2.expmap(xi), _vec(gtsam.Pose2.Expmap(np.array(xi))))
     np.testing.assert_allclose(se2.logmap(se2.expmap(xi)), xi, atol=1e-8)
 
 

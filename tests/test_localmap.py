@@ -127,6 +127,14 @@ def test_progress_reports_every_map():
     assert all(m.robot == 3 and m.key == MapKey(3, m.index) for m in maps)
 
 
+@pytest.mark.parametrize("scale", [1e200, 1e-200])
+def test_a_noise_scale_whose_square_overflows_is_a_value_error(scale):
+    # regression: 1e200 ** 2 raised OverflowError out of build_local_maps
+    run = synthetic_park(robots=1, seed=2, distance=40.0).runs[0]
+    with pytest.raises(ValueError, match="odometry_sigma_scale"):
+        build_local_maps(run, 30.0, odometry_sigma_scale=scale)
+
+
 def test_segment_run_cuts_by_distance():
     steps = [[1.0, 0.0, 0.0]] * 7 + [[0.0, 0.0, 0.1]] * 2 + [[0.5, 0.0, 0.0]] * 5  # includes turning in place
     n = len(steps) + 1

@@ -120,7 +120,8 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     Raises
     ------
     DataError
-        On any malformed line; the message starts with ``FILE:LINE:``.
+        If the file cannot be read or is not UTF-8 text (the message starts
+        with ``FILE:``), or on any malformed line (``FILE:LINE:``).
 
     Examples
     --------
@@ -134,9 +135,13 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")  # not the locale's: the format is ASCII
     except OSError as exc:
         raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise DataError(
+            f"{path}: not a text data file (not UTF-8): byte 0x{exc.object[exc.start]:02x} at offset {exc.start}"
+        ) from None
 
     pose_ids: list[int] = []
     index_of: dict[int, int] = {}

@@ -8,7 +8,7 @@ that needs it, so ``mrslam replay --viewer none`` never loads it.
 - :mod:`mrslam.viz.log` -- ``log_*`` functions writing scenes to a recording.
 - :mod:`mrslam.viz.bridge` -- :func:`open_recording` (sinks) and :class:`Viewer`,
   the ``on_step(report, manager)`` hook for :func:`mrslam.replay`.
-- :mod:`mrslam.viz.spawn` -- :func:`can_spawn` (no rerun needed to ask).
+- :mod:`mrslam.viz.spawn` -- :func:`can_spawn`, :func:`viewer_listening` (no rerun needed to ask).
 
 Examples
 --------
@@ -27,6 +27,7 @@ __all__ = [
     "Sinks",
     "open_recording",
     "can_spawn",
+    "viewer_listening",
     "blueprint",
     "robot_color",
     "STEP_TIMELINE",
@@ -47,6 +48,7 @@ _WHERE = {
     "DEFAULT_GRPC_PORT": "bridge",
     "DEFAULT_WEB_PORT": "bridge",
     "can_spawn": "spawn",
+    "viewer_listening": "spawn",
     "blueprint": "layout",
     "robot_color": "layout",
     "STEP_TIMELINE": "layout",

@@ -1,13 +1,15 @@
-"""Can a native rerun viewer start here? Answered without importing rerun."""
+"""Can a native rerun viewer start here, is one listening at a URL? Answered without importing rerun."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import socket
 import sys
 from pathlib import Path
+from urllib.parse import urlsplit
 
-__all__ = ["can_spawn", "rerun_executable"]
+__all__ = ["can_spawn", "rerun_executable", "viewer_listening"]
 
 
 def rerun_executable() -> str | None:
@@ -33,3 +35,41 @@ def can_spawn() -> tuple[bool, str]:
     if rerun_executable() is None:
         return False, "the rerun viewer executable is not on PATH"
     return True, ""
+
+
+def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
+    """Whether something accepts a TCP connection at a viewer URL's host and port, and if not, why.
+
+    rerun's gRPC sink does not fail when nothing listens: it warns on stderr
+    and drops the data. This asks first. It cannot tell a rerun viewer from
+    another server on that port; it only catches the dead or mistyped address.
+
+    Parameters
+    ----------
+    url : str
+        A viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy`` (no port:
+        443 for https, 80 for http, rerun's 9876 otherwise).
+    timeout : float
+        Seconds to wait for the connection.
+
+    Examples
+    --------
+    >>> viewer_listening("not a url")
+    (False, 'not a viewer URL; expected e.g. rerun+http://127.0.0.1:9876/proxy')
+    """
+    try:
+        parts = urlsplit(url)
+        scheme = parts.scheme.removeprefix("rerun+")
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:  # a port that is not a number or out of range
+        return False, f"not a viewer URL ({exc})"
+    if not host or scheme not in ("http", "https", "rerun"):
+        return False, "not a viewer URL; expected e.g. rerun+http://127.0.0.1:9876/proxy"
+    port = port or {"https": 443, "http": 80}.get(scheme, 9876)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True, ""
+    except socket.timeout:
+        return False, f"no viewer at {host}:{port} (no answer within {timeout:g} s)"
+    except OSError as exc:
+        return False, f"no viewer at {host}:{port} ({exc.strerror or exc})"
