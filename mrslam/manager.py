@@ -18,6 +18,11 @@
    lower-priority graph being re-expressed in the frame of the higher-priority one;
 5. updates iSAM2 incrementally.
 
+A submission is all or nothing: input iSAM2 could not use is refused up front
+(ill-conditioned covariances, absurd magnitudes), and if anything still fails
+while the map is added, the manager is restored to its state before the call
+(:meth:`MapManager.submit`, Notes) and a ``SubmitError`` names the map and the cause.
+
 Mapping between the basis and gtsam (README, "Central manager and regional maps"):
 every local map is one ``Pose2`` variable, never removed. A basis node stands
 for the set of maps fused into it (its *members*); its key is the surviving
@@ -32,10 +37,11 @@ gtsam is used here and in :mod:`mrslam.backend` only.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Hashable, Iterable, Mapping
 
@@ -45,19 +51,37 @@ import numpy as np
 
 from .backend.alignment import align_trees
 from .backend.chi2 import chi2_quantile
-from .backend.factors import PoseFactor, check_covariance
-from .backend.regions import fundamental_cycles, region_nodes, select_region
+from .backend.factors import PoseFactor, check_conditioning, well_conditioned
+from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .errors import SubmitError, UnknownKeyError
+from .errors import GraphError, SubmitError, UnknownKeyError
 from .keys import MapKey
 from .localmap import LocalMap
 from .mcb import CycleBasis
 from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
 
-__all__ = ["MapManager", "MIN_EDGE_WEIGHT"]
+__all__ = ["MapManager", "MIN_EDGE_WEIGHT", "MAX_COORDINATE", "REGION_CACHE_SIZE"]
 
 #: Floor of basis edge weights (metres): fused maps can sit on the same spot.
 MIN_EDGE_WEIGHT = 1e-3
+#: Largest ``to_next`` translation and tree distance from a map's reference
+#: (metres) a submission may carry: local maps are tens of metres across.
+MAX_COORDINATE = 1e6
+#: How many regional iSAM2 problems :meth:`MapManager.regional_map` keeps (least recently used dropped).
+REGION_CACHE_SIZE = 32
+
+# manager tables whose values a submission replaces but never changes in place:
+# a shallow copy is their undo (see MapManager._transaction)
+_SHALLOW_TABLES = (
+    "_maps", "_next_index", "_node_of", "_members", "_graph_of", "_solvers", "_factors",
+    "_trees", "_tree_sets", "_node_trees",
+)
+
+
+def _cause(e: BaseException) -> str:
+    """``Type: first line of the message`` (gtsam's messages start with a newline)."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    return f"{type(e).__name__}: {lines[0]}" if lines else type(e).__name__
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,12 +202,13 @@ class MapManager:
         self._factors: dict[int, PoseFactor] = {}
         self._adjacent: dict[MapKey, dict[MapKey, set[int]]] = {}  # node -> neighbour -> branch factor ids
         self._internal: dict[MapKey, set[int]] = {}  # node -> factor ids between its members
-        self._trees: dict[int, set[MapKey]] = {}  # tree id -> maps that saw it
+        self._trees: dict[int, frozenset[MapKey]] = {}  # tree id -> maps that saw it
         self._tree_sets: dict[MapKey, dict[int, int]] = {}  # map -> tree id -> row
         self._node_trees: dict[MapKey, frozenset[int]] = {}  # basis node -> trees of its members
         self._tree_cache: tuple | None = None  # (maps counted, rows, positions, covariances, ids)
         self._pending: list[_Pair] = []
-        self._regions: dict[tuple, _RegionCache] = {}
+        self._regions: OrderedDict[tuple, _RegionCache] = OrderedDict()  # LRU, REGION_CACHE_SIZE entries
+        self._undo_solvers: dict[MapKey, IncrementalSolver] | None = None  # inside a transaction: iSAM2 copies
         self._submissions = 0
         self._fid_counter = 0
         self.counters: Counter = Counter()
@@ -285,12 +310,20 @@ class MapManager:
             raise UnknownKeyError(f"map {key} has not been submitted")
         return key
 
-    def _validate(self, m: Any) -> None:
+    def _validate(self, m: Any) -> LocalMap:
+        """Check a submission; return the copy the manager keeps (read-only arrays, a fresh ``Pose2``).
+
+        The checks run on the copy, so what was checked is what is stored,
+        whatever the caller does with its arrays afterwards.
+        """
         if not isinstance(m, LocalMap):
             raise SubmitError(f"submit expects a LocalMap, got {type(m).__name__}")
         where = f"local map r{m.robot}:{m.index}"
-        if not isinstance(m.robot, (int, np.integer)) or not isinstance(m.index, (int, np.integer)):
+        if isinstance(m.robot, bool) or isinstance(m.index, bool) or \
+                not isinstance(m.robot, (int, np.integer)) or not isinstance(m.index, (int, np.integer)):
             raise SubmitError(f"{where}: robot and index must be integers")
+        if m.robot < 1:
+            raise SubmitError(f"{where}: robots are numbered from 1, got robot {m.robot}")
         if self.robots is not None and m.robot not in self.robots:
             raise SubmitError(f"{where}: unknown robot {m.robot} (known: {sorted(self.robots)})")
         if m.key != MapKey(int(m.robot), int(m.index)):
@@ -301,31 +334,55 @@ class MapManager:
             raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")
         try:
             t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], float)
-        except AttributeError:
+        except (AttributeError, TypeError, ValueError):
             raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
         if not np.isfinite(t).all():
             raise SubmitError(f"{where}: to_next has non-finite values {t.tolist()}")
+        if math.hypot(t[0], t[1]) > MAX_COORDINATE:
+            raise SubmitError(
+                f"{where}: to_next translation {math.hypot(t[0], t[1]):.3g} m exceeds {MAX_COORDINATE:.0e} m"
+            )
+        fields = {}
+        for name in ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory"):
+            try:
+                a = np.array(getattr(m, name))  # a copy: the caller keeps its own arrays
+            except (TypeError, ValueError) as e:
+                raise SubmitError(f"{where}: {name} is not an array ({e})") from None
+            a.setflags(write=False)
+            fields[name] = a
         try:
-            check_covariance(m.to_next_covariance, (3, 3), "to_next_covariance")
-        except ValueError as e:
+            check_conditioning(fields["to_next_covariance"].astype(float), (3, 3), "to_next_covariance")
+        except (TypeError, ValueError) as e:
             raise SubmitError(f"{where}: {e}") from None
-        trees = np.asarray(m.trees, float)
+        trees = fields["trees"]
+        if not np.issubdtype(trees.dtype, np.number) or trees.ndim != 2 or trees.shape[1] != 2:
+            raise SubmitError(f"{where}: trees must be a (k, 2) array of numbers, got shape {trees.shape} {trees.dtype}")
         k = len(trees)
-        if trees.shape != (k, 2) or not np.isfinite(trees).all():
-            raise SubmitError(f"{where}: trees must be a finite (k, 2) array, got shape {trees.shape}")
-        ids = np.asarray(m.tree_ids)
+        bad = ~np.isfinite(trees).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise SubmitError(f"{where}: trees are not finite ({int(bad.sum())} rows, first row {i}: {trees[i].tolist()})")
+        if k and float(np.hypot(trees[:, 0], trees[:, 1]).max()) > MAX_COORDINATE:
+            raise SubmitError(f"{where}: a tree lies more than {MAX_COORDINATE:.0e} m from the map's reference")
+        ids = fields["tree_ids"]
         if ids.shape != (k,) or (k and not np.issubdtype(ids.dtype, np.integer)):
             raise SubmitError(f"{where}: tree_ids must be k={k} integers, got shape {ids.shape} {ids.dtype}")
+        if k and (int(ids.min()) < 0 or int(ids.max()) > np.iinfo(np.int64).max):
+            raise SubmitError(f"{where}: tree ids must be non-negative 64-bit integers, got {int(ids.min())}..{int(ids.max())}")
         if len(set(ids.tolist())) != k:
             raise SubmitError(f"{where}: repeated tree ids")
-        covs = np.asarray(m.tree_covariances, float)
+        covs = fields["tree_covariances"]
         if covs.shape != (k, 2, 2):
             raise SubmitError(f"{where}: tree_covariances must be (k, 2, 2) with k={k}, got {covs.shape}")
-        for i in range(k):
-            try:
-                check_covariance(covs[i], (2, 2), f"tree_covariances[{i}] (tree {ids[i]})")
-            except ValueError as e:
-                raise SubmitError(f"{where}: {e}") from None
+        try:
+            suspects = np.flatnonzero(~well_conditioned(covs)) if k else ()
+            for i in suspects:  # the vectorised test flagged them; check_conditioning says why
+                check_conditioning(covs[i].astype(float), (2, 2), f"tree_covariances[{i}] (tree {ids[i]})")
+        except (TypeError, ValueError) as e:
+            raise SubmitError(f"{where}: {e}") from None
+        # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
+        to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
+        return dataclasses.replace(m, to_next=to_next, **fields)
 
     # ------------------------------------------------------------------ submit
     def submit(self, local_map: LocalMap, *, step: int = -1) -> StepReport:
@@ -345,15 +402,38 @@ class MapManager:
         Raises
         ------
         SubmitError
-            Unknown robot, repeated or out-of-order index, non-finite
-            transform or trees, covariance not symmetric positive definite.
-            The manager is then exactly as before the call.
+            Unknown robot, repeated or out-of-order index, non-finite or
+            implausible (beyond ``MAX_COORDINATE``) transform or trees,
+            negative tree ids, covariance not symmetric positive definite or
+            ill-conditioned (:func:`mrslam.backend.factors.check_conditioning`);
+            or any failure while the map is being added (e.g. gtsam's
+            "Indeterminate linear system"), named in the message. The manager
+            is then exactly as before the call.
+
+        Notes
+        -----
+        Transactional: after validation, what the submission can change is
+        saved first (the basis by ``CycleBasis.copy``, the manager's tables,
+        and each iSAM2 by its copy constructor just before its first update),
+        and restored if anything raises. O(nodes + edges + maps + trees) per
+        submission for the save, plus a copy of each Bayes tree it updates.
+        The stored map is a copy with read-only arrays: changing the caller's
+        arrays afterwards changes nothing here.
         """
-        self._validate(local_map)
+        m = self._validate(local_map)
+        where = f"local map {m.key}"
+        try:
+            with self._transaction():
+                return self._submit(m, step)
+        except SubmitError:
+            raise
+        except Exception as e:
+            raise SubmitError(f"{where} refused, the manager is unchanged: {_cause(e)}") from e
+
+    def _submit(self, m: LocalMap, step: int) -> StepReport:
         t0 = time.perf_counter()
         st = _Step()
         timings = st.timings
-        m = local_map
         key = m.key
         cycles_before = self._cycle_set()
 
@@ -408,6 +488,12 @@ class MapManager:
         map unchanged (a pending cross-graph pair is remembered).
         Whether an accepted same-graph match fuses the maps or becomes a loop
         closure follows ``fuse_overlap``, as for overlap candidates.
+
+        Raises ``ValueError`` for a malformed proposal (non-finite, beyond
+        ``MAX_COORDINATE``, covariance failing
+        :func:`mrslam.backend.factors.check_conditioning`) and
+        :class:`~mrslam.errors.GraphError` if applying it fails; the manager is
+        then unchanged (transactional, as :meth:`submit`).
         """
         a, b = self._known(a), self._known(b)
         if a == b:
@@ -415,8 +501,55 @@ class MapManager:
         z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else np.asarray(measured, float)
         if z.shape != (3,) or not np.isfinite(z).all():
             raise ValueError(f"propose_fusion {a}–{b}: measured must be a finite (x, y, theta)")
-        cov = check_covariance(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance")
-        return self._decide(a, b, z, cov, 0, 0.0, _Step())
+        if math.hypot(z[0], z[1]) > MAX_COORDINATE:
+            raise ValueError(f"propose_fusion {a}–{b}: measured translation exceeds {MAX_COORDINATE:.0e} m")
+        cov = check_conditioning(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance")
+        try:
+            with self._transaction():
+                return self._decide(a, b, z, cov, 0, 0.0, _Step())
+        except Exception as e:
+            raise GraphError(f"propose_fusion {a}–{b} refused, the manager is unchanged: {_cause(e)}") from e
+
+    # ------------------------------------------------------------- transactions
+    @contextlib.contextmanager
+    def _transaction(self):
+        """Undo everything the block changed if it raises (any exception, re-raised as is).
+
+        Tables whose values are replaced, never changed in place, are copied
+        shallowly; the sets of ``_internal`` and ``_adjacent`` are copied; the
+        basis by ``CycleBasis.copy``; an iSAM2 only when first updated
+        (:meth:`_writable`), so a submission pays for the graphs it touches.
+        """
+        if self._undo_solvers is not None:  # nested: the outer transaction undoes everything
+            yield
+            return
+        saved = {name: dict(getattr(self, name)) for name in _SHALLOW_TABLES}
+        saved["_internal"] = {n: set(f) for n, f in self._internal.items()}
+        saved["_adjacent"] = {n: {x: set(f) for x, f in d.items()} for n, d in self._adjacent.items()}
+        saved["_pending"] = list(self._pending)
+        saved["_basis"] = self._basis.copy()
+        saved["counters"] = Counter(self.counters)
+        for name in ("_tree_cache", "_submissions", "_fid_counter"):
+            saved[name] = getattr(self, name)
+        self._undo_solvers = {}
+        try:
+            yield
+        except BaseException:
+            solvers = saved.pop("_solvers")
+            undo = self._undo_solvers
+            for name, value in saved.items():
+                setattr(self, name, value)
+            self._solvers = {root: undo.get(root, solver) for root, solver in solvers.items()}
+            raise
+        finally:
+            self._undo_solvers = None
+
+    def _writable(self, root: MapKey) -> IncrementalSolver:
+        """The iSAM2 of graph ``root``, about to be updated: inside a transaction, copied first (the undo)."""
+        solver = self._solvers[root]
+        if self._undo_solvers is not None and root not in self._undo_solvers:
+            self._undo_solvers[root] = solver.copy()
+        return solver
 
     # ----------------------------------------------------------- graph building
     def _new_fid(self) -> int:
@@ -444,11 +577,11 @@ class MapManager:
             prev = MapKey(robot, int(m.index) - 1)
             pm = self._maps[prev]
             root = self._graph_of[prev]
-            solver = self._solvers[root]
+            solver = self._writable(root)
             wTp = solver.estimate(prev)
             wTk = wTp.compose(pm.to_next)
             parent = self._node_of[prev]
-            weight = max(MIN_EDGE_WEIGHT, float(np.hypot(pm.to_next.x(), pm.to_next.y())))
+            weight = max(MIN_EDGE_WEIGHT, math.hypot(pm.to_next.x(), pm.to_next.y()))  # finite: _validate
             self._basis.add_node(key, parent=parent, weight=weight)
             stats.update(self._basis.stats)
             fid = self._new_fid()
@@ -467,8 +600,8 @@ class MapManager:
         rows = {int(t): i for i, t in enumerate(np.asarray(m.tree_ids).tolist())}
         self._tree_sets[key] = rows
         self._node_trees[key] = frozenset(rows)
-        for t in rows:
-            self._trees.setdefault(t, set()).add(key)
+        for t in rows:  # a new set, not .add: a transaction copies _trees shallowly
+            self._trees[t] = self._trees.get(t, frozenset()) | {key}
 
     def _overlaps(self, m: LocalMap) -> list[tuple[MapKey, int, float]]:
         """Earlier maps sharing at least ``min_shared_trees`` trees and ``min_shared_ratio`` of the smaller map."""
@@ -619,7 +752,7 @@ class MapManager:
     # ---------------------------------------------------------------- fusing
     def _fuse_same_graph(self, a, b, z, cov, st: _Step) -> MapKey:
         ts = time.perf_counter()
-        solver = self._solvers[self._graph_of[a]]
+        solver = self._writable(self._graph_of[a])
         fid = self._new_fid()
         f = PoseFactor("fusion", a, b, np.asarray(z, float), np.asarray(cov, float))
         solver.update({fid: f})
@@ -630,7 +763,7 @@ class MapManager:
     def _loop_closure(self, a, b, z, cov, st: _Step) -> bool:
         """Add a loop-closure factor between maps of distinct nodes; True if it became a new basis chord."""
         ts = time.perf_counter()
-        solver = self._solvers[self._graph_of[a]]
+        solver = self._writable(self._graph_of[a])
         fid = self._new_fid()
         f = PoseFactor("loop", a, b, np.asarray(z, float), np.asarray(cov, float))
         solver.update({fid: f})
@@ -697,6 +830,8 @@ class MapManager:
             solver = self._solvers[self._graph_of[f.a]]
             d = solver.estimate(f.a).between(solver.estimate(f.b))
             best = min(best, math.hypot(d.x(), d.y()))
+        if not math.isfinite(best):
+            raise ValueError(f"basis edge weight is not finite ({best}): the estimate has diverged")
         return max(MIN_EDGE_WEIGHT, best)
 
     def _fuse_graphs(self, group: list[_Pair], worst: float, st: _Step) -> tuple[_Pair, dict[int, str]]:
@@ -732,7 +867,7 @@ class MapManager:
                         node[k] = na
             plan.append((p, q, fuse))
         first = plan[0][1]
-        sk, sa = self._solvers[kept], self._solvers[absorbed]
+        sk, sa = self._writable(kept), self._solvers[absorbed]
         # kTa: the absorbed graph's frame in the kept graph's frame, from the joining pair
         kTa = sk.estimate(first.a).compose(pose2(first.measured)).compose(sa.estimate(first.b).inverse())
         moved = {fid: f for fid, f in sa.factors.items() if f.kind != "prior"}
@@ -799,10 +934,12 @@ class MapManager:
         center : MapKey or str
             A submitted map (its basis node is the centre).
         radius : float, optional
-            Keep nodes whose reference is within this many metres of the centre's.
+            Keep nodes whose reference is within this many metres of the centre's
+            (a finite real >= 0).
         hops : int, optional
             Keep nodes within this many graph hops (default ``config.regional.hops``
-            when ``radius`` is not given either).
+            when ``radius`` is not given either). A non-negative ``int`` (not a
+            bool, not a float).
         covariances : bool
             Compute the marginal covariance of each pose.
         cycle_basis : {"minimum", "fundamental", "all"}
@@ -818,6 +955,14 @@ class MapManager:
             Poses in the frame of the centre's graph, anchored at the centre's
             current global estimate.
 
+        Raises
+        ------
+        UnknownKeyError
+            ``center`` was not submitted.
+        ValueError
+            ``hops``, ``radius`` or ``cycle_basis`` is not valid (named in the
+            message with the value); nothing is cached then.
+
         Notes
         -----
         The problem is the factors of the region's basis edges (cycle edges
@@ -825,13 +970,21 @@ class MapManager:
         factors inside its nodes, and a prior on the centre. The iSAM2 of a
         region is cached by (centre, radius, hops, basis): asked again after
         new maps arrived, only new factors are added and vanished ones removed.
+        The cache keeps the :data:`REGION_CACHE_SIZE` (32) most recently used
+        regions; a region whose solve raises is dropped from it.
         """
         t0 = time.perf_counter()
         ckey = self._known(center)
         if cycle_basis not in ("minimum", "fundamental", "all"):
             raise ValueError(f"cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
+        try:
+            check_region_arguments(hops, radius)
+        except ValueError as e:
+            raise ValueError(f"regional_map: {e}") from None
         if hops is None and radius is None:
             hops = self.regional_hops
+        hops = None if hops is None else int(hops)
+        radius = None if radius is None else float(radius)
         node = self._node_of[ckey]
         root = self._graph_of[ckey]
         gsolver = self._solvers[root]
@@ -859,7 +1012,7 @@ class MapManager:
         variables = {k for n in region.nodes for k in self._members[n]}
 
         cache_key = (ckey, radius, hops, cycle_basis)
-        cache = self._regions.get(cache_key)
+        cache = self._regions.pop(cache_key, None)  # re-inserted last (most recent) once solved
         if cache is not None and (set(cache.solver.keys()) - variables or cache.anchor != node):
             cache = None  # a variable would lose all its factors, or the centre moved: start afresh
         prior_id = -1
@@ -871,7 +1024,6 @@ class MapManager:
             prior = PoseFactor("prior", node, None, as_xyt(gsolver.estimate(node)), self.root_prior_covariance)
             solver.update({prior_id: prior, **{i: self._factors[i] for i in fids}}, values, iterate=True)
             cache = _RegionCache(solver=solver, factor_ids=set(fids), anchor=node)
-            self._regions[cache_key] = cache
         else:
             solver = cache.solver
             add = fids - cache.factor_ids
@@ -881,6 +1033,9 @@ class MapManager:
                 values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
                 cache.factor_ids = set(fids)
+        self._regions[cache_key] = cache
+        while len(self._regions) > REGION_CACHE_SIZE:
+            self._regions.popitem(last=False)
         t_solve = time.perf_counter() - t_solve
         # re-anchor at the centre's current global estimate
         out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())
@@ -950,16 +1105,16 @@ class MapManager:
         det = W[:, 0, 0] * W[:, 1, 1] - W[:, 0, 1] * W[:, 1, 0]
         info = np.stack([np.stack([W[:, 1, 1], -W[:, 0, 1]], 1), np.stack([-W[:, 1, 0], W[:, 0, 0]], 1)], 1) / det[:, None, None]
         vec = np.einsum("nij,nj->ni", info, world)
-        group_key = g * (int(tid.max()) + 1) + tid
-        groups, inv = np.unique(group_key, return_inverse=True)
-        n = len(groups)
+        # one group per (graph rank, tree id), sorted that way; any int64 ids (no packed key to overflow)
+        pairs, inv = np.unique(np.stack([g, tid.astype(np.int64)], axis=1), axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        n = len(pairs)
         I = np.stack([np.bincount(inv, info[:, i, j], n) for i in range(2) for j in range(2)], 1).reshape(n, 2, 2)
         v = np.stack([np.bincount(inv, vec[:, i], n) for i in range(2)], 1)
         det = I[:, 0, 0] * I[:, 1, 1] - I[:, 0, 1] * I[:, 1, 0]
         mean = np.stack([I[:, 1, 1] * v[:, 0] - I[:, 0, 1] * v[:, 1], I[:, 0, 0] * v[:, 1] - I[:, 1, 0] * v[:, 0]], 1)
         mean /= det[:, None]
-        group_tid = groups % (int(tid.max()) + 1)
-        group_rank = groups // (int(tid.max()) + 1)
+        group_rank, group_tid = pairs[:, 0], pairs[:, 1]
         # groups are sorted by (graph rank, tree id): the first group of a tree is its highest-priority graph
         _, first = np.unique(group_tid, return_index=True)
         first.sort()

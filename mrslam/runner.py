@@ -25,15 +25,27 @@ def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
     Returns ``(same_weight, same_cycles)``: minimality is the weight check
     (with tied weights several minimum bases exist, so the cycle sets may
     legitimately differ); ``same_cycles`` says whether they are identical too.
+    ``same_weight`` also requires the basis's own invariants to hold
+    (``CycleBasis.check``: independent simple cycles of the graph with their
+    stored weights, N = m - n + c, witnesses orthogonal) and its
+    ``weight()`` to be the sum of its cycles' weights; if any of that fails
+    both are False. Cost: one de Pina run plus one ``check``, both
+    O(N·m) bit operations on small graphs (a few ms for Victoria Park).
     """
     from .mcb import depina
 
-    graph = manager.basis.graph()
+    basis = manager.basis
+    try:
+        basis.check()
+    except Exception:  # an AssertionError, or whatever a corrupted basis throws on the way
+        return False, False
+    graph = basis.graph()
     batch = depina(graph)
-    inc = manager.basis.cycles()
+    inc = basis.cycles()
     w_batch = sum(c.weight for c in batch)
     w_inc = sum(c.weight for c in inc)
-    same_weight = len(batch) == len(inc) and math.isclose(w_batch, w_inc, rel_tol=rel_tol, abs_tol=1e-9)
+    close = lambda a, b: math.isclose(a, b, rel_tol=rel_tol, abs_tol=1e-9)  # noqa: E731
+    same_weight = len(batch) == len(inc) and close(w_batch, w_inc) and close(float(basis.weight()), w_inc)
     as_set = lambda cs: {frozenset(frozenset(e) for e in c.edges) for c in cs}  # noqa: E731
     return same_weight, same_weight and as_set(batch) == as_set(inc)
 
@@ -80,7 +92,8 @@ def replay(
         - ``graph_fusions``, ``graphs`` (left), ``nodes``, ``cycles``,
           ``basis_weight``;
         - ``verify_checks``, ``verify_mismatches`` (basis weight differs from
-          de Pina's), ``verify_identical`` (same cycle sets too);
+          de Pina's, or ``CycleBasis.check`` fails: :func:`verify_basis`),
+          ``verify_identical`` (same cycle sets too);
         - seconds: ``seconds_local_maps`` (building the local maps),
           ``seconds_match`` (overlaps, alignments, χ² tests),
           ``seconds_basis`` (``CycleBasis`` updates), ``seconds_solve``

@@ -16,7 +16,7 @@ from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_cdf, chi2_quantile
 from mrslam.backend.factors import PoseFactor, check_covariance
 from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
-from mrslam.backend.solver import IncrementalSolver, batch_solve, relative_covariance
+from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve, relative_covariance
 
 
 @pytest.mark.parametrize("module", [alignment, chi2, factors, regions, se2, solver])
@@ -139,3 +139,77 @@ def test_region_selection_uses_only_cycles_inside():
     assert r.cycles == ((0, 1, 2, 3),)
     assert (0, 3) in r.edges and all(9 not in e for e in r.edges)
     assert sorted(fundamental_cycles(g), key=len)[0] in {(3, 2, 1, 0), (0, 1, 2, 3)}
+
+
+@st.composite
+def sym2(draw):
+    """Symmetric 2x2 matrices from eigenvalues over 40 orders of magnitude (some negative) and a rotation."""
+    exps = st.floats(-20, 14)
+    l1, l2 = 10.0 ** draw(exps), 10.0 ** draw(exps)
+    if draw(st.booleans()) and draw(st.booleans()):
+        l2 = -l2
+    a = draw(st.floats(0, np.pi))
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    c = R @ np.diag([l1, l2]) @ R.T
+    return 0.5 * (c + c.T)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(sym2(), min_size=1, max_size=6))
+def test_well_conditioned_agrees_with_check_conditioning(mats):
+    stack = np.array(mats)
+    expected = []
+    for c in mats:
+        try:
+            factors.check_conditioning(c, (2, 2))
+            expected.append(True)
+        except ValueError:
+            expected.append(False)
+    assert factors.well_conditioned(stack).tolist() == expected
+
+
+@pytest.mark.parametrize(
+    "cov,match",
+    [(np.diag([1.0, 1.0, 1e-16]), "smallest eigenvalue 1e-16"), (np.eye(3) * 1e-30, "smallest eigenvalue"),
+     (np.diag([1e-6, 1e-6, 1e5]), "condition number 1e\\+11"), (np.eye(3) * 1e13, "largest eigenvalue"),
+     (np.diag([1, -1, 1.0]), "positive definite")],
+)
+def test_check_conditioning_refuses_what_isam2_cannot_use(cov, match):
+    with pytest.raises(ValueError, match=match):
+        factors.check_conditioning(cov, what="c")
+    factors.check_conditioning(np.diag([factors.MIN_VARIANCE, 1e-3, factors.MIN_VARIANCE * factors.MAX_CONDITION]))
+
+
+def test_solver_copy_is_independent_and_behaves_like_the_original():
+    def chain(s, start, stop):
+        for i in range(start, stop):
+            f = PoseFactor("branch", i - 1, i, np.array([1.0, 0.0, 0.2]), np.eye(3) * 0.01)
+            s.update({i: f}, {i: s.estimate(i - 1).compose(gtsam.Pose2(1.02, 0.01, 0.21))})
+
+    s = IncrementalSolver()
+    s.update({0: PoseFactor("prior", 0, None, np.zeros(3), np.eye(3) * 1e-8)}, {0: gtsam.Pose2()})
+    chain(s, 1, 6)
+    c = s.copy()
+    ref = s.copy()
+    s.update({99: PoseFactor("loop", 5, 0, np.array([3.0, 3.0, 1.0]), np.eye(3) * 1e-4)})  # changes s only
+    assert 99 not in c.factors and set(c.keys()) == set(ref.keys())
+    assert not s.estimate(5).equals(c.estimate(5), 1e-3)
+    chain(c, 6, 9)
+    chain(ref, 6, 9)
+    c.update({50: PoseFactor("loop", 8, 2, np.array([-5.0, 1.0, 0.0]), np.eye(3) * 0.05)})
+    ref.update({50: PoseFactor("loop", 8, 2, np.array([-5.0, 1.0, 0.0]), np.eye(3) * 0.05)})
+    for k in ref.keys():  # the copy and its twin agree bit for bit
+        assert np.array_equal(as_xyt(c.estimate(k)), as_xyt(ref.estimate(k)))
+        assert np.array_equal(c.marginal_covariance(k), ref.marginal_covariance(k))
+
+
+@pytest.mark.parametrize(
+    "kwargs,name",
+    [({"hops": 1.5}, "hops"), ({"hops": True}, "hops"), ({"hops": "2"}, "hops"), ({"hops": -1}, "hops"),
+     ({"radius": float("nan")}, "radius"), ({"radius": "5"}, "radius"), ({"radius": -0.5}, "radius"),
+     ({"radius": float("inf")}, "radius"), ({"radius": False}, "radius")],
+)
+def test_region_nodes_refuses_bad_hops_and_radius(kwargs, name):
+    with pytest.raises(ValueError, match=f"{name} must"):
+        region_nodes(nx.path_graph(4), 1, distance=lambda u, v: abs(u - v), **kwargs)
+    assert region_nodes(nx.path_graph(4), 1, hops=np.int64(1), radius=np.float64(0.5), distance=lambda u, v: abs(u - v)) == {1}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import doctest
+import re
+from types import SimpleNamespace
 
 import gtsam
 import numpy as np
@@ -12,8 +14,9 @@ import pytest
 from mrslam import manager as manager_module
 from mrslam.backend.solver import as_xyt
 from mrslam.config import default_config
-from mrslam.errors import SubmitError, UnknownKeyError
+from mrslam.errors import GraphError, SubmitError, UnknownKeyError
 from mrslam.keys import MapKey
+from mrslam.localmap import LocalMap
 from mrslam.manager import MapManager
 from mrslam.protocol import load_stream
 from mrslam.backend.chi2 import chi2_quantile
@@ -41,9 +44,14 @@ def snapshot(mgr: MapManager, counters: bool = True):
         "node_of": {str(k): str(mgr.node_of(k)) for k in gm.poses},
         "factors": len(mgr.factors),
         "graphs": mgr.graphs(),
+        "maps": sorted(map(str, mgr.maps)),
+        "landmarks": {int(t): tuple(np.round(p, 9)) for t, p in gm.landmarks.items()},
     }
     if counters:
-        out.update(counters=dict(mgr.counters), submissions=mgr.submissions, pending=mgr.pending)
+        out.update(
+            counters=dict(mgr.counters), submissions=mgr.submissions, pending=mgr.pending,
+            factor_ids=sorted(mgr.factors), basis_weight=round(mgr.basis.weight(), 9),
+        )
     return out
 
 
@@ -68,14 +76,33 @@ def _bad_inputs(stream, mgr):
     tree_cov_bad = np.array(nxt.tree_covariances, float)
     tree_cov_bad[0] = -np.eye(2)
     skip = MapKey(nxt.robot, nxt.index + 1)
+    k = len(nxt.tree_ids)
+    ids_negative = np.array(nxt.tree_ids)
+    ids_negative[0] = -5
+    trees_far = np.array(nxt.trees, float)
+    trees_far[0] = (2e6, 0.0)
     return {
+        # (A) positive definite, condition number 1e16: the next iSAM2 update used to throw
+        "ill-conditioned covariance": (
+            dataclasses.replace(nxt, to_next_covariance=np.diag([1.0, 1.0, 1e-16])), "condition number|smallest eigenvalue"
+        ),
+        "tiny covariance": (dataclasses.replace(nxt, to_next_covariance=np.eye(3) * 1e-30), "smallest eigenvalue"),
+        # (C) finite but absurd: the branch weight overflowed to inf at the next submission
+        "huge transform": (dataclasses.replace(nxt, to_next=gtsam.Pose2(1.5e308, 1.5e308, 0.0)), r"exceeds 1e\+06 m"),
+        # (B) tree covariances 1e-16 I: a later fusion's iSAM2 update used to throw mid-submission
+        "tiny tree covariance": (
+            dataclasses.replace(nxt, tree_covariances=np.tile(np.eye(2) * 1e-16, (k, 1, 1))), r"tree_covariances\[0\]"
+        ),
+        "negative tree id": (dataclasses.replace(nxt, tree_ids=ids_negative), "non-negative"),
+        "far tree": (dataclasses.replace(nxt, trees=trees_far), r"more than 1e\+06 m"),
+        "trees wrong shape": (dataclasses.replace(nxt, trees=np.zeros((k, 3))), r"\(k, 2\) array.*shape"),
         "unknown robot": (dataclasses.replace(nxt, robot=9, key=MapKey(9, 0), index=0), "unknown robot 9"),
         "repeated index": (last, "repeated index"),
         "out-of-order index": (dataclasses.replace(nxt, index=skip.index, key=skip), "out-of-order index"),
         "nan transform": (dataclasses.replace(nxt, to_next=gtsam.Pose2(np.nan, 0.0, 0.0)), "non-finite"),
         "asymmetric covariance": (dataclasses.replace(nxt, to_next_covariance=asym), "not symmetric"),
         "indefinite covariance": (dataclasses.replace(nxt, to_next_covariance=-np.eye(3)), "not positive definite"),
-        "nan tree": (dataclasses.replace(nxt, trees=trees_nan), "trees must be a finite"),
+        "nan tree": (dataclasses.replace(nxt, trees=trees_nan), "trees are not finite"),
         "bad tree covariance": (dataclasses.replace(nxt, tree_covariances=tree_cov_bad), "tree_covariances\\[0\\]"),
         "key mismatch": (dataclasses.replace(nxt, key=MapKey(nxt.robot, 99)), "does not match"),
         "not a local map": ("r1:0", "expects a LocalMap"),
@@ -85,7 +112,9 @@ def _bad_inputs(stream, mgr):
 @pytest.mark.parametrize(
     "case",
     ["unknown robot", "repeated index", "out-of-order index", "nan transform", "asymmetric covariance",
-     "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map"],
+     "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
+     "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
+     "far tree", "trees wrong shape"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
@@ -306,3 +335,170 @@ def test_regional_maps_from_the_mcb_are_nearly_as_accurate_as_the_global_solve()
     # the fundamental basis of the same graph gives fewer local cycles: smaller, less accurate regions
     assert ratio["fundamental"] > ratio["minimum"]
     assert np.mean(size["fundamental"]) < np.mean(size["minimum"])
+
+
+# --------------------------------------------------------------------------- submit is transactional
+def _tiny_map(robot, index, trees, tree_cov, ids=None, to_next=(0.0, 0.0, 0.0)):
+    trees = np.asarray(trees, float)
+    ids = np.arange(len(trees)) if ids is None else np.asarray(ids)
+    return LocalMap(robot, index, MapKey(robot, index), gtsam.Pose2(*to_next), np.eye(3) * 0.01, trees,
+                    np.tile(np.eye(2) * tree_cov, (len(trees), 1, 1)), ids, np.zeros((1, 3)), 0.5)
+
+
+def test_three_maps_of_one_place_with_degenerate_tree_covariances_are_refused_up_front():
+    # case (B): identical trees, tree covariances 1e-16 I; the fusion's iSAM2 update threw mid-submission,
+    # leaving 3 maps and 2 submissions
+    rng = np.random.default_rng(0)
+    trees = rng.uniform(-10, 10, (8, 2))
+    mgr = MapManager(SimpleNamespace(), robots=[1])
+    with pytest.raises(SubmitError, match=r"r1:0: tree_covariances\[0\].*ill-conditioned"):
+        mgr.submit(_tiny_map(1, 0, trees, 1e-16))
+    assert (mgr.submissions, len(mgr.maps), len(mgr.basis.graph())) == (0, 0, 0)
+    for i in range(3):  # the same maps with sane covariances fuse as before
+        report = mgr.submit(_tiny_map(1, i, trees + rng.normal(0, 1e-6, trees.shape), 1e-4))
+    assert [c.decision for c in report.candidates] == ["accepted"]
+    assert mgr.submissions == 3 and len(mgr.basis.graph()) == 2  # r1:2 fused into r1:0 (r1:1 is its branch)
+
+
+def _raise_after(original, exc):
+    """``original`` with a failure once it has done its work (its changes are made, then it throws)."""
+    def wrapper(*args, **kwargs):
+        original(*args, **kwargs)
+        raise exc
+    return wrapper
+
+
+# the first Victoria Park submission (from 7, several graphs) that reaches each step of submit
+_FAULT_SITES = {
+    "_add_node": 7, "_fuse_graphs": 7, "_contract": 7, "_link": 7, "_fuse_same_graph": 8, "_loop_closure": 10,
+}
+
+
+@pytest.mark.parametrize("site", sorted(_FAULT_SITES))
+def test_a_failure_inside_submit_leaves_the_manager_exactly_as_before(vp_stream, site, monkeypatch):
+    n = _FAULT_SITES[site]
+    mgr = _manager_after(vp_stream, n)
+    before = snapshot(mgr)
+    regions = len(mgr._regions)
+    called = []
+    original = getattr(mgr, site)
+    monkeypatch.setattr(mgr, site, _raise_after(lambda *a, **k: called.append(original(*a, **k)),
+                                                RuntimeError("\ninjected failure\nmore lines")))
+    key = vp_stream.order[n][1].key
+    with pytest.raises(SubmitError, match=f"local map {key} refused, the manager is unchanged: RuntimeError: injected failure$"):
+        mgr.submit(vp_stream.order[n][1])
+    assert called, f"{site} was not reached at submission {n}"
+    assert snapshot(mgr) == before and len(mgr._regions) == regions
+    mgr.basis.check()
+    monkeypatch.undo()
+    # the same map again, then the next: exactly what a run that never failed gives (the iSAM2 undo is faithful)
+    for i in (n, n + 1):
+        mgr.submit(vp_stream.order[i][1])
+        assert snapshot(mgr) == snapshot(_manager_after(vp_stream, i + 1))
+
+
+def test_a_gtsam_failure_in_a_later_isam2_update_is_undone(vp_stream, monkeypatch):
+    # submission 8: the branch update succeeds, the fusion's update changes iSAM2 and then throws
+    from mrslam.backend.solver import IncrementalSolver
+
+    n = 8
+    mgr = _manager_after(vp_stream, n)
+    before = snapshot(mgr)
+    original = IncrementalSolver.update
+    calls = []
+
+    def update(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        calls.append(self)
+        if len(calls) == 2:
+            raise RuntimeError("\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).")
+
+    monkeypatch.setattr(IncrementalSolver, "update", update)
+    with pytest.raises(SubmitError, match="RuntimeError: Indeterminate linear system"):
+        mgr.submit(vp_stream.order[n][1])
+    monkeypatch.undo()
+    assert len(calls) == 2 and snapshot(mgr) == before
+    for i in (n, n + 1, n + 2):
+        mgr.submit(vp_stream.order[i][1])
+    assert snapshot(mgr) == snapshot(_manager_after(vp_stream, n + 3))
+
+
+def test_a_failing_proposal_leaves_the_manager_unchanged(vp_stream, monkeypatch):
+    mgr = _manager_after(vp_stream, 30)
+    a = MapKey(1, 0)
+    b = next(k for k in sorted(mgr.maps) if mgr.root_of(k) == mgr.root_of(a) and mgr.node_of(k) != mgr.node_of(a))
+    z = mgr.estimate(a).between(mgr.estimate(b))  # consistent: would be accepted
+    before = snapshot(mgr)
+    for site in ("_fuse_same_graph", "_loop_closure"):
+        monkeypatch.setattr(mgr, site, _raise_after(getattr(mgr, site), RuntimeError("injected")))
+    with pytest.raises(GraphError, match="unchanged: RuntimeError: injected"):
+        mgr.propose_fusion(a, b, z, np.diag([0.3, 0.3, 0.02]) ** 2)
+    assert snapshot(mgr) == before
+    with pytest.raises(ValueError, match="ill-conditioned"):
+        mgr.propose_fusion(a, b, z, np.diag([1.0, 1.0, 1e-16]))
+
+
+def test_tree_ids_group_correctly_whatever_their_size():
+    # the landmark key was graph * (max id + 1) + id: with ids near 2**62 it overflowed int64
+    big = 2**62
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2, 3])
+    for r in (1, 2, 3):
+        mgr.submit(_tiny_map(r, 0, [[r, 0.0], [0.0, r]], 0.01, ids=np.array([1, big], np.int64)))
+    gm = mgr.global_map()
+    assert set(gm.landmarks) == {1, big}
+    assert set(gm.landmark_graph.values()) == {MapKey(1, 0)}  # robot 1's graph has priority
+    assert np.allclose(gm.landmarks[1], [1, 0]) and np.allclose(gm.landmarks[big], [0, 1])
+    with pytest.raises(SubmitError, match=r"r1:1: tree ids must be non-negative"):
+        mgr.submit(_tiny_map(1, 1, [[1.0, 2.0]], 0.01, ids=[-1]))
+
+
+def test_submit_keeps_its_own_read_only_copy_of_the_arrays():
+    m = _tiny_map(1, 0, [[1.0, 2.0], [3.0, 4.0]], 0.01)
+    mgr = MapManager(SimpleNamespace(), robots=[1])
+    mgr.submit(m)
+    before = snapshot(mgr)
+    stored = mgr.maps[MapKey(1, 0)]
+    for name in ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory"):
+        assert not getattr(stored, name).flags.writeable, name
+        assert not np.shares_memory(getattr(stored, name), getattr(m, name)), name
+    m.trees[0] = (100.0, 100.0)
+    m.tree_covariances[:] = 1e3
+    m.tree_ids[0] = 7
+    m.to_next_covariance[:] = 0.0
+    assert snapshot(mgr) == before
+    assert np.allclose(mgr.global_map().landmarks[0], [1, 2])
+
+
+# --------------------------------------------------------------------------- regional_map arguments and cache
+@pytest.mark.parametrize(
+    "kwargs,name",
+    [({"radius": float("nan")}, "radius"), ({"radius": float("inf")}, "radius"), ({"radius": -1.0}, "radius"),
+     ({"radius": "5"}, "radius"), ({"radius": True}, "radius"), ({"hops": 1.5}, "hops"), ({"hops": True}, "hops"),
+     ({"hops": "2"}, "hops"), ({"hops": -1}, "hops"), ({"hops": float("nan")}, "hops"),
+     ({"hops": 2, "radius": "x"}, "radius")],
+)
+def test_regional_map_refuses_bad_hops_and_radius(vp_stream, kwargs, name):
+    mgr = _manager_after(vp_stream, 20)
+    mgr.regional_map(MapKey(1, 2), hops=1)
+    before, cache = snapshot(mgr), list(mgr._regions)
+    value = kwargs[name]
+    with pytest.raises(ValueError, match=rf"regional_map: {name} must .*got {re.escape(repr(value))}$"):
+        mgr.regional_map(MapKey(1, 3), **kwargs)
+    assert snapshot(mgr) == before and list(mgr._regions) == cache
+
+
+def test_regional_cache_keeps_the_most_recently_used_regions(vp_stream):
+    mgr = _manager_after(vp_stream, 60)
+    keys = sorted(mgr.maps)
+    assert len(keys) > manager_module.REGION_CACHE_SIZE + 2
+    first = keys[0]
+    mgr.regional_map(first, hops=1)
+    for k in keys[1 : manager_module.REGION_CACHE_SIZE + 3]:
+        mgr.regional_map(k, hops=1, covariances=False)
+        if k == keys[5]:
+            assert mgr.regional_map(first, hops=1).incremental  # still cached, and now recently used
+    assert len(mgr._regions) == manager_module.REGION_CACHE_SIZE
+    assert (first, None, 1, "minimum") in mgr._regions
+    assert (keys[1], None, 1, "minimum") not in mgr._regions  # the least recently used went first
+    assert mgr.regional_map(keys[1], hops=np.int64(1)).incremental is False
+    assert mgr.regional_map(keys[1], hops=1).incremental  # np.int64(1) and 1 are the same region

@@ -103,3 +103,21 @@ def test_max_steps_stops_after_that_many_protocol_steps(vp):
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="max_steps"):
             mrslam.replay(mrslam.default_config("victoria_park"), max_steps=bad)
+
+
+def test_verify_basis_counts_a_basis_that_fails_its_own_check(vp, monkeypatch):
+    # count and weight agree with de Pina, but an invariant is broken: a mismatch, not a pass
+    from mrslam.mcb import CycleBasis
+    from mrslam.runner import verify_basis
+
+    mgr = vp[0].manager
+    assert verify_basis(mgr) == (True, True)
+
+    def broken_check(self):
+        raise AssertionError("<S_j, C_k> != 0")
+
+    monkeypatch.setattr(CycleBasis, "check", broken_check)
+    assert verify_basis(mgr) == (False, False)
+    res = mrslam.replay(mrslam.default_config("victoria_park"), verify=True, max_steps=1)
+    assert res.summary["verify_checks"] == res.summary["verify_mismatches"] == 6
+    assert res.summary["verify_identical"] == 0

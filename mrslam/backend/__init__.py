@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from .alignment import Alignment, align_trees
 from .chi2 import chi2_cdf, chi2_quantile
-from .factors import PoseFactor, check_covariance
+from .factors import PoseFactor, check_conditioning, check_covariance
 from .regions import Region, fundamental_cycles, region_nodes, select_region
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "chi2_quantile",
     "PoseFactor",
     "check_covariance",
+    "check_conditioning",
     "Region",
     "region_nodes",
     "select_region",

@@ -14,9 +14,27 @@ from typing import Hashable, Literal
 
 import numpy as np
 
-__all__ = ["PoseFactor", "check_covariance"]
+__all__ = [
+    "PoseFactor",
+    "check_covariance",
+    "check_conditioning",
+    "well_conditioned",
+    "MIN_VARIANCE",
+    "MAX_VARIANCE",
+    "MAX_CONDITION",
+]
 
 FactorKind = Literal["branch", "fusion", "loop", "prior"]
+
+#: Smallest eigenvalue a submitted covariance may have (m² or rad²: σ ≥ 1 µm, 1 µrad).
+#: Below it iSAM2's elimination meets "Indeterminate linear system" beside the
+#: root prior (σ 1 mm, 0.1 mrad); real local maps stay above 1e-5.
+MIN_VARIANCE = 1e-12
+#: Largest eigenvalue (σ ≤ 1,000 km): beyond it the covariance says nothing.
+MAX_VARIANCE = 1e12
+#: Largest condition number (largest / smallest eigenvalue). ``diag(1, 1, 1e-16)``
+#: (1e16) breaks the next iSAM2 update; real local maps stay below 1e4.
+MAX_CONDITION = 1e10
 
 
 def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "covariance") -> np.ndarray:
@@ -49,6 +67,63 @@ def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "
     except np.linalg.LinAlgError:
         raise ValueError(f"{what} is not positive definite") from None
     return c
+
+
+def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str = "covariance") -> np.ndarray:
+    """:func:`check_covariance`, and eigenvalues iSAM2 can work with.
+
+    The eigenvalues must lie in [:data:`MIN_VARIANCE`, :data:`MAX_VARIANCE`]
+    and their ratio must not exceed :data:`MAX_CONDITION`: a covariance that is
+    positive definite but nearly singular passes Cholesky yet makes a later
+    iSAM2 update throw, long after the map that carried it was accepted.
+
+    Raises
+    ------
+    ValueError
+        Naming ``what`` and the eigenvalue or condition number at fault.
+
+    Examples
+    --------
+    >>> check_conditioning(np.eye(3) * 0.01).shape
+    (3, 3)
+    >>> check_conditioning(np.diag([1, 1, 1e-16]), what="to_next_covariance")
+    Traceback (most recent call last):
+    ...
+    ValueError: to_next_covariance is ill-conditioned: smallest eigenvalue 1e-16 < 1e-12
+    """
+    c = check_covariance(cov, shape, what)
+    eig = np.linalg.eigvalsh(0.5 * (c + c.T))
+    lo, hi = float(eig[0]), float(eig[-1])
+    if lo < MIN_VARIANCE:
+        raise ValueError(f"{what} is ill-conditioned: smallest eigenvalue {lo:.3g} < {MIN_VARIANCE:.3g}")
+    if hi > MAX_VARIANCE:
+        raise ValueError(f"{what} is implausibly large: largest eigenvalue {hi:.3g} > {MAX_VARIANCE:.3g}")
+    if hi > MAX_CONDITION * lo:
+        raise ValueError(f"{what} is ill-conditioned: condition number {hi / lo:.3g} > {MAX_CONDITION:.3g}")
+    return c
+
+
+def well_conditioned(covs: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`check_conditioning` over a stack ``(k, d, d)``: one bool per matrix.
+
+    The fast path for the many tree covariances of a local map; a False entry
+    is then passed to :func:`check_conditioning` for its message.
+
+    Examples
+    --------
+    >>> well_conditioned(np.stack([np.eye(2), np.diag([1.0, 1e-13]), -np.eye(2)])).tolist()
+    [True, False, False]
+    """
+    c = np.asarray(covs, dtype=float)
+    k = len(c)
+    finite = np.isfinite(c).reshape(k, -1).all(axis=1)
+    c = np.where(finite[:, None, None], c, 1.0)
+    cT = np.swapaxes(c, 1, 2)
+    scale = np.maximum(1e-300, np.abs(c).reshape(k, -1).max(axis=1))[:, None, None]
+    symmetric = (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, -1).all(axis=1)
+    eig = np.linalg.eigvalsh(0.5 * (c + cT))
+    lo, hi = eig[:, 0], eig[:, -1]
+    return finite & symmetric & (lo >= MIN_VARIANCE) & (hi <= MAX_VARIANCE) & (hi <= MAX_CONDITION * lo)
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,12 +17,14 @@ for comparison).
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 from typing import Callable, Hashable, Iterable, Sequence
 
 import networkx as nx
 
-__all__ = ["Region", "region_nodes", "select_region", "fundamental_cycles"]
+__all__ = ["Region", "check_region_arguments", "region_nodes", "select_region", "fundamental_cycles"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,31 @@ class Region:
     nodes: tuple[Hashable, ...]
     edges: tuple[tuple[Hashable, Hashable], ...]
     cycles: tuple[tuple[Hashable, ...], ...]
+
+
+def check_region_arguments(hops: object = None, radius: object = None) -> None:
+    """Raise ``ValueError`` unless ``hops`` is None or a non-negative int and ``radius`` None or a finite real >= 0.
+
+    ``bool`` is refused for both (``hops=True`` is a mistake, not one hop);
+    ``hops=1.5`` is refused rather than truncated.
+
+    Examples
+    --------
+    >>> check_region_arguments(hops=2, radius=30.0)
+    >>> check_region_arguments(hops=1.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: hops must be a non-negative integer, got 1.5
+    """
+    if hops is not None and (
+        isinstance(hops, bool) or not isinstance(hops, numbers.Integral) or hops < 0
+    ):
+        raise ValueError(f"hops must be a non-negative integer, got {hops!r}")
+    if radius is not None and (
+        isinstance(radius, bool) or not isinstance(radius, numbers.Real)
+        or not math.isfinite(float(radius)) or radius < 0
+    ):
+        raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
 
 
 def region_nodes(
@@ -55,17 +82,16 @@ def region_nodes(
     >>> sorted(region_nodes(nx.path_graph(6), 2, hops=1))
     [1, 2, 3]
     """
+    check_region_arguments(hops, radius)
+    if radius is not None and distance is None:
+        raise ValueError("radius needs a distance function")
     if center not in graph:
         raise KeyError(center)
     if hops is not None:
-        if hops < 0:
-            raise ValueError(f"hops must be >= 0, got {hops}")
         nodes = set(nx.single_source_shortest_path_length(graph, center, cutoff=int(hops)))
     else:
         nodes = nx.node_connected_component(graph, center)
     if radius is not None:
-        if radius < 0 or distance is None:
-            raise ValueError("radius needs a non-negative value and a distance function")
         nodes = {n for n in nodes if distance(center, n) <= radius}
     return nodes
 

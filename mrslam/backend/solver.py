@@ -144,6 +144,22 @@ class IncrementalSolver:
         wTa, wTb = self._estimate[a], self._estimate[b]
         return wTa.between(wTb), relative_covariance(wTa, wTb, self.joint_covariance([a, b]))
 
+    def copy(self) -> "IncrementalSolver":
+        """An independent copy (iSAM2's copy constructor: Bayes tree, linearisation point, factors).
+
+        The copy behaves exactly as the original would under the same later
+        updates; the manager keeps one as the undo of a submission. O(size of
+        the Bayes tree).
+        """
+        new = IncrementalSolver.__new__(IncrementalSolver)
+        new._isam = gtsam.ISAM2(self._isam)
+        new._extra = self._extra
+        new._index = dict(self._index)
+        new._slot = dict(self._slot)
+        new._factors = dict(self._factors)
+        new._estimate = dict(self._estimate)
+        return new
+
     # -- writes ----------------------------------------------------------
     def update(
         self,
