@@ -82,6 +82,12 @@ __all__ = ["CycleBasis"]
 _STAT_KEYS = ("settled", "filter_settled", "reexamined", "witnesses_updated", "cycles_replaced")
 
 
+def _require(condition: object, message: str) -> None:
+    """``check()``'s assertion: raised explicitly so ``python -O`` keeps it."""
+    if not condition:
+        raise AssertionError(message)
+
+
 def _valid_weight(w: Any, what: str) -> float:
     if isinstance(w, bool):
         raise GraphError(f"{what}: weight {w!r} is not a number")
@@ -441,56 +447,56 @@ class CycleBasis:
         """
         n = len(self._adj)
         m = len(self._ends)
-        assert len(self._branches) == n - len(self._graphs), "branch count != n - graphs"
+        _require(len(self._branches) == n - len(self._graphs), "branch count != n - graphs")
         for x in self._adj:
             p = self._parent[x]
             g = self._graphs[self._gid[x]]
-            assert x in g["nodes"], f"{x!r} missing from its graph"
+            _require(x in g["nodes"], f"{x!r} missing from its graph")
             if p is None:
-                assert g["root"] == x, f"{x!r} has no parent but is not its graph's root"
-                assert self._depth[x] == 0
+                _require(g["root"] == x, f"{x!r} has no parent but is not its graph's root")
+                _require(self._depth[x] == 0, 'invariant broken')
             else:
-                assert p in self._adj[x], f"parent link {x!r}->{p!r} is not an edge"
-                assert self._adj[x][p] in self._branches, f"parent link {x!r}->{p!r} is not a branch"
-                assert self._gid[p] == self._gid[x]
-                assert self._depth[x] == self._depth[p] + 1, f"depth of {x!r} inconsistent"
-                assert x in self._children[p]
+                _require(p in self._adj[x], f"parent link {x!r}->{p!r} is not an edge")
+                _require(self._adj[x][p] in self._branches, f"parent link {x!r}->{p!r} is not a branch")
+                _require(self._gid[p] == self._gid[x], 'invariant broken')
+                _require(self._depth[x] == self._depth[p] + 1, f"depth of {x!r} inconsistent")
+                _require(x in self._children[p], 'invariant broken')
             for y, e in self._adj[x].items():
-                assert self._adj[y][x] == e and set(self._ends[e]) == {x, y}, f"edge {x!r}-{y!r} corrupt"
+                _require(self._adj[y][x] == e and set(self._ends[e]) == {x, y}, f"edge {x!r}-{y!r} corrupt")
         for g in self._graphs.values():
-            assert self._parent[g["root"]] is None
+            _require(self._parent[g["root"]] is None, 'invariant broken')
         ncomp = len(self._graphs)
-        assert len(self._C) == m - n + ncomp, f"{len(self._C)} cycles, expected m - n + c = {m - n + ncomp}"
+        _require(len(self._C) == m - n + ncomp, f"{len(self._C)} cycles, expected m - n + c = {m - n + ncomp}")
         cids = list(self._C)
         for c in cids:
             es = bits(self._C[c])
-            assert es, "empty cycle"
+            _require(es, "empty cycle")
             deg: dict = {}
             for e in es:
-                assert e in self._ends, "cycle uses a removed edge"
+                _require(e in self._ends, "cycle uses a removed edge")
                 for x in self._ends[e]:
                     deg[x] = deg.get(x, 0) + 1
-            assert all(d == 2 for d in deg.values()), f"cycle {self._cobj[c].nodes} is not simple"
+            _require(all(d == 2 for d in deg.values()), f"cycle {self._cobj[c].nodes} is not simple")
             obj = cycle_from_edges(es, self._ends, self._w)
-            assert len(obj.nodes) == len(es), "cycle is not connected"
-            assert abs(obj.weight - self._cw[c]) <= 1e-9 * max(1.0, obj.weight), "stored cycle weight stale"
-            assert self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale"
+            _require(len(obj.nodes) == len(es), "cycle is not connected")
+            _require(abs(obj.weight - self._cw[c]) <= 1e-9 * max(1.0, obj.weight), "stored cycle weight stale")
+            _require(self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale")
             for e in es:
-                assert c in self._edge_cycles.get(e, ()), "edge->cycle index stale"
+                _require(c in self._edge_cycles.get(e, ()), "edge->cycle index stale")
             for e in self._S[c]:
-                assert e in self._ends, "witness uses a removed edge"
-                assert (self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale"
+                _require(e in self._ends, "witness uses a removed edge")
+                _require((self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale")
         smask = {j: mask_of(self._S[j]) for j in cids}
         for j in cids:
             for k in cids:
                 ip = (smask[j] & self._C[k]).bit_count() & 1
-                assert ip == (1 if j == k else 0), "witnesses are not the dual basis of the cycles"
-        assert abs(self._total - math.fsum(self._cw.values())) <= 1e-6 * max(1.0, self._total), "total stale"
+                _require(ip == (1 if j == k else 0), "witnesses are not the dual basis of the cycles")
+        _require(abs(self._total - math.fsum(self._cw.values())) <= 1e-6 * max(1.0, self._total), "total stale")
         if len(cids) <= 400:
             _, C, S = self.matrices()
             if C.size:
                 prod = (S.T.astype(np.int64) @ C.astype(np.int64)) % 2
-                assert np.array_equal(prod, np.eye(len(cids), dtype=np.int64)), "S^T C != I in chord coordinates"
+                _require(np.array_equal(prod, np.eye(len(cids), dtype=np.int64)), "S^T C != I in chord coordinates")
 
     # ------------------------------------------------------------- internals
     def _need(self, key: Hashable) -> Hashable:
