@@ -5,8 +5,8 @@ arbitrary, non-geometric weights -- ties, mixed magnitudes, fusions whose
 ``weights`` raise or lower edges, root fusions, cross-graph fusions in various
 priority orders -- checked after every step against an independent model of the
 graph and against networkx's minimum cycle basis; rejected calls must leave the
-basis unchanged; copies must be independent. Bugs found are kept as
-``xfail(strict=True)`` tests at the end of the file.
+basis unchanged; copies must be independent. The bugs this file found are kept
+as regression tests at the end of the file (fixed in the engine).
 """
 
 from __future__ import annotations
@@ -704,14 +704,12 @@ def test_copy_is_independent_both_ways_and_deep():
     assert b.graphs() == ["x", 0] and c.graphs() == ["x"]
 
 
-# ------------------------------------------------------------ bugs found
-# Each test below is a minimal reproduction of a defect of the engine, kept
-# failing (xfail strict) so the bug stays visible; the engine is not changed here.
+# ------------------------------------------------------------ regressions
+# Minimal reproductions of defects this file found (fixed since): exact running
+# total, relative tolerances, non-simple cycles split, NaN keys, bad numbers.
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: _total is updated by += w_new - w_old; with large weights the "
-                   "round-off swallows the small cycles (weight() 0.0 instead of 0.9, check() 'total stale')")
-def test_bug_total_weight_drift_with_large_weights():
+def test_regression_total_weight_drift_with_large_weights():
     b = CycleBasis()
     chain(b, [0, 1, 2, 3], [0.1, 0.2, 0.3])
     b.add_edge(3, 0, 0.3)                       # a 0.9 square
@@ -723,9 +721,7 @@ def test_bug_total_weight_drift_with_large_weights():
     b.check()                                   # AssertionError: total stale
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (same drift, normal weights): a graph without cycles reports "
-                   "weight() == 1.1e-16, not 0.0, after a single fusion of a 3-node path")
-def test_bug_total_weight_drift_empty_basis_not_zero():
+def test_regression_total_weight_drift_empty_basis_not_zero():
     b = CycleBasis()
     chain(b, [0, 1, 2], [0.8, 0.1])
     b.fuse(0, 2)                 # III-A chord (1.0) -> cycle 1.9 -> contraction 0.9 -> pair removed
@@ -733,10 +729,8 @@ def test_bug_total_weight_drift_empty_basis_not_zero():
     assert b.weight() == 0.0     # got 1.1102230246251565e-16 (= 1.9 + (0.9 - 1.9) - 0.9)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the searches' tolerance is absolute (1e-9 * max(1, bound)); with "
-                   "weights below ~1e-9 every improvement counts as a tie and the basis is not minimum")
 @pytest.mark.parametrize("scale", [1e-10, 1e-12])
-def test_bug_tiny_weights_basis_not_minimum(scale):
+def test_regression_tiny_weights_basis_not_minimum(scale):
     # add_edge: the first odd cycle met is kept, not the lightest (20 vs 18 in units of scale)
     b = CycleBasis()
     chain(b, list(range(6)), [scale] * 5)
@@ -746,9 +740,7 @@ def test_bug_tiny_weights_basis_not_minimum(scale):
     assert b.weight() / scale == pytest.approx(nx_mcb_weight(b.graph()) / scale, rel=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: same absolute tolerance: the theta-graph weight increase "
-                   "(test_mcb's regression) at scale 1e-12 keeps the non-minimum basis (25 vs 17)")
-def test_bug_tiny_weights_theta_regression():
+def test_regression_tiny_weights_theta_regression():
     s = 1e-12
     b = CycleBasis()
     chain(b, ["p", "x1", "x2", "q"], [0.3 * s, 0.4 * s, 0.3 * s])
@@ -760,10 +752,7 @@ def test_bug_tiny_weights_theta_regression():
     assert b.weight() / s == pytest.approx(17.0)   # got 25
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the relative tolerance (1e-9 * bound) hides the improvement "
-                   "when a contraction turns a heavy basis cycle into a figure eight whose light loop "
-                   "weighs < 1e-9 of it: a non-simple 'cycle' stays in the basis (check() fails)")
-def test_bug_mixed_magnitudes_figure_eight_stays():
+def test_regression_mixed_magnitudes_figure_eight_stays():
     b = CycleBasis()
     chain(b, list("abcdef"), [1e-6, 1e4, 1e4, 1e4, 1e-6])
     b.add_edge("f", "a", 1e-6)
@@ -774,11 +763,8 @@ def test_bug_mixed_magnitudes_figure_eight_stays():
     b.check()
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the self-loop checks are `u == v`, but a NaN key is found by "
-                   "identity in the dicts while nan != nan: add_edge(n, n) is accepted, creates a self-loop, "
-                   "then dies with a bare KeyError inside min_odd_cycle, leaving the basis corrupt")
 @pytest.mark.parametrize("method", ["add_edge", "fuse"])
-def test_bug_nan_key_self_loop_not_rejected(method):
+def test_regression_nan_key_self_loop_not_rejected(method):
     b = CycleBasis()
     n = float("nan")
     b.add_node("a")
@@ -792,11 +778,8 @@ def test_bug_nan_key_self_loop_not_rejected(method):
     b.check()
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (minor): add_node's priority goes through a bare float(): "
-                   "priority='high' raises a plain ValueError and 10**400 an OverflowError, not GraphError "
-                   "(the state is unchanged)")
 @pytest.mark.parametrize("priority", ["high", 10**400], ids=["str", "huge-int"])
-def test_bug_bad_priority_is_not_a_graph_error(priority):
+def test_regression_bad_priority_is_not_a_graph_error(priority):
     b = CycleBasis()
     b.add_node("a")
     before = snapshot(b)
@@ -807,11 +790,8 @@ def test_bug_bad_priority_is_not_a_graph_error(priority):
         assert snapshot(b) == before
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (minor): _valid_weight catches TypeError/ValueError but not "
-                   "OverflowError: an int weight too large for a float raises OverflowError, not the "
-                   "documented ValueError/GraphError (the state is unchanged)")
 @pytest.mark.parametrize("method", ["add_node", "add_edge", "fuse"])
-def test_bug_huge_int_weight_raises_overflow_error(method):
+def test_regression_huge_int_weight_raises_overflow_error(method):
     b = CycleBasis()
     chain(b, "abc", [1.0, 1.0])
     before = snapshot(b)

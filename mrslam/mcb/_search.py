@@ -110,8 +110,12 @@ def min_odd_cycle(
     that ties do not count as improvements).
     """
     best = bound
-    tol = 1e-9 * (1.0 if not math.isfinite(bound) else max(1.0, abs(bound)))
-    lim = best - tol
+    rel = 1e-9  # ties within a relative 1e-9 are not improvements
+
+    def limit(b: float) -> float:
+        return b - rel * b if math.isfinite(b) else b
+
+    lim = limit(best)
     found: list[int] | None = None
     settled_total = 0
     heappop, heappush = heapq.heappop, heapq.heappush
@@ -139,7 +143,7 @@ def min_odd_cycle(
                 nd = d + w
                 if od is not None and nd + od < lim:
                     best = nd + od
-                    lim = best - tol
+                    lim = limit(best)
                     meet = (x, p, e, y, q ^ 1)
                 if nd + nd < best:
                     tq = tent[q]
@@ -169,7 +173,7 @@ def min_odd_cycle(
             assert cyc_best is not None, "odd walk without an odd cycle"
             if cyc_best[0] < best:
                 best = cyc_best[0]
-                lim = best - tol
+                lim = limit(best)
             found = cyc_best[1]
     if counters is not None:
         counters["settled"] = counters.get("settled", 0) + settled_total

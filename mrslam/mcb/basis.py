@@ -82,6 +82,41 @@ __all__ = ["CycleBasis"]
 _STAT_KEYS = ("settled", "filter_settled", "reexamined", "witnesses_updated", "cycles_replaced")
 
 
+class _ExactSum:
+    """A running sum of floats without round-off (Shewchuk's partials, as in ``math.fsum``).
+
+    The basis weight is updated by differences on every operation; a plain float
+    would drift (and swallow small cycles next to very heavy ones).
+    """
+
+    __slots__ = ("partials",)
+
+    def __init__(self) -> None:
+        self.partials: list[float] = []
+
+    def add(self, x: float) -> None:
+        i = 0
+        partials = self.partials
+        for y in partials:
+            if abs(x) < abs(y):
+                x, y = y, x
+            hi = x + y
+            lo = y - (hi - x)
+            if lo:
+                partials[i] = lo
+                i += 1
+            x = hi
+        partials[i:] = [x]
+
+    def value(self) -> float:
+        return math.fsum(self.partials)
+
+    def copy(self) -> "_ExactSum":
+        new = _ExactSum()
+        new.partials = list(self.partials)
+        return new
+
+
 def _require(condition: object, message: str) -> None:
     """``check()``'s assertion: raised explicitly so ``python -O`` keeps it."""
     if not condition:
@@ -93,8 +128,8 @@ def _valid_weight(w: Any, what: str) -> float:
         raise GraphError(f"{what}: weight {w!r} is not a number")
     try:
         x = float(w)
-    except (TypeError, ValueError):
-        raise GraphError(f"{what}: weight {w!r} is not a number") from None
+    except (TypeError, ValueError, OverflowError):
+        raise GraphError(f"{what}: weight {w!r} is not a finite number") from None
     if math.isnan(x) or math.isinf(x) or x <= 0.0:
         raise GraphError(f"{what}: weight must be finite and > 0, got {w!r}")
     return x
@@ -158,7 +193,7 @@ class CycleBasis:
         self._edge_cycles: dict[int, set[int]] = {}
         # edge id -> GF(2) vector over cycle ids of the witnesses holding the edge
         self._edge_wmask: dict[int, int] = {}
-        self._total = 0.0
+        self._total = _ExactSum()
         self._maxheap: list[tuple[float, int]] = []
         self.stats: dict[str, int] = {k: 0 for k in _STAT_KEYS}
         # True reproduces the paper's III-F scope (only cycles through n_f are searched
@@ -192,7 +227,7 @@ class CycleBasis:
     def weight(self, root: Hashable | None = None) -> float:
         """Total weight of the basis (of one graph if ``root`` is given)."""
         if root is None:
-            return self._total
+            return self._total.value()
         return math.fsum(self._cw[c] for c in self._cids(root))
 
     def graph(self) -> nx.Graph:
@@ -280,7 +315,9 @@ class CycleBasis:
         """An independent copy (for what-if updates); O(n + m + N)."""
         new = CycleBasis.__new__(CycleBasis)
         for k, v in self.__dict__.items():
-            if isinstance(v, dict):
+            if isinstance(v, _ExactSum):
+                v = v.copy()
+            elif isinstance(v, dict):
                 v = {a: (b.copy() if isinstance(b, (dict, set)) else b) for a, b in v.items()}
             elif isinstance(v, (list, set)):
                 v = v.copy()
@@ -320,13 +357,18 @@ class CycleBasis:
             if weight is not None:
                 raise GraphError(f"add_node({key!r}): a weight needs a parent")
             if priority is not None:
-                pr = float(priority)
-                if math.isnan(pr):
-                    raise GraphError(f"add_node({key!r}): priority is NaN")
+                if isinstance(priority, bool):
+                    raise GraphError(f"add_node({key!r}): priority {priority!r} is not a number")
+                try:
+                    pr = float(priority)
+                except (TypeError, ValueError, OverflowError):
+                    raise GraphError(f"add_node({key!r}): priority {priority!r} is not a finite number") from None
+                if not math.isfinite(pr):
+                    raise GraphError(f"add_node({key!r}): priority must be finite, got {priority!r}")
             self._reset_stats()
             seq = self._next_gid
             self._next_gid += 1
-            rank = (float(priority) if priority is not None else float(seq), seq)
+            rank = (pr if priority is not None else float(seq), seq)
             self._graphs[seq] = {"root": key, "rank": rank, "nodes": {key}}
             self._adj[key] = {}
             self._parent[key] = None
@@ -369,7 +411,7 @@ class CycleBasis:
         """
         self._need(u)
         self._need(v)
-        if u == v:
+        if u is v or u == v:
             raise GraphError(f"add_edge: self-loop at {u!r}")
         if self._gid[u] != self._gid[v]:
             raise GraphError(
@@ -415,7 +457,7 @@ class CycleBasis:
         """
         self._need(u)
         self._need(v)
-        if u == v:
+        if u is v or u == v:
             raise GraphError(f"fuse: cannot fuse {u!r} with itself")
         new_w: dict[Hashable, float] = {}
         if weights:
@@ -479,7 +521,7 @@ class CycleBasis:
             _require(all(d == 2 for d in deg.values()), f"cycle {self._cobj[c].nodes} is not simple")
             obj = cycle_from_edges(es, self._ends, self._w)
             _require(len(obj.nodes) == len(es), "cycle is not connected")
-            _require(abs(obj.weight - self._cw[c]) <= 1e-9 * max(1.0, obj.weight), "stored cycle weight stale")
+            _require(math.isclose(obj.weight, self._cw[c], rel_tol=1e-9, abs_tol=0.0), "stored cycle weight stale")
             _require(self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale")
             for e in es:
                 _require(c in self._edge_cycles.get(e, ()), "edge->cycle index stale")
@@ -491,7 +533,8 @@ class CycleBasis:
             for k in cids:
                 ip = (smask[j] & self._C[k]).bit_count() & 1
                 _require(ip == (1 if j == k else 0), "witnesses are not the dual basis of the cycles")
-        _require(abs(self._total - math.fsum(self._cw.values())) <= 1e-6 * max(1.0, self._total), "total stale")
+        exact = math.fsum(self._cw.values())
+        _require(math.isclose(self._total.value(), exact, rel_tol=1e-12, abs_tol=0.0), "total stale")
         if len(cids) <= 400:
             _, C, S = self.matrices()
             if C.size:
@@ -577,7 +620,8 @@ class CycleBasis:
                 s.discard(c)
         self._C[c] = mask
         w = self._mask_weight(mask) if weight is None else weight
-        self._total += w - self._cw.get(c, 0.0)
+        self._total.add(w)
+        self._total.add(-self._cw.get(c, 0.0))
         self._cw[c] = w
         heapq.heappush(self._maxheap, (-w, c))
         self._dirty.add(c)
@@ -629,7 +673,7 @@ class CycleBasis:
     def _set_C_empty(self, c: int) -> None:
         for e in bits(self._C[c]):
             self._edge_cycles[e].discard(c)
-        self._total -= self._cw[c]
+        self._total.add(-self._cw[c])
         del self._C[c]
         del self._cw[c]
 
@@ -637,7 +681,8 @@ class CycleBasis:
         for c in self._edge_cycles.get(e, ()):
             self._note_weight(c)
             w = self._mask_weight(self._C[c])
-            self._total += w - self._cw[c]
+            self._total.add(w)
+            self._total.add(-self._cw[c])
             self._cw[c] = w
             heapq.heappush(self._maxheap, (-w, c))
             self._dirty.add(c)
@@ -945,9 +990,9 @@ class CycleBasis:
         wgt, adj, S = self._w, self._adj, self._S[k]
         # S_k as a sum of the witnesses the potentials were computed for
         M = ball["combo"].get(k, 1 << k)
-        tol = 1e-9 * max(1.0, abs(bound))
+        rel = 1e-9
         best = bound
-        lim = best - tol
+        lim = best - rel * best
         meet = None
         heap: list = []
         seq = 0
@@ -959,7 +1004,7 @@ class CycleBasis:
             dx, dy, w = dist[x], dist[y], wgt[e]
             if dx + w + dy < lim:
                 best = dx + w + dy
-                lim = best - tol
+                lim = best - rel * best
                 meet = (x, 0, e, y, 0)
             for a, b, da in ((x, y, dx), (y, x, dy)):
                 nd = da + w
@@ -990,12 +1035,12 @@ class CycleBasis:
                     od = done.get(z)  # odd + edge + odd(z) is odd
                     if od is not None and nd + od < lim:
                         best = nd + od
-                        lim = best - tol
+                        lim = best - rel * best
                         meet = (y, 1, e, z, 1)
                 else:  # lands on z's other parity: odd + edge + tree path of z is odd
                     if nd + dz < lim:
                         best = nd + dz
-                        lim = best - tol
+                        lim = best - rel * best
                         meet = (y, 1, e, z, 0)
                     if 2.0 * nd < best and nd < wrong.get(z, math.inf):
                         wrong[z] = nd
@@ -1030,7 +1075,7 @@ class CycleBasis:
                 if cyc is None or wt < cyc[0]:
                     cyc = (wt, piece)
         assert cyc is not None, "odd walk without an odd cycle"
-        if cyc[0] >= bound - tol:
+        if cyc[0] >= bound - rel * bound:
             return None
         return cyc
 
@@ -1052,17 +1097,60 @@ class CycleBasis:
                     heapq.heappush(frontier, (h[j][0], j))
         return out
 
+    def _replace(self, k: int, mask: int, w: float) -> set[int]:
+        """``C_k := C'`` with ``<C', S_k> = 1``; keep S the dual basis (``S_j += S_k``
+        for every other witness odd on C'). Returns those witnesses."""
+        odd = self._odd_witnesses(mask) - {k}
+        self._set_C(k, mask, w)
+        self._merge_S(sorted(odd), k)
+        if self._ball is not None:  # S_j += S_k: so do their potentials
+            combo = self._ball["combo"]
+            mk = combo.get(k, 1 << k)
+            for j in odd:
+                combo[j] = combo.get(j, 1 << j) ^ mk
+        self.stats["cycles_replaced"] += 1
+        return odd
+
+    def _split_non_simple(self) -> None:
+        """A contraction can turn a basis cycle into a closed walk through n_f twice
+        (a figure eight), or a parallel-pair update into two loops: replace it by its
+        lightest loop that is odd for its witness, whatever the weights' magnitudes."""
+        for c in sorted(self._dirty):
+            if c not in self._C:
+                continue
+            es = bits(self._C[c])
+            deg: dict = {}
+            for e in es:
+                for x in self._ends[e]:
+                    deg[x] = deg.get(x, 0) + 1
+            if all(d == 2 for d in deg.values()):
+                pieces = decompose(es, self._ends)
+                if len(pieces) == 1:
+                    continue
+            else:
+                pieces = decompose(es, self._ends)
+            sk = self._S[c]
+            best = None
+            for piece in pieces:
+                if sum(1 for e in piece if e in sk) & 1:
+                    w = math.fsum(self._w[e] for e in piece)
+                    if best is None or w < best[0]:
+                        best = (w, piece)
+            _require(best is not None, "a cycle odd for its witness has an odd loop")
+            self._replace(c, mask_of(best[1]), best[0])
+
     def _repair(self, center: Hashable, new_cycles: bool) -> None:
         """Restore the certificate: each C_k a lightest cycle odd for S_k (section III-F)."""
         tol = 1e-9
+        self._ball = None
+        self._split_non_simple()
         local = {c for c in self._s_changed if c in self._C}
         full: set[int] = set()
         if not self._paper_scope_only:
             for c in set(self._old_w) | set(self._lb):
-                if c in self._C and self._cw[c] > self._lower_bound(c) * (1 + tol) + tol:
+                if c in self._C and self._cw[c] > self._lower_bound(c) * (1 + tol):
                     full.add(c)
         local -= full
-        self._ball = None
         if new_cycles and self._C:
             local |= self._cycleset(center) - full
         while full or local:
@@ -1097,21 +1185,10 @@ class CycleBasis:
                 self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
                 continue
             w, es = res
-            mask = 0
-            for e in es:
-                mask |= 1 << e
-            self.stats["cycles_replaced"] += 1
-            odd = self._odd_witnesses(mask) - {k}
-            self._set_C(k, mask, w)
-            self._lb[k] = w
-            self._merge_S(sorted(odd), k)
-            if self._ball is not None:  # S_j += S_k: so do their potentials
-                combo = self._ball["combo"]
-                mk = combo.get(k, 1 << k)
-                for j in odd:
-                    combo[j] = combo.get(j, 1 << j) ^ mk
+            self._lb[k] = w  # a lightest odd cycle of S_k: certified
+            odd = self._replace(k, mask_of(es), w)
             for j in odd:
-                if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol) + tol:
+                if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol):
                     local.add(j)
                 else:
                     local.discard(j)
