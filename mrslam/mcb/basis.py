@@ -749,13 +749,16 @@ class CycleBasis:
         return mask
 
     def _shift_depth(self, top: Hashable, delta: int) -> None:
+        """Add ``delta`` to the depth of every node of the subtree of ``top``."""
         if delta == 0:
             return
+        depth, children = self._depth, self._children
         stack = [top]
+        pop, extend = stack.pop, stack.extend
         while stack:
-            x = stack.pop()
-            self._depth[x] += delta
-            stack.extend(self._children[x])
+            x = pop()
+            depth[x] += delta
+            extend(children[x])
 
     def _fuse_same(self, u: Hashable, v: Hashable, new_w: dict[Hashable, float]) -> Hashable:
         e = self._adj[u].get(v)
@@ -771,7 +774,7 @@ class CycleBasis:
             self._children[p].discard(far)
             self._children[near].add(far)
             self._parent[far] = near
-            self._shift_depth(far, self._depth[near] + 1 - self._depth[far])
+            # far is contracted next: its subtree's depths are shifted once, below
         else:
             far, near = (u, v) if self._parent[u] == v else (v, u)
         # III-C: contract the branch near-far into near
@@ -791,10 +794,11 @@ class CycleBasis:
             else:
                 self._adj[near][x] = ex
                 self._adj[x][near] = ex
+        shift = self._depth[near] - self._depth[far]  # -1 for a branch, any after a swap
         for ch in self._children.pop(far):
             self._parent[ch] = near
             self._children[near].add(ch)
-            self._shift_depth(ch, -1)
+            self._shift_depth(ch, shift)
         g = self._graphs[self._gid[far]]
         g["nodes"].discard(far)
         for d in (self._adj, self._parent, self._depth, self._gid):
