@@ -623,7 +623,7 @@ class CycleBasis:
         self._total.add(w)
         self._total.add(-self._cw.get(c, 0.0))
         self._cw[c] = w
-        heapq.heappush(self._maxheap, (-w, c))
+        self._push_weight(c, w)
         self._dirty.add(c)
 
     def _lower_bound(self, c: int) -> float:
@@ -684,18 +684,16 @@ class CycleBasis:
             self._total.add(w)
             self._total.add(-self._cw[c])
             self._cw[c] = w
-            heapq.heappush(self._maxheap, (-w, c))
+            self._push_weight(c, w)
             self._dirty.add(c)
 
-    def _max_cycle_weight(self) -> float:
-        h = self._maxheap
-        while h and (h[0][1] not in self._cw or -h[0][0] != self._cw[h[0][1]]):
-            heapq.heappop(h)
-        if len(h) > 4 * len(self._cw) + 64:  # compact stale entries
-            self._maxheap = [(-w, c) for c, w in self._cw.items()]
+    def _push_weight(self, c: int, w: float) -> None:
+        """Record cycle c's weight on the lazy max-heap read by ``_top_weights``;
+        entries of changed or removed cycles go stale and are compacted away."""
+        heapq.heappush(self._maxheap, (-w, c))
+        if len(self._maxheap) > 4 * len(self._cw) + 64:
+            self._maxheap = [(-cw, k) for k, cw in self._cw.items()]
             heapq.heapify(self._maxheap)
-            h = self._maxheap
-        return -h[0][0] if h else 0.0
 
     def _odd_witnesses(self, mask: int) -> set[int]:
         """Witnesses j with ``<mask, S_j> = 1``: the XOR of the edges' witness vectors."""
@@ -1088,7 +1086,7 @@ class CycleBasis:
         best-first (O(count log count), not O(N))."""
         h = self._maxheap
         out: list[tuple[float, int]] = []
-        seen: set[int] = set()
+        seen: set[int] = set()  # a cycle may have several entries, one of them current
         frontier = [(h[0][0], 0)] if h else []
         while frontier and len(out) < count:
             negw, i = heapq.heappop(frontier)
