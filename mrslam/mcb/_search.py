@@ -92,6 +92,28 @@ def decompose(edge_ids: Iterable[int], ends: Sequence | Mapping) -> list[list[in
     return cycles
 
 
+def lightest_odd_loop(
+    walk: Iterable[int], ends: Sequence | Mapping, weight: Sequence[float] | Mapping[int, float], witness: set[int]
+) -> tuple[float, list[int]] | None:
+    """Lightest simple cycle, odd for ``witness``, among the loops of a closed walk.
+
+    ``walk`` lists edge ids and may repeat them (edges used twice cancel); the
+    rest splits into edge-disjoint simple cycles, of which the lightest one with
+    odd intersection with ``witness`` is returned as ``(weight, edge_ids)``, or
+    ``None`` if none is odd. Its weight is at most the walk's.
+    """
+    odd: dict[int, int] = {}
+    for e in walk:
+        odd[e] = odd.get(e, 0) ^ 1
+    best = None
+    for piece in decompose([e for e, c in odd.items() if c], ends):
+        if sum(1 for e in piece if e in witness) & 1:
+            w = math.fsum(weight[e] for e in piece)
+            if best is None or w < best[0]:
+                best = (w, piece)
+    return best
+
+
 def min_odd_cycle(
     adj: Adjacency,
     weight: Sequence[float] | Mapping[int, float],
@@ -159,17 +181,7 @@ def min_odd_cycle(
                 while node != s or par != 0:
                     node, par, pe = pred[par][node]
                     walk.append(pe)
-            odd: dict[int, int] = {}
-            for pe in walk:
-                odd[pe] = odd.get(pe, 0) ^ 1
-            edge_set = [pe for pe, c in odd.items() if c]
-            pieces = decompose(edge_set, ends)
-            cyc_best = None
-            for piece in pieces:
-                if sum(1 for pe in piece if pe in witness) & 1:
-                    wt = math.fsum(weight[pe] for pe in piece)
-                    if cyc_best is None or wt < cyc_best[0]:
-                        cyc_best = (wt, piece)
+            cyc_best = lightest_odd_loop(walk, ends, weight, witness)
             assert cyc_best is not None, "odd walk without an odd cycle"
             if cyc_best[0] < best:
                 best = cyc_best[0]

@@ -74,7 +74,7 @@ import networkx as nx
 import numpy as np
 
 from ..errors import GraphError, UnknownKeyError
-from ._search import bits, decompose, mask_of, min_odd_cycle
+from ._search import bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
@@ -646,9 +646,7 @@ class CycleBasis:
         """Add the edge set ``edges`` to the witnesses ``targets`` (GF(2))."""
         if not targets or not edges:
             return
-        jmask = 0
-        for j in targets:
-            jmask |= 1 << j
+        jmask = mask_of(targets)
         wm = self._edge_wmask
         for e in edges:
             wm[e] = wm.get(e, 0) ^ jmask
@@ -711,9 +709,7 @@ class CycleBasis:
         res = min_odd_cycle(self._adj, self._w, self._ends, [u], {e}, math.inf, self.stats)
         assert res is not None, "a chord always closes a cycle"
         w, es = res
-        mask = 0
-        for x in es:
-            mask |= 1 << x
+        mask = mask_of(es)
         if self._cfree:
             c = heapq.heappop(self._cfree)
         else:
@@ -1066,16 +1062,7 @@ class CycleBasis:
                 walk.append(pe)
                 a_, b_ = ends[pe]
                 node = b_ if a_ == node else a_
-        odd_edges: dict[int, int] = {}
-        for pe in walk:
-            odd_edges[pe] = odd_edges.get(pe, 0) ^ 1
-        pieces = decompose([pe for pe, c in odd_edges.items() if c], ends)
-        cyc = None
-        for piece in pieces:
-            if sum(1 for pe in piece if pe in S) & 1:
-                wt = math.fsum(wgt[pe] for pe in piece)
-                if cyc is None or wt < cyc[0]:
-                    cyc = (wt, piece)
+        cyc = lightest_odd_loop(walk, ends, wgt, S)
         assert cyc is not None, "odd walk without an odd cycle"
         if cyc[0] >= bound - rel * bound:
             return None
@@ -1121,23 +1108,9 @@ class CycleBasis:
             if c not in self._C:
                 continue
             es = bits(self._C[c])
-            deg: dict = {}
-            for e in es:
-                for x in self._ends[e]:
-                    deg[x] = deg.get(x, 0) + 1
-            if all(d == 2 for d in deg.values()):
-                pieces = decompose(es, self._ends)
-                if len(pieces) == 1:
-                    continue
-            else:
-                pieces = decompose(es, self._ends)
-            sk = self._S[c]
-            best = None
-            for piece in pieces:
-                if sum(1 for e in piece if e in sk) & 1:
-                    w = math.fsum(self._w[e] for e in piece)
-                    if best is None or w < best[0]:
-                        best = (w, piece)
+            if len(decompose(es, self._ends)) == 1:
+                continue  # a simple cycle
+            best = lightest_odd_loop(es, self._ends, self._w, self._S[c])
             _require(best is not None, "a cycle odd for its witness has an odd loop")
             self._replace(c, mask_of(best[1]), best[0])
 

@@ -11,7 +11,7 @@ from typing import Hashable
 
 import networkx as nx
 
-from ._search import bits, min_odd_cycle
+from ._search import bits, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["depina"]
@@ -121,9 +121,7 @@ def depina(G: nx.Graph, weight: str = "weight") -> list[Cycle]:
         res = min_odd_cycle(adj, wts, ends, sources, witness)
         assert res is not None, "a non-zero witness always has an odd cycle"
         _, cyc = res
-        cmask = 0
-        for e in cyc:
-            cmask |= 1 << e
+        cmask = mask_of(cyc)
         sk_mask = S[k]
         for j in range(k + 1, len(S)):
             if (cmask & S[j]).bit_count() & 1:
