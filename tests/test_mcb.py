@@ -10,30 +10,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mcb_helpers import chain, gf2_rank, nx_mcb_weight
+
 from mrslam.errors import MrslamError
 from mrslam.mcb import Cycle, CycleBasis, depina
 from mrslam.mcb.random_graphs import SlamWorld, build_incrementally, slam_graph
 
 
 # ----------------------------------------------------------------- helpers
-def nx_mcb_weight(G: nx.Graph) -> float:
-    """Total weight of networkx's minimum cycle basis, over the components."""
-    total = 0.0
-    for comp in nx.connected_components(G):
-        H = G.subgraph(comp)
-        for c in nx.minimum_cycle_basis(H, weight="weight"):
-            total += sum(H[c[i]][c[(i + 1) % len(c)]]["weight"] for i in range(len(c)))
-    return total
-
-
-def gf2_rank(vectors: list[int]) -> int:
-    basis: list[int] = []
-    for v in vectors:
-        for b in basis:
-            v = min(v, v ^ b)
-        if v:
-            basis.append(v)
-    return len(basis)
 
 
 def edge_vectors(G: nx.Graph, cycles: list[Cycle]) -> list[int]:
@@ -76,12 +60,6 @@ def snapshot(b: CycleBasis):
         [m.tolist() for m in b.matrices()[1:]],
     )
 
-
-def chain(b: CycleBasis, keys, weights, root=True):
-    if root:
-        b.add_node(keys[0])
-    for p, k, w in zip(keys, keys[1:], weights):
-        b.add_node(k, parent=p, weight=w)
 
 
 # ---------------------------------------------------------- the paper's figures

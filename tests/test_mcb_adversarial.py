@@ -21,6 +21,8 @@ from hypothesis import HealthCheck, event, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
+from mcb_helpers import chain, gf2_rank, nx_mcb_weight
+
 from mrslam.errors import MrslamError
 from mrslam.mcb import CycleBasis, depina
 
@@ -28,26 +30,6 @@ MAX_NODES = 15
 
 
 # ----------------------------------------------------------------- oracles
-def nx_mcb_weight(G: nx.Graph) -> float:
-    """Total weight of networkx's minimum cycle basis, summed over the components."""
-    parts = []
-    for comp in nx.connected_components(G):
-        H = G.subgraph(comp)
-        if H.number_of_edges() < H.number_of_nodes():
-            continue
-        for c in nx.minimum_cycle_basis(H, weight="weight"):
-            parts.extend(H[c[i]][c[(i + 1) % len(c)]]["weight"] for i in range(len(c)))
-    return math.fsum(parts)
-
-
-def gf2_rank(vectors: list[int]) -> int:
-    basis: list[int] = []
-    for v in vectors:
-        for b in basis:
-            v = min(v, v ^ b)
-        if v:
-            basis.append(v)
-    return len(basis)
 
 
 def weight_tol(G: nx.Graph) -> float:
@@ -56,14 +38,8 @@ def weight_tol(G: nx.Graph) -> float:
     return 1e-9 * wmax * max(1, G.number_of_edges())
 
 
-def assert_minimum(
-    b: CycleBasis, model: nx.Graph | None = None, oracle: str = "networkx", wmax_ever: float = 0.0
-) -> None:
-    """Everything the claim promises after an operation (weights only: ties allowed).
-
-    ``weight()`` is a running sum, so it carries the round-off of the heaviest
-    weights it ever held (``wmax_ever``; see test_bug_total_weight_drift_*); the
-    cycles themselves are compared exactly."""
+def assert_minimum(b: CycleBasis, model: nx.Graph | None = None, oracle: str = "networkx") -> None:
+    """Everything the claim promises after an operation (weights only: ties allowed)."""
     b.check()
     G = b.graph()
     if model is not None:
@@ -90,8 +66,7 @@ def assert_minimum(
     ours = math.fsum(cyc.weight for cyc in cycles)
     ref = nx_mcb_weight(G) if oracle == "networkx" else math.fsum(x.weight for x in depina(G))
     assert math.isclose(ours, ref, rel_tol=1e-9, abs_tol=tol), (ours, ref)
-    drift = max(tol, 1e-9 * wmax_ever)
-    assert math.isclose(b.weight(), ours, rel_tol=1e-9, abs_tol=drift), (b.weight(), ours)
+    assert math.isclose(b.weight(), ours, rel_tol=1e-9, abs_tol=tol), (b.weight(), ours)
     # per-graph weights add up
     assert math.isclose(math.fsum(b.weight(r) for r in b.graphs()), ours, rel_tol=1e-9, abs_tol=tol)
 
@@ -112,12 +87,6 @@ def snapshot(b: CycleBasis):
         S.tolist(),
     )
 
-
-def chain(b: CycleBasis, keys, weights, root=True):
-    if root:
-        b.add_node(keys[0])
-    for p, k, w in zip(keys, keys[1:], weights):
-        b.add_node(k, parent=p, weight=w)
 
 
 # ------------------------------------------------------------ weight strategies
@@ -147,7 +116,6 @@ class MCBMachine(RuleBasedStateMachine):
         self.seq = 0
         self.next_key = 0
         self.copies: list = []  # (copy, snapshot) pairs that must never change
-        self.wmax_ever = 0.0
 
     # -- helpers
     def _key(self):
@@ -396,8 +364,7 @@ class MCBMachine(RuleBasedStateMachine):
     @invariant()
     def minimum_basis(self):
         event(f"cycles>={5 * (len(self.b.cycles()) // 5)}")
-        self.wmax_ever = max([self.wmax_ever] + [d["weight"] for _, _, d in self.model.edges(data=True)])
-        assert_minimum(self.b, self.model, wmax_ever=self.wmax_ever * len(self.model) ** 2)
+        assert_minimum(self.b, self.model)
         assert self.b.graphs() == [self.groot[g] for g in sorted(self.rank, key=self.rank.get)]
         for g, r in self.groot.items():
             assert self.b.members(r) == set(self._members(g))
@@ -503,7 +470,7 @@ def test_complete_graph_fused_down_to_one_node(kind, seed):
         for x, wx in named.items():
             assert b.edge_weight(s, x) == wx
         assert_minimum(b)
-    assert b.cycles() == [] and b.weight() == pytest.approx(0.0, abs=1e-9)  # exactly 0: see the drift bug
+    assert b.cycles() == [] and b.weight() == 0.0  # the running total is exact
     b.check()
 
 
