@@ -16,7 +16,7 @@ from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_cdf, chi2_quantile
 from mrslam.backend.factors import PoseFactor, check_covariance
 from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
-from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve, relative_covariance
+from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve
 
 
 @pytest.mark.parametrize("module", [alignment, chi2, factors, regions, se2, solver])

@@ -14,7 +14,7 @@ from mcb_helpers import chain, gf2_rank, nx_mcb_weight
 
 from mrslam.errors import MrslamError
 from mrslam.mcb import Cycle, CycleBasis, depina
-from mrslam.mcb.random_graphs import SlamWorld, build_incrementally, slam_graph
+from mrslam.mcb.random_graphs import SlamWorld, slam_graph
 
 
 # ----------------------------------------------------------------- helpers

@@ -243,7 +243,6 @@ class MCBMachine(RuleBasedStateMachine):
         s = self.b.fuse(u, v, weights=named or None)
         if same:
             # the survivor is the node nearer the root (the parent, for a branch)
-            o = v if s == u else u
             assert s in (u, v)
             assert (du if s == u else dv) <= (dv if s == u else du)
             if pu == v:

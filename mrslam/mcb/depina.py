@@ -7,7 +7,6 @@ incremental :class:`~mrslam.mcb.CycleBasis` is checked against.
 from __future__ import annotations
 
 import math
-from typing import Hashable
 
 import networkx as nx
 

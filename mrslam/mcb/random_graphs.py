@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass, field
-from typing import Callable, Hashable
+from typing import Hashable
 
 import networkx as nx
 
