@@ -750,26 +750,24 @@ class MapManager:
         return group, worst
 
     # ---------------------------------------------------------------- fusing
-    def _fuse_same_graph(self, a, b, z, cov, st: _Step) -> MapKey:
+    def _add_pair_factor(self, kind: str, a, b, z, cov, st: _Step) -> int:
+        """A ``kind`` ("fusion" or "loop") BetweenFactorPose2 ``z`` between maps a and b, into
+        their graph's iSAM2; returns its factor id."""
         ts = time.perf_counter()
         solver = self._writable(self._graph_of[a])
         fid = self._new_fid()
-        f = PoseFactor("fusion", a, b, np.asarray(z, float), np.asarray(cov, float))
+        f = PoseFactor(kind, a, b, np.asarray(z, float), np.asarray(cov, float))
         solver.update({fid: f})
         self._factors[fid] = f
         st.timings["solve"] += time.perf_counter() - ts
-        return self._contract(a, b, fid, st)
+        return fid
+
+    def _fuse_same_graph(self, a, b, z, cov, st: _Step) -> MapKey:
+        return self._contract(a, b, self._add_pair_factor("fusion", a, b, z, cov, st), st)
 
     def _loop_closure(self, a, b, z, cov, st: _Step) -> bool:
         """Add a loop-closure factor between maps of distinct nodes; True if it became a new basis chord."""
-        ts = time.perf_counter()
-        solver = self._writable(self._graph_of[a])
-        fid = self._new_fid()
-        f = PoseFactor("loop", a, b, np.asarray(z, float), np.asarray(cov, float))
-        solver.update({fid: f})
-        self._factors[fid] = f
-        st.timings["solve"] += time.perf_counter() - ts
-        return self._link(a, b, fid, st)
+        return self._link(a, b, self._add_pair_factor("loop", a, b, z, cov, st), st)
 
     def _link(self, a, b, fid, st: _Step) -> bool:
         """Record loop factor ``fid`` on the basis edge between the nodes of maps a and b (a chord if new)."""
