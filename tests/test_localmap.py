@@ -30,6 +30,13 @@ def _index_of(data: Dataset) -> dict[int, int]:
     return {int(p): i for i, p in enumerate(data.pose_ids)}
 
 
+def _sightings_of(obs, idx: dict[int, int], m, last: bool):
+    """Mask of the sightings map ``m`` owns: its poses, the boundary pose belonging to
+    the next map (except for the last map)."""
+    s, e = idx[m.pose_ids[0]], idx[m.pose_ids[1]]
+    return (obs["pose"] >= s) & ((obs["pose"] <= e) if last else (obs["pose"] < e))
+
+
 def test_victoria_park_gives_99_full_maps_and_a_remainder(vp, vp_maps):
     full = [m for m in vp_maps if m.distance >= 40.0]
     assert len(vp_maps) == 100 and len(full) == 99
@@ -83,9 +90,7 @@ def test_each_sighting_is_used_by_exactly_one_map(vp, vp_maps):
     obs = vp.observations
     expected = []
     for k, m in enumerate(vp_maps):
-        s, e = idx[m.pose_ids[0]], idx[m.pose_ids[1]]
-        last = k == len(vp_maps) - 1
-        sel = (obs["pose"] >= s) & ((obs["pose"] <= e) if last else (obs["pose"] < e))
+        sel = _sightings_of(obs, idx, m, last=k == len(vp_maps) - 1)
         assert set(m.tree_ids.tolist()) == set(obs["tree"][sel].tolist())
         expected.append(sel)
     assert np.all(np.sum(expected, axis=0) == 1)
@@ -104,8 +109,7 @@ def test_trees_land_where_dead_reckoning_puts_them(vp, vp_maps):
     deviations = []
     for k, m in enumerate(vp_maps):
         s, e = idx[m.pose_ids[0]], idx[m.pose_ids[1]]
-        last = k == len(vp_maps) - 1
-        in_seg = (obs["pose"] >= s) & ((obs["pose"] <= e) if last else (obs["pose"] < e))
+        in_seg = _sightings_of(obs, idx, m, last=k == len(vp_maps) - 1)
         world = se2.transform_from(dr[s], m.trees)
         for tree, where in zip(m.tree_ids, world):
             sel = in_seg & (obs["tree"] == tree)
