@@ -704,7 +704,7 @@ class CycleBasis:
     def _wits_on(self, e: int) -> list[int]:
         return bits(self._edge_wmask.get(e, 0))
 
-    def _add_cycle_for_chord(self, e: int, u: Hashable) -> set[int]:
+    def _add_cycle_for_chord(self, e: int, u: Hashable) -> None:
         """Add the lightest cycle through new chord ``e`` with witness {e} (eqs. 5-7)."""
         res = min_odd_cycle(self._adj, self._w, self._ends, [u], {e}, math.inf, self.stats)
         assert res is not None, "a chord always closes a cycle"
@@ -721,8 +721,7 @@ class CycleBasis:
         self._toggle_S([c], [e], functional_changed=False)
         self._lb[c] = math.inf  # every odd cycle of {e} uses e, so passes through u
         # keep the dual basis: <S_j, C_new> = 0 for the old witnesses
-        self._toggle_S(sorted(others), [e], functional_changed=False)
-        return others | {c}
+        self._toggle_S(list(others), [e], functional_changed=False)
 
     def _fundamental_mask(self, e: int) -> int:
         a, b = self._ends[e]
@@ -827,7 +826,7 @@ class CycleBasis:
         for mcyc in list(self._edge_cycles.get(drop, ())):
             if mcyc != k:
                 self._set_C(mcyc, self._C[mcyc] ^ D)
-        self._merge_S(sorted(odd), k)
+        self._merge_S(odd, k)
         self._drop_cycle(k)
         # the coordinate of a removed edge is irrelevant to every remaining cycle
         self._toggle_S(self._wits_on(drop), [drop], functional_changed=False)
@@ -1091,7 +1090,7 @@ class CycleBasis:
         for every other witness odd on C'). Returns those witnesses."""
         odd = self._odd_witnesses(mask) - {k}
         self._set_C(k, mask, w)
-        self._merge_S(sorted(odd), k)
+        self._merge_S(odd, k)
         if self._ball is not None:  # S_j += S_k: so do their potentials
             combo = self._ball["combo"]
             mk = combo.get(k, 1 << k)
