@@ -334,6 +334,23 @@ def test_locality_work_does_not_grow_with_the_graph():
     assert work[1000] < 0.05 * 3000 * 6, work
 
 
+def test_witnesses_shrink_to_a_private_edge():
+    """A cycle with an edge on no other basis cycle gets that edge as its witness
+    (same functional, a cut apart), so witnesses stay O(1) on corridor graphs."""
+    from mrslam.mcb.random_graphs import build_incrementally, corridor_graph
+
+    b = build_incrementally(corridor_graph(400, seed=2))
+    assert len(b.cycles()) > 50
+    for c, S in b._S.items():
+        private = [e for e in S if b._edge_cycles.get(e) == {c}]
+        assert len(S) == 1 and private, (c, S)
+    b.check()
+    b.fuse(100, 299)
+    b.add_edge(50, 348, 2.05)
+    b.check()
+    assert max(len(S) for S in b._S.values()) == 1
+
+
 def test_copy_is_independent():
     a = strip_basis(20)
     b = a.copy()

@@ -207,6 +207,7 @@ class CycleBasis:
         self._lb: dict[int, float] = {}
         self._ball: dict | None = None  # the last CycleSet Dijkstra, reused by the searches
         self._dirty: set[int] = set()
+        self._touched: set[int] = set()  # witnesses toggled by this operation
 
     # ------------------------------------------------------------------ reads
     def __contains__(self, key: Hashable) -> bool:
@@ -569,12 +570,34 @@ class CycleBasis:
         self._s_changed = set()
         self._lb = {}
         self._dirty = set()
+        self._touched = set()
 
     def _end(self) -> None:
         for c in self._dirty:
             if c in self._C:
                 self._cobj[c] = cycle_from_edges(bits(self._C[c]), self._ends, self._w)
+        self._sparsify(self._touched | self._dirty)
         self._dirty = set()
+        self._touched = set()
+
+    def _sparsify(self, cids: Iterable[int]) -> None:
+        """Replace a witness by one private edge of its cycle where there is one.
+
+        An edge f of ``C_k`` that lies on no other basis cycle gives
+        ``<{f}, C_j> = [j == k]``: the same functional on cycles as ``S_k`` (they
+        differ by a cut), so every certificate and lower bound still holds. De
+        Pina's updates make witnesses dense (about N/2 edges on corridor graphs);
+        a one-edge witness makes later toggles, merges and parity reads O(1).
+        """
+        ec = self._edge_cycles
+        for c in cids:
+            S = self._S.get(c)
+            if S is None or len(S) <= 1:
+                continue
+            for e in bits(self._C[c]):
+                if len(ec[e]) == 1:
+                    self._toggle_S([c], list(S ^ {e}), functional_changed=False)
+                    break
 
     def _new_edge(self, u: Hashable, v: Hashable, w: float) -> int:
         if self._free:
@@ -653,6 +676,7 @@ class CycleBasis:
         es = set(edges)
         for j in targets:
             self._S[j] ^= es
+        self._touched.update(targets)
         self.stats["witnesses_updated"] += len(targets)
         if functional_changed:
             self._s_changed.update(targets)
