@@ -920,80 +920,87 @@ class CycleBasis:
         A cycle through the center lighter than ``length(C_k)`` lies in the ball of
         radius ``length(C_k) / 2`` around it. A Dijkstra from the center builds a
         shortest-path tree of the ball and the parity potentials of all witnesses
-        at once (one GF(2) vector over witness ids per node). The fundamental cycles
-        of that tree span the cycle space of the ball, so if every one of them
-        inside the radius of witness k is even for S_k, S_k restricted to the
-        ball is a cut and no odd cycle through the center can replace C_k. The
-        remaining witnesses are returned; the exact search decides for them,
-        reusing the tree (``self._ball``) as its even-parity layer.
+        at once (one GF(2) vector over witness ids per node). A cycle D through
+        the center is the sum of the fundamental closed walks of its non-tree
+        edges, and each of them weighs at most ``length(D)`` (Horton's argument:
+        its tree paths are shortest paths). So if no non-tree edge of the ball
+        whose fundamental walk is lighter than ``length(C_k)`` is odd for S_k, no
+        odd cycle through the center can replace C_k. The remaining witnesses are
+        returned; the exact search decides for them, reusing the tree
+        (``self._ball``) as its even-parity layer.
         """
-        tol = 1e-9
+        rel = 1e-9
         wm = self._edge_wmask
         cw = self._cw
+        adj = self._adj
+        wgt = self._w
+        inf = math.inf
+        heappop, heappush = heapq.heappop, heapq.heappush
         # the heaviest undecided witness sets the radius: length(C_k) / 2
         heaviest = sorted(self._top_weights(), reverse=True)
         top = 0
         found_mask = 0
         found_w = 0.0  # the searches of found witnesses reuse the ball: cover them too
-        dist = {center: 0.0}
-        pot = {center: 0}
+        dist = {center: 0.0}  # tentative distances
+        settled: dict[Hashable, float] = {}  # the ball: node -> distance
+        pot: dict[Hashable, int] = {}
         tree_edge: dict[Hashable, int] = {}
         nontree: list[tuple[Hashable, Hashable, int, int]] = []
-        heap = [(0.0, 0, center)]
+        heap: list = [(0.0, 0, center, 0)]  # (distance, tie-break, node, potential)
         seq = 1
-        done: set = set()
         out: set[int] = set()
         radius = 0.0
+        stale = True
+        limit = 0.0
+        count = 0
         while heap:
-            d, _, x = heapq.heappop(heap)
-            if x in done:
+            d, _, x, px = heappop(heap)
+            if x in settled:
                 continue
-            while top < len(heaviest) and heaviest[top][1] in out:
-                top += 1
-            if top < len(heaviest):
-                limit = heaviest[top][0]
-            else:  # all of the heaviest are decided: fall back to the global bound
-                heaviest = sorted(((w, k) for k, w in cw.items() if k not in out), reverse=True)
-                top = 0
-                limit = heaviest[0][0] if heaviest else 0.0
-            limit = max(limit, found_w)
-            if 2.0 * d >= limit * (1 + tol):
-                radius = d
-                break
+            if stale:
+                while top < len(heaviest) and heaviest[top][1] in out:
+                    top += 1
+                if top >= len(heaviest):  # all of the heaviest are decided: the global bound
+                    heaviest = sorted(((w, k) for k, w in cw.items() if k not in out), reverse=True)
+                    top = 0
+                limit = max(heaviest[top][0] if heaviest else 0.0, found_w) * (1 + rel)
+                stale = False
             radius = d
-            done.add(x)
-            self.stats["filter_settled"] += 1
+            if d + d >= limit:
+                break
+            settled[x] = d
+            pot[x] = px
+            count += 1
             te = tree_edge.get(x)
-            if te is not None:
-                a_, b_ = self._ends[te]
-                pot[x] = pot[b_ if a_ == x else a_] ^ wm.get(te, 0)
-            px_pot = pot[x]
-            for y, ex in self._adj[x].items():
-                if y in done:
+            for y, ex in adj[x].items():
+                dy = settled.get(y)
+                if dy is not None:
                     if ex != te:
-                        odd_all = px_pot ^ pot[y] ^ wm.get(ex, 0)
+                        odd_all = px ^ pot[y] ^ wm.get(ex, 0)
                         if odd_all:
                             nontree.append((x, y, ex, odd_all))
-                        odd = odd_all & ~found_mask
-                        if odd:
-                            r2 = 2.0 * d  # both ends are within d of the center
-                            for k in bits(odd):
-                                if r2 < cw[k] * (1 + tol):
-                                    out.add(k)
-                                    found_mask |= 1 << k
-                                    if cw[k] > found_w:
-                                        found_w = cw[k]
+                            odd = odd_all & ~found_mask
+                            if odd:
+                                walk = d + wgt[ex] + dy  # the fundamental closed walk's weight
+                                for k in bits(odd):
+                                    if walk < cw[k] * (1 + rel):
+                                        out.add(k)
+                                        found_mask |= 1 << k
+                                        if cw[k] > found_w:
+                                            found_w = cw[k]
+                                        stale = True
                     continue
-                nd = d + self._w[ex]
-                if nd < dist.get(y, math.inf):
+                nd = d + wgt[ex]
+                if nd < dist.get(y, inf):
                     dist[y] = nd
                     tree_edge[y] = ex
-                    heapq.heappush(heap, (nd, seq, y))
+                    heappush(heap, (nd, seq, y, px ^ wm.get(ex, 0)))
                     seq += 1
         else:
-            radius = math.inf  # the whole component is in the ball
+            radius = inf  # the whole component is in the ball
+        self.stats["filter_settled"] += count
         self._ball = {
-            "center": center, "dist": {x: dist[x] for x in done}, "pot": pot, "tree_edge": tree_edge,
+            "center": center, "dist": settled, "pot": pot, "tree_edge": tree_edge,
             "nontree": nontree, "radius": radius, "combo": {},
         }
         return out
