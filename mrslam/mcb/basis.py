@@ -191,6 +191,7 @@ class CycleBasis:
         self._cfree: list[int] = []
         self._next_cid = 0
         self._edge_cycles: dict[int, set[int]] = {}
+        self._cedges: dict[int, tuple[int, ...]] = {}  # cycle id -> its edge ids (a cache)
         # edge id -> GF(2) vector over cycle ids of the witnesses holding the edge
         self._edge_wmask: dict[int, int] = {}
         self._total = _ExactSum()
@@ -508,12 +509,14 @@ class CycleBasis:
                 _require(self._adj[y][x] == e and set(self._ends[e]) == {x, y}, f"edge {x!r}-{y!r} corrupt")
         for g in self._graphs.values():
             _require(self._parent[g["root"]] is None, 'invariant broken')
+        _require(set(self._cedges) <= set(self._C), "edge cache holds a removed cycle")
         ncomp = len(self._graphs)
         _require(len(self._C) == m - n + ncomp, f"{len(self._C)} cycles, expected m - n + c = {m - n + ncomp}")
         cids = list(self._C)
         for c in cids:
             es = bits(self._C[c])
             _require(es, "empty cycle")
+            _require(self._cedges.get(c, tuple(es)) == tuple(es), "cycle edge cache stale")
             deg: dict = {}
             for e in es:
                 _require(e in self._ends, "cycle uses a removed edge")
@@ -575,7 +578,7 @@ class CycleBasis:
     def _end(self) -> None:
         for c in self._dirty:
             if c in self._C:
-                self._cobj[c] = cycle_from_edges(bits(self._C[c]), self._ends, self._w)
+                self._cobj[c] = cycle_from_edges(self._edges_of(c), self._ends, self._w)
         self._sparsify(self._touched | self._dirty)
         self._dirty = set()
         self._touched = set()
@@ -594,7 +597,7 @@ class CycleBasis:
             S = self._S.get(c)
             if S is None or len(S) <= 1:
                 continue
-            for e in bits(self._C[c]):
+            for e in self._edges_of(c):
                 if len(ec[e]) == 1:
                     self._toggle_S([c], list(S ^ {e}), functional_changed=False)
                     break
@@ -624,6 +627,13 @@ class CycleBasis:
         self._edge_wmask.pop(e, None)
         heapq.heappush(self._free, e)
 
+    def _edges_of(self, c: int) -> tuple[int, ...]:
+        """Edge ids of basis cycle c (``bits`` of its vector, cached until it changes)."""
+        es = self._cedges.get(c)
+        if es is None:
+            es = self._cedges[c] = tuple(bits(self._C[c]))
+        return es
+
     def _mask_weight(self, mask: int) -> float:
         return math.fsum(self._w[e] for e in bits(mask))
 
@@ -642,6 +652,7 @@ class CycleBasis:
             else:
                 s.discard(c)
         self._C[c] = mask
+        self._cedges.pop(c, None)
         w = self._mask_weight(mask) if weight is None else weight
         self._total.add(w)
         self._total.add(-self._cw.get(c, 0.0))
@@ -693,8 +704,9 @@ class CycleBasis:
         heapq.heappush(self._cfree, c)
 
     def _set_C_empty(self, c: int) -> None:
-        for e in bits(self._C[c]):
+        for e in self._edges_of(c):
             self._edge_cycles[e].discard(c)
+        del self._cedges[c]
         self._total.add(-self._cw[c])
         del self._C[c]
         del self._cw[c]
@@ -702,7 +714,7 @@ class CycleBasis:
     def _recompute_weights_through(self, e: int) -> None:
         for c in self._edge_cycles.get(e, ()):
             self._note_weight(c)
-            w = self._mask_weight(self._C[c])
+            w = math.fsum(self._w[e] for e in self._edges_of(c))
             self._total.add(w)
             self._total.add(-self._cw[c])
             self._cw[c] = w
@@ -1137,7 +1149,7 @@ class CycleBasis:
         for c in sorted(self._dirty):
             if c not in self._C:
                 continue
-            es = bits(self._C[c])
+            es = self._edges_of(c)
             if len(decompose(es, self._ends)) == 1:
                 continue  # a simple cycle
             best = lightest_odd_loop(es, self._ends, self._w, self._S[c])
