@@ -50,15 +50,23 @@ fused node is inverted (IV). Three things differ:
    ``length(C_i)``, decides (the paper's local search). Which witnesses need
    it (the role of CycleSet/DSet) is decided exactly by one Dijkstra from
    ``n_f`` carrying every witness's parity potential as one GF(2) word: a
-   witness whose restriction to the ball of radius ``length(C_i) / 2`` is a cut
-   has no odd cycle there. The searches then reuse that shortest-path tree as
-   their even-parity layer. Changed functional or heavier cycle -> a search
+   cycle through ``n_f`` is the sum of the fundamental closed walks of its
+   non-tree edges in that shortest-path tree, none heavier than the cycle
+   (Horton), so a witness none of whose fundamental walks lighter than
+   ``length(C_i)`` is odd has no lighter odd cycle through ``n_f``. The
+   searches then reuse that shortest-path tree as their even-parity layer. Changed functional or heavier cycle -> a search
    from the witness's own edges, bounded by ``length(C_i)`` (local to the
    witness, not to ``n_f``); a lower bound per witness on its odd cycles that
    avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. A
    replacement ``C_i := C'`` updates every ``S_j`` with ``<C', S_j> = 1`` and
    queues it. Every replacement lowers the total weight, so the loop ends, and
    it ends with the certificate true for every cycle: the basis is minimum.
+
+Witnesses are kept sparse: a witness is any edge vector with the right
+inner products, so when ``C_k`` has an edge on no other basis cycle, ``S_k``
+becomes that one edge (the same functional; the two differ by a cut). De
+Pina's updates otherwise make witnesses dense (about N/2 edges on corridor
+graphs), and every later toggle and merge pays for it.
 
 GF(2) vectors are Python ints over edge ids (ids of removed edges are reused
 so the ints stay short); ``&`` and ``int.bit_count`` give inner products.
