@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -119,13 +121,19 @@ def _port(text: str) -> int:
     return value
 
 
+def _path(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty file name")
+    return text
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {value}")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite positive number, got {text!r}")
     return value
 
 
@@ -150,13 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a config TOML or a built-in name: victoria_park (default), synthetic, synthetic_large")
     replay.add_argument("--viewer", choices=("auto", "spawn", "none"), default="auto",
                         help="spawn a native rerun viewer; auto (default) spawns when one can start here")
-    replay.add_argument("--save", metavar="FILE.rrd", help="write the recording to an .rrd file (open with: rerun FILE.rrd)")
+    replay.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the recording to an .rrd file (open with: rerun FILE.rrd)")
     replay.add_argument("--connect", metavar="URL", help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     replay.add_argument("--serve", action="store_true", help="host rerun's gRPC server and web viewer; prints the address")
     replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
     replay.add_argument("--web-port", type=_port, default=9090, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
-    replay.add_argument("--json", metavar="FILE", help="write the summary and every step report as JSON")
+    replay.add_argument("--json", type=_path, metavar="FILE", help="write the summary and every step report as JSON")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
     replay.set_defaults(run=_cmd_replay)
 
@@ -171,8 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     extent = region.add_mutually_exclusive_group()
     extent.add_argument("--hops", type=_non_negative_int, metavar="N", help="graph hops from the centre (default: the config's)")
     extent.add_argument("--radius", type=_positive_float, metavar="M", help="metres from the centre")
-    region.add_argument("--json", metavar="FILE", help="write the regional map as JSON")
-    region.add_argument("--save", metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
+    region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON")
+    region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
     region.set_defaults(run=_cmd_region)
     return parser
@@ -249,6 +257,42 @@ def _check_writable(args) -> None:
             raise MrslamError(f"cannot write --{opt} {path}: {exc.strerror or exc}") from None
         if not existed:
             target.unlink(missing_ok=True)
+
+
+class _StagedSave:
+    """``--save`` goes to a hidden file beside the target, moved over it by ``commit()``.
+
+    A command that fails before committing leaves an existing recording exactly
+    as it was and no new file behind (the file is removed on exit).
+    """
+
+    def __init__(self, args) -> None:
+        self.args = args
+        self.final = getattr(args, "save", None)
+        self.tmp: str | None = None
+
+    def __enter__(self) -> "_StagedSave":
+        if self.final:
+            target = Path(self.final)
+            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.resolve().parent)
+            os.close(fd)
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.tmp, 0o666 & ~umask)
+            self.args.save = self.tmp
+        return self
+
+    def commit(self) -> None:
+        if self.tmp is not None:
+            os.replace(self.tmp, self.final)
+            self.tmp = None
+        self.args.save = self.final
+
+    def __exit__(self, *exc) -> None:
+        self.args.save = self.final
+        if self.tmp is not None:
+            Path(self.tmp).unlink(missing_ok=True)
+            self.tmp = None
 
 
 def _check_viewer(args) -> None:
@@ -414,13 +458,15 @@ def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args)
     _check_viewer(args)
-    viewer, sinks = _open_viewer(args, out, config)
-    result = _replay_config(
-        _config_origin(args.config),
-        lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
-    )
-    if viewer is not None:
-        viewer.close()
+    with _StagedSave(args) as staged:
+        viewer, sinks = _open_viewer(args, out, config)
+        result = _replay_config(
+            _config_origin(args.config),
+            lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
+        )
+        if viewer is not None:
+            viewer.close()
+        staged.commit()
     summary = _summary(result, viewer)
     if args.json:
         _write_json(args.json, {"summary": summary, "steps": list(result.steps)})
@@ -476,11 +522,13 @@ def _cmd_region(args, out: _Out) -> int:
         _write_json(args.json, region)
     if args.save:
         args.viewer = "none"  # region writes a file; it opens no live viewer
-        viewer, _ = _open_viewer(args, out, config)
-        if result.steps:
-            viewer.on_step(result.steps[-1], manager)
-        viewer.log_regional_map(region)
-        viewer.close()
+        with _StagedSave(args) as staged:
+            viewer, _ = _open_viewer(args, out, config)
+            if result.steps:
+                viewer.on_step(result.steps[-1], manager)
+            viewer.log_regional_map(region)
+            viewer.close()
+            staged.commit()
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
         out.console.print(regional_table(region, asked=args.center))

@@ -258,7 +258,11 @@ class FusionConfig:
     min_paired_nodes: int = 2
 
     def _validate(self) -> None:
-        _require(self.min_shared_trees >= 1, "min_shared_trees", f"must be >= 1, got {self.min_shared_trees!r}")
+        _require(
+            self.min_shared_trees >= 2,
+            "min_shared_trees",
+            f"must be >= 2 (an alignment needs two shared trees), got {self.min_shared_trees!r}",
+        )
         _require(
             0 <= self.min_shared_ratio <= 1, "min_shared_ratio", f"must be in [0, 1], got {self.min_shared_ratio!r}"
         )

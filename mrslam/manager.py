@@ -131,7 +131,11 @@ def _robots_from_config(config: Any) -> frozenset[int] | None:
         if isinstance(value, int) and not isinstance(value, bool):
             return frozenset(range(1, value + 1))
         if isinstance(value, (list, tuple)) and value:
-            return frozenset(range(1, len(value) + 1))
+            count = len(value)
+            keep = getattr(getattr(config, "local_maps", None), "keep_remainder", False)
+            if name == "maps_per_robot" and keep and getattr(protocol, "remainder", None) == "extra_robot":
+                count += 1  # the maps left over are one more robot's run
+            return frozenset(range(1, count + 1))
     return None
 
 
@@ -329,6 +333,8 @@ class MapManager:
         if m.key != MapKey(int(m.robot), int(m.index)):
             raise SubmitError(f"{where}: key {m.key} does not match robot/index")
         expected = self._next_index.get(int(m.robot), 0)
+        if m.index < 0:
+            raise SubmitError(f"{where}: map indices are numbered from 0, got index {m.index}")
         if m.index != expected:
             kind = "repeated" if m.index < expected else "out-of-order"
             raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")

@@ -207,7 +207,7 @@ def test_solver_copy_is_independent_and_behaves_like_the_original():
     "kwargs,name",
     [({"hops": 1.5}, "hops"), ({"hops": True}, "hops"), ({"hops": "2"}, "hops"), ({"hops": -1}, "hops"),
      ({"radius": float("nan")}, "radius"), ({"radius": "5"}, "radius"), ({"radius": -0.5}, "radius"),
-     ({"radius": float("inf")}, "radius"), ({"radius": False}, "radius")],
+     ({"radius": float("inf")}, "radius"), ({"radius": False}, "radius"), ({"radius": 2**1100}, "radius")],
 )
 def test_region_nodes_refuses_bad_hops_and_radius(kwargs, name):
     with pytest.raises(ValueError, match=f"{name} must"):

@@ -91,6 +91,11 @@ def test_wrong_type_names_the_key(elsewhere):
         (["region", "--center", "r1:0", "--hops", "1", "--radius", "5"], ["--radius", "--hops"]),
         (["region", "--hops", "1"], ["--center"]),
         (["region", "--center", "r1:0", "--radius", "-3"], ["--radius"]),
+        (["region", "--center", "r1:0", "--radius", "inf"], ["--radius", "finite", "'inf'"]),
+        (["region", "--center", "r1:0", "--radius", "1e400"], ["--radius", "finite"]),
+        (["replay", "--save", ""], ["--save", "empty file name"]),
+        (["replay", "--json", " "], ["--json", "empty file name"]),
+        (["region", "--center", "r1:0", "--json", ""], ["--json", "empty file name"]),
         (["frobnicate"], ["frobnicate"]),
         ([], ["COMMAND"]),
     ],
@@ -240,6 +245,21 @@ def test_unwritable_save_is_one_line_without_rerun_warnings(elsewhere, target):
     target = str(elsewhere) if target == "DIR" else target
     proc = mrslam("replay", "--viewer", "none", "--steps", "1", "--save", target, cwd=elsewhere)
     _one_line_error(proc, "--save", target)
+
+
+def test_a_failed_replay_leaves_an_existing_recording_as_it_was(tmp_path):
+    """--save is staged: the data fail to load after the viewer opened, and the
+    earlier recording is untouched, with no partial file left beside it."""
+    good = tmp_path / "good.rrd"
+    good.write_bytes(b"an earlier recording")
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[data]\npath = "/bin/ls"\n')
+    assert main(["replay", str(bad), "--viewer", "none", "--save", str(good), "-q"]) == 2
+    assert good.read_bytes() == b"an earlier recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "good.rrd"]
+    fresh = tmp_path / "new.rrd"
+    assert main(["replay", str(bad), "--viewer", "none", "--save", str(fresh), "-q"]) == 2
+    assert not fresh.exists()
 
 
 def test_connect_to_a_dead_viewer_is_one_line(elsewhere):

@@ -121,6 +121,7 @@ def _write(tmp_path, text: str) -> Path:
         ("[fusion]\nconfidence = 1.0\n", ["[fusion]", "confidence", "(0, 1)", "1.0"]),
         ("[fusion]\nmin_shared_ratio = 1.5\n", ["min_shared_ratio", "[0, 1]"]),
         ("[fusion]\nmin_paired_nodes = 0\n", ["min_paired_nodes", ">= 1"]),
+        ("[fusion]\nmin_shared_trees = 1\n", ["[fusion]", "min_shared_trees", ">= 2", "two shared trees"]),
         ("[local_maps]\nsegment_length = 0\n", ["[local_maps]", "segment_length", "> 0"]),
         ("[local_maps]\nodometry_sigma_scale = 0\n", ["[local_maps]", "odometry_sigma_scale", "> 0"]),
         ("[fusion]\nfuse_overlap = 0\n", ["[fusion]", "fuse_overlap", "(0, 1]"]),
@@ -214,7 +215,7 @@ def test_configs_are_frozen():
 
 @settings(max_examples=50, deadline=None)
 @given(
-    st.integers(1, 50),
+    st.integers(2, 50),
     st.floats(0.0, 1.0),
     st.floats(0.001, 0.999),
     st.integers(1, 10),

@@ -210,6 +210,14 @@ def test_synthetic_noise_matches_its_stated_sigmas(park):
         np.testing.assert_allclose(z.std(axis=0), 1.0, atol=0.08)
 
 
+def test_synthetic_ranges_stay_positive_with_a_noisy_sensor():
+    """range_sigma = 3 m (inside the accepted range) with trees seen from 0.5 m:
+    the noise is redrawn where it would give a range <= 0, and the park is valid."""
+    noisy = synthetic_park(seed=3, robots=2, range_sigma=3.0)
+    ranges = np.concatenate([r.observations["range"] for r in noisy.runs])
+    assert len(ranges) > 100 and ranges.min() > 0.0
+
+
 def test_synthetic_rejects_bad_arguments():
     with pytest.raises(ValueError, match="robots"):
         synthetic_park(robots=0)

@@ -98,6 +98,7 @@ def _bad_inputs(stream, mgr):
         "trees wrong shape": (dataclasses.replace(nxt, trees=np.zeros((k, 3))), r"\(k, 2\) array.*shape"),
         "unknown robot": (dataclasses.replace(nxt, robot=9, key=MapKey(9, 0), index=0), "unknown robot 9"),
         "repeated index": (last, "repeated index"),
+        "negative index": (dataclasses.replace(nxt, index=-1, key=MapKey(nxt.robot, -1)), "numbered from 0, got index -1"),
         "out-of-order index": (dataclasses.replace(nxt, index=skip.index, key=skip), "out-of-order index"),
         "nan transform": (dataclasses.replace(nxt, to_next=gtsam.Pose2(np.nan, 0.0, 0.0)), "non-finite"),
         "asymmetric covariance": (dataclasses.replace(nxt, to_next_covariance=asym), "not symmetric"),
@@ -111,7 +112,7 @@ def _bad_inputs(stream, mgr):
 
 @pytest.mark.parametrize(
     "case",
-    ["unknown robot", "repeated index", "out-of-order index", "nan transform", "asymmetric covariance",
+    ["unknown robot", "repeated index", "negative index", "out-of-order index", "nan transform", "asymmetric covariance",
      "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
      "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
      "far tree", "trees wrong shape"],
@@ -502,3 +503,15 @@ def test_regional_cache_keeps_the_most_recently_used_regions(vp_stream):
     assert (keys[1], None, 1, "minimum") not in mgr._regions  # the least recently used went first
     assert mgr.regional_map(keys[1], hops=np.int64(1)).incremental is False
     assert mgr.regional_map(keys[1], hops=1).incremental  # np.int64(1) and 1 are the same region
+
+
+def test_an_extra_robot_for_the_remainder_is_known_to_the_manager():
+    """``remainder = "extra_robot"`` with ``keep_remainder`` deals the left-over maps
+    to one more robot: a manager built from the config alone must accept it."""
+    from mrslam.config import config_from_dict
+
+    cfg = config_from_dict({"local_maps": {"keep_remainder": True}, "protocol": {"remainder": "extra_robot"}})
+    n = len(cfg.protocol.maps_per_robot)
+    assert MapManager(cfg).robots == frozenset(range(1, n + 2))
+    plain = config_from_dict({"protocol": {"remainder": "extra_robot"}})  # no remainder kept: no extra robot
+    assert MapManager(plain).robots == frozenset(range(1, n + 1))

@@ -59,11 +59,13 @@ def check_region_arguments(hops: object = None, radius: object = None) -> None:
         isinstance(hops, bool) or not isinstance(hops, numbers.Integral) or hops < 0
     ):
         raise ValueError(f"hops must be a non-negative integer, got {hops!r}")
-    if radius is not None and (
-        isinstance(radius, bool) or not isinstance(radius, numbers.Real)
-        or not math.isfinite(float(radius)) or radius < 0
-    ):
-        raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
+    if radius is not None:
+        try:
+            finite = not isinstance(radius, bool) and isinstance(radius, numbers.Real) and math.isfinite(float(radius))
+        except OverflowError:  # an int beyond float range
+            finite = False
+        if not finite or radius < 0:
+            raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
 
 
 def region_nodes(

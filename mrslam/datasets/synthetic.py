@@ -196,6 +196,10 @@ def synthetic_park(
         k = len(pi)
         bearing = se2.wrap_angle(bearing_true[pi, ti] + rng.normal(0.0, bearing_sigma, size=k))
         ranges = rng_true[pi, ti] + rng.normal(0.0, range_sigma, size=k)
+        bad = ranges <= 0.0  # a range sensor never reports <= 0: redraw (a truncated Gaussian)
+        while bad.any():
+            ranges[bad] = rng_true[pi[bad], ti[bad]] + rng.normal(0.0, range_sigma, size=int(bad.sum()))
+            bad = ranges <= 0.0
         obs = make_observations(
             observing[pi], tree_ids[ti], bearing, ranges, np.full(k, float(bearing_sigma)), np.full(k, float(range_sigma))
         )
