@@ -558,7 +558,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (MrslamError, FileNotFoundError) as exc:
         if debug:
             raise
-        print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+        what = _input_failure_behind(exc)
+        if what is not None:  # e.g. a submission refused because gtsam could not solve it
+            origin = _config_origin(getattr(args, "config", None))
+            print(f"{PROG}: error: {origin}: {what}: {_first_paragraph(exc)} (--debug shows the traceback)",
+                  file=sys.stderr)
+        else:
+            print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except (RuntimeError, OverflowError, UnicodeDecodeError) as exc:
         what = _input_failure(exc)
@@ -589,6 +595,19 @@ def _input_failure(exc: BaseException) -> str | None:
         return "numeric overflow (a value out of range?)"
     if type(exc) is RuntimeError:
         return "the solver failed (an ill-posed or ill-conditioned problem?)"
+    return None
+
+
+def _input_failure_behind(exc: BaseException) -> str | None:
+    """:func:`_input_failure` of the library exception an MrslamError was raised from, if any."""
+    seen = set()
+    cause = exc.__cause__
+    while cause is not None and id(cause) not in seen:
+        seen.add(id(cause))
+        what = _input_failure(cause)
+        if what is not None:
+            return what
+        cause = cause.__cause__
     return None
 
 

@@ -188,6 +188,27 @@ def test_input_failures_escaping_the_api_are_one_line(monkeypatch, capsys, exc, 
         main(["replay", "synthetic", "--viewer", "none", "--quiet", "--debug"])
 
 
+def test_a_submission_the_solver_refused_is_reported_as_a_solver_failure(monkeypatch, capsys):
+    """An MrslamError raised from a gtsam RuntimeError reads like one: the config's
+    name, 'the solver failed', the first paragraph only."""
+    import mrslam.cli as cli
+    from mrslam.errors import SubmitError
+
+    def fail(*args, **kwargs):
+        try:
+            raise RuntimeError(_GTSAM_MESSAGE)
+        except RuntimeError as e:
+            raise SubmitError(f"local map r3:12 refused, the manager is unchanged: {_GTSAM_MESSAGE}") from e
+
+    monkeypatch.setattr(cli, "_run_replay", fail)
+    assert main(["replay", "synthetic", "--viewer", "none", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("mrslam: error: synthetic: the solver failed"), lines[0]
+    assert "local map r3:12 refused" in lines[0] and "Thrown when" not in lines[0], lines[0]
+
+
 @pytest.mark.parametrize("exc", [RecursionError("maximum recursion depth exceeded"), NotImplementedError("todo")])
 def test_programming_errors_keep_their_traceback(monkeypatch, exc):
     import mrslam.cli as cli
