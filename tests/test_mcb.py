@@ -351,6 +351,35 @@ def test_witnesses_shrink_to_a_private_edge():
     assert max(len(S) for S in b._S.values()) == 1
 
 
+def _state(b):
+    g = b.graph()
+    return (sorted((repr(u), repr(v), d["weight"], d["kind"]) for u, v, d in g.edges(data=True)),
+            sorted((c.weight, c.edges) for c in b.cycles()), b.weight(), sorted(map(repr, b.graphs())))
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_copies_stay_independent_through_random_operations(seed):
+    """Copies taken along a random SLAM run are untouched by the original's later
+    operations and vice versa (copy shares no container that is changed in place)."""
+    w = SlamWorld(seed=seed, robots=3, park=20.0)
+    copies = []
+    for step in range(240):
+        w.random_op()
+        if step % 40 == 39:
+            c = w.basis.copy()
+            copies.append((c, _state(c)))
+            # the copy lives on as its own basis: its operations must not reach the original
+            before = _state(w.basis)
+            c2 = w.basis.copy()
+            nodes = c2.nodes()
+            c2.fuse(nodes[1], nodes[-1])
+            assert _state(w.basis) == before
+    for c, st in copies:
+        assert _state(c) == st
+        c.check()
+    w.basis.check()
+
+
 def test_copy_is_independent():
     a = strip_basis(20)
     b = a.copy()

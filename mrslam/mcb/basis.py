@@ -87,6 +87,9 @@ from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
 
+#: CycleBasis tables whose values are containers changed in place (``copy`` copies each value).
+_NESTED = frozenset({"_adj", "_children", "_S", "_edge_cycles"})
+
 _STAT_KEYS = ("settled", "filter_settled", "reexamined", "witnesses_updated", "cycles_replaced")
 
 
@@ -322,18 +325,21 @@ class CycleBasis:
         return [self._ends[e] for e in chord_ids], C, S
 
     def copy(self) -> "CycleBasis":
-        """An independent copy (for what-if updates); O(n + m + N)."""
+        """An independent copy (for what-if updates and undo); O(n + m + N).
+
+        Flat tables are copied by ``dict.copy`` (C speed); only the per-node and
+        per-edge containers that are changed in place are copied one by one.
+        """
         new = CycleBasis.__new__(CycleBasis)
+        d = new.__dict__
         for k, v in self.__dict__.items():
-            if isinstance(v, _ExactSum):
+            if k in _NESTED:
+                v = {a: x.copy() for a, x in v.items()}
+            elif isinstance(v, (dict, list, set, _ExactSum)):
                 v = v.copy()
-            elif isinstance(v, dict):
-                v = {a: (b.copy() if isinstance(b, (dict, set)) else b) for a, b in v.items()}
-            elif isinstance(v, (list, set)):
-                v = v.copy()
-            new.__dict__[k] = v
-        for g in new._graphs.values():
-            g["nodes"] = set(g["nodes"])
+            d[k] = v
+        d["_graphs"] = {g: {**info, "nodes": set(info["nodes"])} for g, info in self._graphs.items()}
+        d["_ball"] = None  # per-operation scratch
         return new
 
     # ------------------------------------------------------------- mutations
