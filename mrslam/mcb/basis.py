@@ -220,6 +220,7 @@ class CycleBasis:
         self._ball: dict | None = None  # the last CycleSet Dijkstra, reused by the searches
         self._dirty: set[int] = set()
         self._touched: set[int] = set()  # witnesses toggled by this operation
+        self._sparse_len: dict[int, int] = {}  # witness size after its last dual-path search
 
     # ------------------------------------------------------------------ reads
     def __contains__(self, key: Hashable) -> bool:
@@ -598,13 +599,18 @@ class CycleBasis:
         self._touched = set()
 
     def _sparsify(self, cids: Iterable[int]) -> None:
-        """Replace a witness by one private edge of its cycle where there is one.
+        """Replace a witness by a shorter vector with the same inner products.
 
         An edge f of ``C_k`` that lies on no other basis cycle gives
         ``<{f}, C_j> = [j == k]``: the same functional on cycles as ``S_k`` (they
-        differ by a cut), so every certificate and lower bound still holds. De
-        Pina's updates make witnesses dense (about N/2 edges on corridor graphs);
-        a one-edge witness makes later toggles, merges and parity reads O(1).
+        differ by a cut), so every certificate and lower bound still holds.
+        Without one, a *dual path* does the same: cycles ``C_k = Q_0, Q_1, ..,
+        Q_t`` where ``f_i`` lies on ``Q_{i-1}`` and ``Q_i`` only and ``g`` is
+        private to ``Q_t`` give ``{f_1, .., f_t, g}``, even on every cycle but
+        ``C_k`` (see :meth:`_dual_path`). De Pina's updates make witnesses dense
+        (about N/2 edges on corridor graphs); short ones make later toggles,
+        merges and copies cheap. A witness is searched for a dual path again
+        only once it has doubled since the last search (amortised O(1)).
         """
         ec = self._edge_cycles
         for c in cids:
@@ -614,7 +620,44 @@ class CycleBasis:
             for e in self._edges_of(c):
                 if len(ec[e]) == 1:
                     self._toggle_S([c], list(S ^ {e}), functional_changed=False)
+                    self._sparse_len[c] = 1
                     break
+            else:
+                if len(S) > 3 and len(S) > 2 * self._sparse_len.get(c, 0):
+                    path = self._dual_path(c, len(S) - 1)
+                    if path is not None:
+                        self._toggle_S([c], list(S ^ set(path)), functional_changed=False)
+                    self._sparse_len[c] = len(self._S[c])
+
+    def _dual_path(self, k: int, limit: int, max_cycles: int = 64) -> list[int] | None:
+        """Edges ``g, f_t, .., f_1`` of a shortest dual path from ``C_k`` to a private
+        edge, with fewer than ``limit`` edges (breadth-first over basis cycles
+        through edges on exactly two of them; at most ``max_cycles`` visited)."""
+        ec = self._edge_cycles
+        prev: dict[int, tuple[int, int] | None] = {k: None}
+        frontier = [k]
+        depth = 0
+        while frontier and depth + 1 < limit and len(prev) <= max_cycles:
+            nxt = []
+            for q in frontier:
+                for f in self._edges_of(q):
+                    cs = ec[f]
+                    if len(cs) == 1:  # private to q: {f} + the shared edges back to C_k
+                        path = [f]
+                        link = prev[q]
+                        while link is not None:
+                            q, e = link
+                            path.append(e)
+                            link = prev[q]
+                        return path
+                    if len(cs) == 2:
+                        for r in cs:
+                            if r not in prev:
+                                prev[r] = (q, f)
+                                nxt.append(r)
+            frontier = nxt
+            depth += 1
+        return None
 
     def _new_edge(self, u: Hashable, v: Hashable, w: float) -> int:
         if self._free:
@@ -713,6 +756,7 @@ class CycleBasis:
         self._s_changed.discard(c)
         self._old_w.pop(c, None)
         self._lb.pop(c, None)
+        self._sparse_len.pop(c, None)
         self._dirty.discard(c)
         self._cobj.pop(c, None)
         heapq.heappush(self._cfree, c)
