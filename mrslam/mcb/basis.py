@@ -64,9 +64,11 @@ fused node is inverted (IV). Three things differ:
 
 Witnesses are kept sparse: a witness is any edge vector with the right
 inner products, so when ``C_k`` has an edge on no other basis cycle, ``S_k``
-becomes that one edge (the same functional; the two differ by a cut). De
-Pina's updates otherwise make witnesses dense (about N/2 edges on corridor
-graphs), and every later toggle and merge pays for it.
+becomes that one edge (the same functional; the two differ by a cut), and
+otherwise a dual path of shared edges to such a private edge (see
+``CycleBasis._sparsify``). De Pina's updates otherwise make witnesses dense
+(about N/2 edges on corridor graphs), and every later toggle, merge and copy
+pays for it.
 
 GF(2) vectors are Python ints over edge ids (ids of removed edges are reused
 so the ints stay short); ``&`` and ``int.bit_count`` give inner products.
