@@ -371,9 +371,12 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
 
 def _config_robots(config) -> list[int]:
     """Robots the config will run, when it says (their colours are logged once, up front)."""
-    counts = tuple(getattr(getattr(config, "protocol", None), "maps_per_robot", ()) or ())
+    protocol = getattr(config, "protocol", None)
+    counts = tuple(getattr(protocol, "maps_per_robot", ()) or ())
     if counts:
-        return list(range(1, len(counts) + 1))
+        extra = getattr(protocol, "remainder", None) == "extra_robot" and getattr(
+            getattr(config, "local_maps", None), "keep_remainder", False)
+        return list(range(1, len(counts) + 1 + bool(extra)))
     data = getattr(config, "data", None)
     if getattr(data, "source", None) == "synthetic":
         return list(range(1, data.synthetic.robots + 1))

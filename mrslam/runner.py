@@ -147,7 +147,8 @@ def replay(
             on_step(report, manager)
     c = manager.counters
     summary = {
-        "source": stream.source,
+        # a Victoria Park-format file of the user's own is named, not passed off as the park
+        "source": f"{stream.source} ({config.data.path})" if getattr(getattr(config, "data", None), "path", "") else stream.source,
         "maps": len(steps),
         "robots": len(stream.maps_by_robot),
         "steps": steps_run,

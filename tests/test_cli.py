@@ -488,3 +488,12 @@ def test_serve_prints_the_address_and_connect_sends_to_it(tmp_path):
         finally:
             if server.poll() is None:
                 server.kill()
+
+
+def test_viewer_colours_include_the_extra_robot_of_the_remainder():
+    from mrslam.cli import _config_robots
+    from mrslam.config import config_from_dict
+
+    cfg = config_from_dict({"local_maps": {"keep_remainder": True}, "protocol": {"remainder": "extra_robot"}})
+    assert _config_robots(cfg) == list(range(1, len(cfg.protocol.maps_per_robot) + 2))
+    assert _config_robots(config_from_dict({})) == list(range(1, 7))

@@ -121,3 +121,18 @@ def test_verify_basis_counts_a_basis_that_fails_its_own_check(vp, monkeypatch):
     res = mrslam.replay(mrslam.default_config("victoria_park"), verify=True, max_steps=1)
     assert res.summary["verify_checks"] == res.summary["verify_mismatches"] == 6
     assert res.summary["verify_identical"] == 0
+
+
+def test_summary_names_a_data_file_of_the_users_own(tmp_path):
+    """A Victoria Park-format file given as [data] path is named in the summary."""
+    import shutil
+
+    import gtsam
+
+    from mrslam.config import config_from_dict
+
+    own = tmp_path / "my_park.txt"
+    shutil.copy(gtsam.findExampleDataFile("victoria_park.txt"), own)
+    res = mrslam.replay(config_from_dict({"data": {"path": str(own)}}), max_steps=1)
+    assert res.summary["source"] == f"victoria_park ({own})"
+    assert mrslam.replay(mrslam.default_config(), max_steps=1).summary["source"] == "victoria_park"
