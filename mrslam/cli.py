@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import os
+import stat
 import sys
 import tempfile
 import time
@@ -263,29 +264,51 @@ class _StagedSave:
     """``--save`` goes to a hidden file beside the target, moved over it by ``commit()``.
 
     A command that fails before committing leaves an existing recording exactly
-    as it was and no new file behind (the file is removed on exit).
+    as it was and no new file behind (the hidden file is removed on exit). The
+    target is resolved first, so a symlink is written through; a target that is
+    not a regular file (a device, a FIFO), or a folder where no hidden file can
+    be made, is written directly, as before.
     """
 
     def __init__(self, args) -> None:
         self.args = args
         self.final = getattr(args, "save", None)
+        self.target: Path | None = None
         self.tmp: str | None = None
 
     def __enter__(self) -> "_StagedSave":
-        if self.final:
-            target = Path(self.final)
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".partial", dir=target.resolve().parent)
-            os.close(fd)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self.tmp, 0o666 & ~umask)
-            self.args.save = self.tmp
+        if not self.final:
+            return self
+        target = Path(self.final).resolve()
+        if target.exists() and not target.is_file():
+            return self  # not a regular file: nothing to keep, nothing to replace
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=".mrslam-", suffix=".rrd.partial", dir=target.parent)
+        except OSError:
+            return self  # e.g. a folder we may not create files in, but the file itself is writable
+        os.close(fd)
+        try:
+            if target.exists():
+                mode = stat.S_IMODE(target.stat().st_mode)
+            else:
+                umask = os.umask(0)
+                os.umask(umask)
+                mode = 0o666 & ~umask
+            os.chmod(tmp, mode)
+        except OSError:
+            pass
+        self.target, self.tmp = target, tmp
+        self.args.save = tmp
         return self
 
     def commit(self) -> None:
         if self.tmp is not None:
-            os.replace(self.tmp, self.final)
-            self.tmp = None
+            tmp, self.tmp = self.tmp, None
+            try:
+                os.replace(tmp, self.target)
+            except OSError as exc:
+                Path(tmp).unlink(missing_ok=True)
+                raise MrslamError(f"cannot write --save {self.final}: {exc.strerror or exc}") from None
         self.args.save = self.final
 
     def __exit__(self, *exc) -> None:
@@ -374,8 +397,7 @@ def _config_robots(config) -> list[int]:
     protocol = getattr(config, "protocol", None)
     counts = tuple(getattr(protocol, "maps_per_robot", ()) or ())
     if counts:
-        extra = getattr(protocol, "remainder", None) == "extra_robot" and getattr(
-            getattr(config, "local_maps", None), "keep_remainder", False)
+        extra = getattr(protocol, "remainder", None) == "extra_robot"  # maps beyond the counts: one more robot
         return list(range(1, len(counts) + 1 + bool(extra)))
     data = getattr(config, "data", None)
     if getattr(data, "source", None) == "synthetic":

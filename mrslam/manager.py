@@ -132,9 +132,8 @@ def _robots_from_config(config: Any) -> frozenset[int] | None:
             return frozenset(range(1, value + 1))
         if isinstance(value, (list, tuple)) and value:
             count = len(value)
-            keep = getattr(getattr(config, "local_maps", None), "keep_remainder", False)
-            if name == "maps_per_robot" and keep and getattr(protocol, "remainder", None) == "extra_robot":
-                count += 1  # the maps left over are one more robot's run
+            if name == "maps_per_robot" and getattr(protocol, "remainder", None) == "extra_robot":
+                count += 1  # maps beyond the counts are dealt to one more robot
             return frozenset(range(1, count + 1))
     return None
 

@@ -283,6 +283,50 @@ def test_a_failed_replay_leaves_an_existing_recording_as_it_was(tmp_path):
     assert not fresh.exists()
 
 
+def _short_replay(*args):
+    return main(["replay", "synthetic", "--viewer", "none", "--steps", "1", "-q", *map(str, args)])
+
+
+def test_save_through_a_symlink_writes_its_target_and_keeps_the_link(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "x.rrd").write_bytes(b"old")
+    link = tmp_path / "link.rrd"
+    link.symlink_to(real / "x.rrd")
+    assert _short_replay("--save", link) == 0
+    assert link.is_symlink() and (real / "x.rrd").stat().st_size > 1000
+    assert sorted(p.name for p in real.iterdir()) == ["x.rrd"]
+
+
+def test_save_keeps_an_existing_recordings_mode(tmp_path):
+    old = tmp_path / "priv.rrd"
+    old.write_bytes(b"old")
+    old.chmod(0o600)
+    assert _short_replay("--save", old) == 0
+    assert old.stat().st_mode & 0o777 == 0o600 and old.stat().st_size > 1000
+
+
+def test_save_with_a_long_file_name(tmp_path):
+    target = tmp_path / ("r" * 240 + ".rrd")
+    assert _short_replay("--save", target) == 0
+    assert target.stat().st_size > 1000 and [p.name for p in tmp_path.iterdir()] == [target.name]
+
+
+def test_save_to_a_target_that_is_not_a_regular_file_is_not_staged(tmp_path):
+    """A FIFO or a device is written directly, never replaced by a regular file."""
+    from types import SimpleNamespace
+
+    from mrslam.cli import _StagedSave
+
+    fifo = tmp_path / "pipe.rrd"
+    os.mkfifo(fifo)
+    args = SimpleNamespace(save=str(fifo))
+    with _StagedSave(args) as staged:
+        assert args.save == str(fifo)
+        staged.commit()
+    assert fifo.is_fifo() and [p.name for p in tmp_path.iterdir()] == ["pipe.rrd"]
+
+
 def test_connect_to_a_dead_viewer_is_one_line(elsewhere):
     url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"  # nothing listens there any more
     line = _one_line_error(mrslam("replay", "--connect", url, "--steps", "1", "--quiet", cwd=elsewhere), url)
@@ -494,6 +538,6 @@ def test_viewer_colours_include_the_extra_robot_of_the_remainder():
     from mrslam.cli import _config_robots
     from mrslam.config import config_from_dict
 
-    cfg = config_from_dict({"local_maps": {"keep_remainder": True}, "protocol": {"remainder": "extra_robot"}})
+    cfg = config_from_dict({"protocol": {"remainder": "extra_robot"}})
     assert _config_robots(cfg) == list(range(1, len(cfg.protocol.maps_per_robot) + 2))
     assert _config_robots(config_from_dict({})) == list(range(1, 7))

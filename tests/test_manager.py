@@ -506,12 +506,19 @@ def test_regional_cache_keeps_the_most_recently_used_regions(vp_stream):
 
 
 def test_an_extra_robot_for_the_remainder_is_known_to_the_manager():
-    """``remainder = "extra_robot"`` with ``keep_remainder`` deals the left-over maps
-    to one more robot: a manager built from the config alone must accept it."""
+    """``remainder = "extra_robot"`` deals the maps beyond ``maps_per_robot`` to one
+    more robot: a manager built from the config alone must accept its maps."""
     from mrslam.config import config_from_dict
+    from mrslam.protocol import load_stream
 
-    cfg = config_from_dict({"local_maps": {"keep_remainder": True}, "protocol": {"remainder": "extra_robot"}})
-    n = len(cfg.protocol.maps_per_robot)
-    assert MapManager(cfg).robots == frozenset(range(1, n + 2))
-    plain = config_from_dict({"protocol": {"remainder": "extra_robot"}})  # no remainder kept: no extra robot
-    assert MapManager(plain).robots == frozenset(range(1, n + 1))
+    cfg = config_from_dict({"protocol": {"maps_per_robot": [5, 5], "remainder": "extra_robot"}})
+    stream = load_stream(cfg)
+    assert sorted(stream.maps_by_robot) == [1, 2, 3]
+    mgr = MapManager(cfg)
+    assert mgr.robots == frozenset({1, 2, 3})
+    first = {}
+    for _, m in stream.order:
+        first.setdefault(m.robot, m)
+    mgr.submit(first[3])  # robot 3's first map is accepted
+    other = config_from_dict({"protocol": {"maps_per_robot": [5, 5], "remainder": "last_robot"}})
+    assert MapManager(other).robots == frozenset({1, 2})
