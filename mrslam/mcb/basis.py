@@ -693,8 +693,10 @@ class CycleBasis:
             es = self._cedges[c] = tuple(bits(self._C[c]))
         return es
 
-    def _mask_weight(self, mask: int) -> float:
-        return math.fsum(self._w[e] for e in bits(mask))
+    def _cycle_weight(self, c: int) -> float:
+        """Exact weight of basis cycle c from its current edge weights."""
+        w = self._w
+        return math.fsum(w[e] for e in self._edges_of(c))
 
     def _note_weight(self, c: int) -> None:
         if c not in self._old_w:
@@ -712,7 +714,7 @@ class CycleBasis:
                 s.discard(c)
         self._C[c] = mask
         self._cedges.pop(c, None)
-        w = self._mask_weight(mask) if weight is None else weight
+        w = self._cycle_weight(c) if weight is None else weight
         self._total.add(w)
         self._total.add(-self._cw.get(c, 0.0))
         self._cw[c] = w
@@ -774,7 +776,7 @@ class CycleBasis:
     def _recompute_weights_through(self, e: int) -> None:
         for c in self._edge_cycles.get(e, ()):
             self._note_weight(c)
-            w = math.fsum(self._w[e] for e in self._edges_of(c))
+            w = self._cycle_weight(c)
             self._total.add(w)
             self._total.add(-self._cw[c])
             self._cw[c] = w
