@@ -136,13 +136,18 @@ def _require(condition: object, message: str) -> None:
         raise AssertionError(message)
 
 
-def _valid_weight(w: Any, what: str) -> float:
-    if isinstance(w, bool):
-        raise GraphError(f"{what}: weight {w!r} is not a number")
+def _as_float(value: Any, what: str, name: str) -> float:
+    """``float(value)``, or a GraphError naming ``name`` (``bool`` is not a number here)."""
+    if isinstance(value, bool):
+        raise GraphError(f"{what}: {name} {value!r} is not a number")
     try:
-        x = float(w)
+        return float(value)
     except (TypeError, ValueError, OverflowError):
-        raise GraphError(f"{what}: weight {w!r} is not a finite number") from None
+        raise GraphError(f"{what}: {name} {value!r} is not a finite number") from None
+
+
+def _valid_weight(w: Any, what: str) -> float:
+    x = _as_float(w, what, "weight")
     if math.isnan(x) or math.isinf(x) or x <= 0.0:
         raise GraphError(f"{what}: weight must be finite and > 0, got {w!r}")
     return x
@@ -376,12 +381,7 @@ class CycleBasis:
             if weight is not None:
                 raise GraphError(f"add_node({key!r}): a weight needs a parent")
             if priority is not None:
-                if isinstance(priority, bool):
-                    raise GraphError(f"add_node({key!r}): priority {priority!r} is not a number")
-                try:
-                    pr = float(priority)
-                except (TypeError, ValueError, OverflowError):
-                    raise GraphError(f"add_node({key!r}): priority {priority!r} is not a finite number") from None
+                pr = _as_float(priority, f"add_node({key!r})", "priority")
                 if not math.isfinite(pr):
                     raise GraphError(f"add_node({key!r}): priority must be finite, got {priority!r}")
             self._reset_stats()
