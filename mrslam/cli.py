@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import __version__
-from .errors import ConfigError, MrslamError
+from .errors import ConfigError, MrslamError, first_paragraph
 from .keys import MapKey
 
 __all__ = ["main", "build_parser", "SUMMARY_ROWS"]
@@ -586,7 +586,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         what = _input_failure_behind(exc)
         if what is not None:  # e.g. a submission refused because gtsam could not solve it
             origin = _config_origin(getattr(args, "config", None))
-            print(f"{PROG}: error: {origin}: {what}: {_first_paragraph(exc)} (--debug shows the traceback)",
+            print(f"{PROG}: error: {origin}: {what}: {first_paragraph(exc)} (--debug shows the traceback)",
                   file=sys.stderr)
         else:
             print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
@@ -596,7 +596,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug or what is None:  # a RuntimeError subclass (RecursionError, ...) is a bug: keep its traceback
             raise
         origin = _config_origin(getattr(args, "config", None))
-        print(f"{PROG}: error: {origin}: {what}: {_first_paragraph(exc)} (--debug shows the traceback)",
+        print(f"{PROG}: error: {origin}: {what}: {first_paragraph(exc)} (--debug shows the traceback)",
               file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -634,12 +634,6 @@ def _input_failure_behind(exc: BaseException) -> str | None:
             return what
         cause = cause.__cause__
     return None
-
-
-def _first_paragraph(exc: BaseException) -> str:
-    """The message up to its first blank line, on one line (gtsam appends a page of advice)."""
-    text = str(exc).strip()
-    return " ".join(text.split("\n\n")[0].split()) or type(exc).__name__
 
 
 def _one_line(exc: BaseException) -> str:

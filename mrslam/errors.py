@@ -43,3 +43,15 @@ class UnknownKeyError(MrslamError, KeyError):
 
 class SubmitError(MrslamError, ValueError):
     """A local map submitted to the manager is invalid (the manager is unchanged)."""
+
+
+def first_paragraph(exc: BaseException) -> str:
+    """The message up to its first blank line, on one line (gtsam appends a page of advice).
+
+    Examples
+    --------
+    >>> first_paragraph(RuntimeError("\\nIndeterminate system\\nnear x7.\\n\\nThrown when ..."))
+    'Indeterminate system near x7.'
+    """
+    text = str(exc).strip()
+    return " ".join(text.split("\n\n")[0].split()) or type(exc).__name__

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import DataError
+from .errors import DataError, first_paragraph
 from .keys import MapKey
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -229,10 +229,9 @@ def _solve_segment(
         last_cov = marginals.marginalCovariance(X(p - 1))
         tree_covs = [marginals.marginalCovariance(L(int(t))) for t in tree_ids]
     except RuntimeError as exc:  # gtsam reports an indeterminate system this way
-        reason = " ".join(str(exc).strip().split("\n\n")[0].split()) or type(exc).__name__  # not gtsam's advice page
         raise DataError(
             f"{data.name}: local map {index} (poses {int(data.pose_ids[seg.start])}.."
-            f"{int(data.pose_ids[seg.end])}) cannot be solved: {reason}"
+            f"{int(data.pose_ids[seg.end])}) cannot be solved: {first_paragraph(exc)}"
         ) from exc
 
     ref = result.atPose2(X(0))  # at the origin up to the prior's 1e-6
