@@ -394,11 +394,11 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
 
 def _config_robots(config) -> list[int]:
     """Robots the config will run, when it says (their colours are logged once, up front)."""
-    protocol = getattr(config, "protocol", None)
-    counts = tuple(getattr(protocol, "maps_per_robot", ()) or ())
-    if counts:
-        extra = getattr(protocol, "remainder", None) == "extra_robot"  # maps beyond the counts: one more robot
-        return list(range(1, len(counts) + 1 + bool(extra)))
+    from .config import dealt_robots
+
+    count = dealt_robots(getattr(config, "protocol", None))
+    if count:
+        return list(range(1, count + 1))
     data = getattr(config, "data", None)
     if getattr(data, "source", None) == "synthetic":
         return list(range(1, data.synthetic.robots + 1))

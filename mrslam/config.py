@@ -95,6 +95,7 @@ __all__ = [
     "DEFAULT_CONFIG_NAMES",
     "DATA_SOURCES",
     "REMAINDER_POLICIES",
+    "dealt_robots",
     "SIGMA_RANGE",
     "ROOT_PRIOR_SIGMA_RANGE",
     "SIGMA_SCALE_RANGE",
@@ -112,6 +113,23 @@ DATA_SOURCES = ("victoria_park", "synthetic")
 #: ``drop`` discards them (the paper uses 99 maps), ``last_robot`` gives them to the
 #: last robot, ``extra_robot`` makes them one more robot's run.
 REMAINDER_POLICIES = ("drop", "last_robot", "extra_robot")
+
+
+def dealt_robots(protocol: typing.Any) -> int | None:
+    """How many robots ``[protocol]`` deals maps to, or None when it gives no counts.
+
+    One per ``maps_per_robot`` count, plus one under ``remainder = "extra_robot"``
+    (the maps beyond the counts become one more robot's run).
+
+    Examples
+    --------
+    >>> dealt_robots(ProtocolConfig(maps_per_robot=(5, 5), remainder="extra_robot"))
+    3
+    """
+    counts = getattr(protocol, "maps_per_robot", None)
+    if not isinstance(counts, (list, tuple)) or not counts:
+        return None
+    return len(counts) + (getattr(protocol, "remainder", None) == "extra_robot")
 #: Accepted standard deviations (metres or radians) of the synthetic park's noise.
 SIGMA_RANGE = (1e-4, 1e3)
 #: Accepted ``[solver] root_prior_sigmas``: beyond 10 a root prior anchors nothing and iSAM2 may not factor.

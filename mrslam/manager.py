@@ -54,6 +54,7 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
+from .config import dealt_robots
 from .errors import GraphError, SubmitError, UnknownKeyError
 from .keys import MapKey
 from .localmap import LocalMap
@@ -131,9 +132,7 @@ def _robots_from_config(config: Any) -> frozenset[int] | None:
         if isinstance(value, int) and not isinstance(value, bool):
             return frozenset(range(1, value + 1))
         if isinstance(value, (list, tuple)) and value:
-            count = len(value)
-            if name == "maps_per_robot" and getattr(protocol, "remainder", None) == "extra_robot":
-                count += 1  # maps beyond the counts are dealt to one more robot
+            count = len(value) if name == "robots" else dealt_robots(protocol)
             return frozenset(range(1, count + 1))
     return None
 
