@@ -55,7 +55,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .config import dealt_robots
-from .errors import GraphError, SubmitError, UnknownKeyError
+from .errors import GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
 from .mcb import CycleBasis
@@ -80,9 +80,10 @@ _SHALLOW_TABLES = (
 
 
 def _cause(e: BaseException) -> str:
-    """``Type: first line of the message`` (gtsam's messages start with a newline)."""
-    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
-    return f"{type(e).__name__}: {lines[0]}" if lines else type(e).__name__
+    """``Type: first paragraph of the message`` on one line (gtsam's messages start
+    with a newline, break the sentence before the variable and append advice)."""
+    text = first_paragraph(e)
+    return type(e).__name__ if text == type(e).__name__ else f"{type(e).__name__}: {text}"
 
 
 @dataclass(frozen=True, eq=False)

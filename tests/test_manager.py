@@ -384,7 +384,7 @@ def test_a_failure_inside_submit_leaves_the_manager_exactly_as_before(vp_stream,
     called = []
     original = getattr(mgr, site)
     monkeypatch.setattr(mgr, site, _raise_after(lambda *a, **k: called.append(original(*a, **k)),
-                                                RuntimeError("\ninjected failure\nmore lines")))
+                                                RuntimeError("\ninjected\nfailure\n\nadvice that is cut")))
     key = vp_stream.order[n][1].key
     with pytest.raises(SubmitError, match=f"local map {key} refused, the manager is unchanged: RuntimeError: injected failure$"):
         mgr.submit(vp_stream.order[n][1])
@@ -415,7 +415,7 @@ def test_a_gtsam_failure_in_a_later_isam2_update_is_undone(vp_stream, monkeypatc
             raise RuntimeError("\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).")
 
     monkeypatch.setattr(IncrementalSolver, "update", update)
-    with pytest.raises(SubmitError, match="RuntimeError: Indeterminate linear system"):
+    with pytest.raises(SubmitError, match=r"RuntimeError: Indeterminate linear system .* near variable 1 \(Symbol: 1\)\.$"):
         mgr.submit(vp_stream.order[n][1])
     monkeypatch.undo()
     assert len(calls) == 2 and snapshot(mgr) == before
