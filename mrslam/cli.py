@@ -235,12 +235,36 @@ def summary_table(summary: dict, title: str = "replay"):
     return table
 
 
+def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.exists() and pb.exists():
+            return os.path.samefile(pa, pb)
+    except OSError:
+        pass
+    return pa.resolve() == pb.resolve()
+
+
+def _check_distinct_outputs(args) -> None:
+    """Refuse ``--json`` and ``--save`` naming one file, or an output that is the config file."""
+    outputs = [(opt, getattr(args, opt, None)) for opt in ("json", "save")]
+    outputs = [(opt, path) for opt, path in outputs if path]
+    if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
+        raise MrslamError(f"--json {outputs[0][1]} and --save {outputs[1][1]} are the same file; give two names")
+    config = getattr(args, "config", None)
+    if config and Path(config).is_file():
+        for opt, path in outputs:
+            if _same_file(path, config):
+                raise MrslamError(f"--{opt} {path} is the config file {config}; it would be overwritten")
+
+
 def _check_writable(args) -> None:
     """Refuse an output file that cannot be written before spending a replay on it.
 
     The file is opened for appending (nothing in an existing file changes); one
     created only to ask is removed again.
     """
+    _check_distinct_outputs(args)
     for opt in ("json", "save"):
         path = getattr(args, opt, None)
         if not path:
@@ -299,6 +323,7 @@ class _StagedSave:
             pass
         self.target, self.tmp = target, tmp
         self.args.save = tmp
+        self.args.save_shown = self.final  # what notes call it
         return self
 
     def commit(self) -> None:
@@ -321,6 +346,18 @@ class _StagedSave:
 def _check_viewer(args) -> None:
     """Refuse ``--connect URL`` when nothing listens there (rerun would only warn and drop the data)."""
     url = getattr(args, "connect", None)
+    if url is not None and not url.strip():
+        raise MrslamError("--connect: an empty URL; expected e.g. rerun+http://127.0.0.1:9876/proxy")
+    if getattr(args, "serve", False):
+        from .viz.spawn import port_in_use
+
+        ports = {"--grpc-port": args.grpc_port, "--web-port": args.web_port}
+        if args.grpc_port == args.web_port:
+            raise MrslamError(f"--serve: --grpc-port and --web-port are both {args.grpc_port}; give two ports")
+        for opt, port in ports.items():
+            why = port_in_use(port)
+            if why:
+                raise MrslamError(f"--serve: cannot listen on {opt} {port}: {why}")
     if url:
         from .viz.spawn import viewer_listening
 
@@ -368,7 +405,8 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
 
         ok, why = can_spawn()
         if not ok:
-            rest = f"recording to {save} only" if save else "running without it (try --save FILE.rrd or --serve)"
+            shown = getattr(args, "save_shown", None) or save
+            rest = f"recording to {shown} only" if save else "running without it (try --save FILE.rrd or --serve)"
             out.note(f"viewer: cannot spawn one here, {why}; {rest}", always=mode == "spawn")
             want_spawn = False
     if not (want_spawn or save or connect or serve):
@@ -380,7 +418,7 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
                                    grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
-            raise MrslamError(f"cannot open the viewer: {exc}") from exc
+            raise MrslamError(f"cannot open the viewer: {_one_line(exc)}") from None  # not a solver failure
         out.note(f"viewer: could not spawn ({exc}); running without it", always=True)
         return None, None
     for note in sinks.notes:

@@ -541,3 +541,76 @@ def test_viewer_colours_include_the_extra_robot_of_the_remainder():
     cfg = config_from_dict({"protocol": {"remainder": "extra_robot"}})
     assert _config_robots(cfg) == list(range(1, len(cfg.protocol.maps_per_robot) + 2))
     assert _config_robots(config_from_dict({})) == list(range(1, 7))
+
+
+@pytest.mark.parametrize("busy", ["--grpc-port", "--web-port"])
+def test_serve_on_a_busy_port_is_one_line_before_the_replay(busy, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("0.0.0.0", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        other = _free_port()
+        ports = {"--grpc-port": other, "--web-port": other + 1 if other < 65535 else other - 1}
+        ports[busy] = port
+        argv = ["replay", "--serve", "--steps", "1", "--quiet"]
+        for opt, p in ports.items():
+            argv += [opt, str(p)]
+        assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert f"{busy} {port}" in lines[0] and "solver" not in lines[0], lines[0]
+
+
+def test_serve_with_one_port_for_both_is_refused(capsys):
+    port = _free_port()
+    assert main(["replay", "--serve", "--quiet", "--grpc-port", str(port), "--web-port", str(port)]) == 2
+    assert "give two ports" in capsys.readouterr().err
+
+
+def test_a_viewer_that_cannot_open_is_not_called_a_solver_failure(monkeypatch, capsys):
+    from mrslam import viz
+
+    def refuse(**kwargs):
+        raise RuntimeError("Failed to create server: Address already in use")
+
+    monkeypatch.setattr(viz, "open_recording", refuse)
+    assert main(["replay", "--serve", "--steps", "1", "--quiet",
+                 "--grpc-port", str(_free_port()), "--web-port", str(_free_port())]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot open the viewer: Failed to create server" in err and "solver" not in err, err
+
+
+def test_empty_connect_is_refused(capsys):
+    assert main(["replay", "--connect", "", "--quiet"]) == 2
+    assert "--connect: an empty URL" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", [["replay", "--viewer", "none"], ["region", "--center", "r1:0", "--hops", "1"]])
+def test_json_and_save_on_one_file_are_refused_before_the_replay(tmp_path, cmd, capsys):
+    out = tmp_path / "out"
+    assert main([*cmd, "--json", str(out), "--save", str(out)]) == 2
+    assert "are the same file" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_an_output_that_is_the_config_file_is_refused(tmp_path, capsys):
+    cfg = tmp_path / "my.toml"
+    text = '[data]\nsource = "synthetic"\n[protocol]\nmaps_per_robot = []\n'
+    cfg.write_text(text)
+    for opt in ("--json", "--save"):
+        assert main(["replay", str(cfg), "--viewer", "none", opt, str(cfg)]) == 2
+        assert "is the config file" in capsys.readouterr().err
+    assert cfg.read_text() == text
+
+
+def test_the_no_display_note_names_the_save_target(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    target = tmp_path / "vp.rrd"
+    assert main(["replay", "synthetic", "--steps", "1", "--quiet", "--viewer", "spawn", "--save", str(target)]) == 0
+    err = capsys.readouterr().err
+    assert f"recording to {target} only" in err and ".partial" not in err, err
+    assert target.exists()

@@ -329,3 +329,48 @@ def test_regional_scene_closes_its_cycles():
     assert len(scene.cycle_strips) == len(region.cycles) >= 1
     rec = rr.RecordingStream("mrslam_test")
     log_regional_map(rec, scene)  # no sink: must simply work
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_spawned_viewer_receives_the_recording(tmp_path, monkeypatch):
+    """``open_recording(spawn=True)`` really starts the viewer executable and streams to it.
+
+    rerun's own spawn code runs; the executable is a stand-in that hosts rerun's
+    real gRPC server saving what it receives (no window needed). ``rr.spawn``
+    without ``recording=`` was ignored ("Rerun is disabled"): nothing started.
+    """
+    from mrslam.viz import bridge
+
+    got, pid = tmp_path / "got.rrd", tmp_path / "viewer.pid"
+    exe = tmp_path / "viewer"
+    exe.write_text(
+        "#!/bin/sh\n"
+        f'echo $$ > "{pid}"\n'
+        "port=\"$(printf '%s\\n' \"$@\" | sed -n 's/^--port=//p')\"\n"
+        "unset RERUN_APP_ONLY\n"  # set by rerun's spawn for its own binary; the Python CLI refuses it
+        f'exec "{sys.executable}" -m rerun --port="$port" --save="{got}"\n'
+    )
+    exe.chmod(0o755)
+    monkeypatch.setattr(bridge, "rerun_executable", lambda: str(exe))
+    sinks = bridge.open_recording(spawn=True, grpc_port=_free_port())
+    try:
+        assert pid.exists(), "the viewer executable was not started"
+        sinks.recording.log("world/probe", rr.Points2D([[1.0, 2.0]]))
+        sinks.recording.flush(timeout_sec=20)
+        sinks.recording.disconnect()
+    finally:
+        import os
+        import signal
+        import time
+
+        if pid.exists():
+            os.kill(int(pid.read_text()), signal.SIGINT)
+            time.sleep(1.0)
+    assert _rows(rrd_chunks(got), "/world/probe") == 1

@@ -84,7 +84,7 @@ def open_recording(
         out.notes.append(f"serving: open {out.serving} in a browser, or run: rerun {grpc_url}")
     if spawn:
         port = grpc_port + 1 if serve else grpc_port
-        rr.spawn(port=port, connect=False, executable_path=rerun_executable())
+        rr.spawn(port=port, connect=False, executable_path=rerun_executable(), recording=rec)
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
     if sinks:
         rec.set_sinks(*sinks, default_blueprint=L.blueprint())

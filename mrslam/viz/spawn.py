@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from urllib.parse import urlsplit
 
-__all__ = ["can_spawn", "rerun_executable", "viewer_listening"]
+__all__ = ["can_spawn", "port_in_use", "rerun_executable", "viewer_listening"]
 
 
 def rerun_executable() -> str | None:
@@ -73,3 +73,26 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
         return False, f"no viewer at {host}:{port} (no answer within {timeout:g} s)"
     except OSError as exc:
         return False, f"no viewer at {host}:{port} ({exc.strerror or exc})"
+
+
+def port_in_use(port: int) -> str | None:
+    """Why a server cannot listen on TCP ``port`` (all interfaces, as rerun's servers do), or None.
+
+    rerun's gRPC server sink only logs an error when its port is taken and
+    then serves nothing; this asks first (the port is free again on return).
+
+    Examples
+    --------
+    >>> import socket
+    >>> with socket.socket() as s:
+    ...     s.bind(("0.0.0.0", 0)); s.listen(1)
+    ...     port_in_use(s.getsockname()[1]) is not None
+    True
+    """
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # a port in TIME_WAIT is usable
+        try:
+            s.bind(("0.0.0.0", int(port)))
+        except OSError as exc:
+            return exc.strerror or str(exc)
+    return None
