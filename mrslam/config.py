@@ -130,6 +130,8 @@ def dealt_robots(protocol: typing.Any) -> int | None:
     if not isinstance(counts, (list, tuple)) or not counts:
         return None
     return len(counts) + (getattr(protocol, "remainder", None) == "extra_robot")
+#: Largest ``[solver] relinearize_skip``: iSAM2 takes a C int.
+C_INT_MAX = 2**31 - 1
 #: Accepted standard deviations (metres or radians) of the synthetic park's noise.
 SIGMA_RANGE = (1e-4, 1e3)
 #: Accepted ``[solver] root_prior_sigmas``: beyond 10 a root prior anchors nothing and iSAM2 may not factor.
@@ -313,7 +315,11 @@ class SolverConfig:
             "relinearize_threshold",
             f"must be >= 0, got {self.relinearize_threshold!r}",
         )
-        _require(self.relinearize_skip >= 1, "relinearize_skip", f"must be >= 1, got {self.relinearize_skip!r}")
+        _require(
+            1 <= self.relinearize_skip <= C_INT_MAX,
+            "relinearize_skip",
+            f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int), got {self.relinearize_skip!r}",
+        )
         _require(
             len(self.root_prior_sigmas) == 3 and min(self.root_prior_sigmas) > 0,
             "root_prior_sigmas",
@@ -377,9 +383,13 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         raise _Invalid(key, f"expected an integer, got {_type_name(value)} {value!r}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(value):
+            try:
+                number = float(value)
+            except OverflowError:
+                raise _Invalid(key, f"expected a finite number, got an integer too large for a float ({len(str(value))} digits)") from None
+            if not math.isfinite(number):
                 raise _Invalid(key, f"expected a finite number, got {value!r}")
-            return float(value)
+            return number
         raise _Invalid(key, f"expected a number, got {_type_name(value)} {value!r}")
     if tp is str:
         if isinstance(value, str):

@@ -134,6 +134,10 @@ def _write(tmp_path, text: str) -> Path:
         ("[data.synthetic]\ndetection_probability = 0.0\n", ["detection_probability", "(0, 1]"]),
         ("[solver]\nrelinearize_threshold = nan\n", ["relinearize_threshold", "finite"]),
         ("[fusion\n", ["not valid TOML"]),
+        # numbers beyond what the libraries take
+        ("[solver]\nrelinearize_skip = 3000000000\n", ["[solver]", "relinearize_skip", "C int", "3000000000"]),
+        ("[local_maps]\nsegment_length = 1" + "0" * 400 + "\n", ["[local_maps]", "segment_length", "too large for a float"]),
+        ("[fusion]\nconfidence = 1" + "0" * 400 + "\n", ["[fusion]", "confidence", "too large for a float"]),
         # sane ranges: values that validated but broke gtsam (RuntimeError) or localmap (OverflowError) later
         ("[solver]\nroot_prior_sigmas = [1e-200, 1e-200, 1e-200]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
         ("[solver]\nroot_prior_sigmas = [0.001, 0.001, 1e3]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
