@@ -18,7 +18,7 @@ Example file (every key optional; these are the defaults)::
 
     [data]
     source = "victoria_park"     # or "synthetic"
-    path = ""                    # "" = the copy bundled with gtsam
+    path = ""                    # "" = the copy bundled with gtsam; relative: from this file's folder
 
     [data.synthetic]             # used when source = "synthetic"
     robots = 4
@@ -216,7 +216,9 @@ class DataConfig:
     """``[data]``: where the runs come from."""
 
     source: str = "victoria_park"
-    path: str = ""  # Victoria Park file; "" = gtsam's bundled copy
+    #: A Victoria Park format file; "" = gtsam's bundled copy. In a config file a relative
+    #: path is taken from the file's folder (``load_config`` makes it so).
+    path: str = ""
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
 
     def _validate(self) -> None:
@@ -524,7 +526,19 @@ def load_config(path: str | os.PathLike) -> Config:
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return config_from_dict({"name": path.stem, **table}, str(path))
+    config = config_from_dict({"name": path.stem, **table}, str(path))
+    return _data_path_from(config, path.parent)
+
+
+def _data_path_from(config: Config, folder: Path) -> Config:
+    """``[data] path`` relative to the config file's folder (``~`` expanded), as a user writes it."""
+    given = config.data.path
+    if not given:
+        return config
+    data_path = Path(given).expanduser()
+    if not data_path.is_absolute():
+        data_path = Path(os.path.normpath(folder / data_path))
+    return dataclasses.replace(config, data=dataclasses.replace(config.data, path=str(data_path)))
 
 
 def default_config_path(name: str = "victoria_park"):

@@ -245,3 +245,18 @@ def test_docstring_examples_run(module):
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_a_relative_data_path_is_taken_from_the_config_files_folder(tmp_path, monkeypatch):
+    conf = tmp_path / "conf"
+    conf.mkdir()
+    (conf / "my.toml").write_text('[data]\npath = "data/vp.txt"\n')
+    (conf / "abs.toml").write_text(f'[data]\npath = "{tmp_path / "x.txt"}"\n')
+    (conf / "none.toml").write_text('[data]\npath = ""\n')
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert load_config(conf / "my.toml").data.path == str(conf / "data" / "vp.txt")
+    assert load_config("../conf/my.toml").data.path == str(Path("../conf/data/vp.txt"))
+    assert load_config(conf / "abs.toml").data.path == str(tmp_path / "x.txt")
+    assert load_config(conf / "none.toml").data.path == ""
