@@ -246,6 +246,7 @@ class MapManager:
 
     def members(self, node: MapKey) -> tuple[MapKey, ...]:
         """The maps a basis node stands for (its gtsam variables)."""
+        node = self._as_key(node)
         if node not in self._members:
             raise UnknownKeyError(f"{node} is not a basis node")
         return tuple(self._members[node])
@@ -288,6 +289,7 @@ class MapManager:
 
     def factors_of_edge(self, u: MapKey, v: MapKey) -> tuple[PoseFactor, ...]:
         """The gtsam factors a basis edge stands for."""
+        u, v = self._as_key(u), self._as_key(v)
         if u not in self._adjacent or v not in self._adjacent[u]:
             raise UnknownKeyError(f"no basis edge {u}–{v}")
         return tuple(self._factors[i] for i in sorted(self._adjacent[u][v]))
@@ -306,9 +308,13 @@ class MapManager:
         return GlobalMap(poses=poses, landmarks=landmarks, graph_of=dict(self._graph_of), landmark_graph=landmark_graph)
 
     # --------------------------------------------------------------- validation
+    @staticmethod
+    def _as_key(key: Any) -> Any:
+        """A ``"r1:5"`` string as the MapKey it names (every read takes both)."""
+        return MapKey.parse(key) if isinstance(key, str) else key
+
     def _known(self, key: Any) -> MapKey:
-        if isinstance(key, str):
-            key = MapKey.parse(key)
+        key = self._as_key(key)
         if key not in self._node_of:
             raise UnknownKeyError(f"map {key} has not been submitted")
         return key

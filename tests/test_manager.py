@@ -144,6 +144,18 @@ def test_unknown_keys_raise_clear_errors(vp_stream):
         mgr.propose_fusion(MapKey(1, 0), MapKey(1, 0), np.zeros(3), np.eye(3))
 
 
+def test_every_read_takes_a_key_string(vp_stream):
+    mgr = _manager_after(vp_stream, 12)
+    u, v = next(iter(mgr.basis.graph().edges))
+    assert mgr.members(str(u)) == mgr.members(u)
+    assert mgr.factors_of_edge(str(u), str(v)) == mgr.factors_of_edge(u, v) != ()
+    assert mgr.node_of(str(u)) == mgr.node_of(u) and mgr.root_of(str(u)) == mgr.root_of(u)
+    with pytest.raises(UnknownKeyError, match="r9:9 is not a basis node"):
+        mgr.members("r9:9")
+    with pytest.raises(ValueError, match="not a map key"):
+        mgr.members("nowhere")
+
+
 def _inject_false_candidates(seed: int, every: int = 3):
     """An on_step hook proposing a random pair of maps with a plausible but wrong transform."""
     rng = np.random.default_rng(seed)
