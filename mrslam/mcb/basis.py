@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import numbers
 from typing import Any, Hashable, Iterable, Mapping
 
 import networkx as nx
@@ -137,8 +138,9 @@ def _require(condition: object, message: str) -> None:
 
 
 def _as_float(value: Any, what: str, name: str) -> float:
-    """``float(value)``, or a GraphError naming ``name`` (``bool`` is not a number here)."""
-    if isinstance(value, bool):
+    """``float(value)`` of a real number, or a GraphError naming ``name`` (neither
+    ``bool`` nor a string of digits is a number here)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise GraphError(f"{what}: {name} {value!r} is not a number")
     try:
         return float(value)
@@ -375,6 +377,8 @@ class CycleBasis:
             Unknown parent.
         """
         hash(key)
+        if key is None:
+            raise GraphError("add_node: None cannot be a node key (parent=None means no parent)")
         if key in self._adj:
             raise GraphError(f"add_node: node {key!r} already exists")
         if parent is None:
@@ -479,6 +483,10 @@ class CycleBasis:
         if u is v or u == v:
             raise GraphError(f"fuse: cannot fuse {u!r} with itself")
         new_w: dict[Hashable, float] = {}
+        if weights is not None and not isinstance(weights, Mapping):
+            raise GraphError(
+                f"fuse({u!r}, {v!r}): weights must map neighbours to weights, got {type(weights).__name__} {weights!r}"
+            )
         if weights:
             after = (set(self._adj[u]) | set(self._adj[v])) - {u, v}
             for x, wx in dict(weights).items():
