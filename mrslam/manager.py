@@ -391,6 +391,15 @@ class MapManager:
                 check_conditioning(covs[i].astype(float), (2, 2), f"tree_covariances[{i}] (tree {ids[i]})")
         except (TypeError, ValueError) as e:
             raise SubmitError(f"{where}: {e}") from None
+        traj = fields["trajectory"]
+        if not np.issubdtype(traj.dtype, np.number) or traj.ndim != 2 or traj.shape[1] != 3 or not len(traj):
+            raise SubmitError(f"{where}: trajectory must be a (p, 3) array of poses (x, y, theta), got shape {traj.shape} {traj.dtype}")
+        if not np.isfinite(traj).all():
+            i = int(np.flatnonzero(~np.isfinite(traj).all(axis=1))[0])
+            raise SubmitError(f"{where}: trajectory is not finite (first row {i}: {traj[i].tolist()})")
+        d = m.distance
+        if isinstance(d, bool) or not isinstance(d, (int, float, np.integer, np.floating)) or not math.isfinite(d) or d < 0:
+            raise SubmitError(f"{where}: distance must be a finite number of metres >= 0, got {d!r}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
         to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
         return dataclasses.replace(m, to_next=to_next, **fields)

@@ -107,6 +107,11 @@ def _bad_inputs(stream, mgr):
         "bad tree covariance": (dataclasses.replace(nxt, tree_covariances=tree_cov_bad), "tree_covariances\\[0\\]"),
         "key mismatch": (dataclasses.replace(nxt, key=MapKey(nxt.robot, 99)), "does not match"),
         "not a local map": ("r1:0", "expects a LocalMap"),
+        "nan trajectory": (dataclasses.replace(nxt, trajectory=np.where(np.arange(3) == 1, np.nan, nxt.trajectory)),
+                           "trajectory is not finite"),
+        "flat trajectory": (dataclasses.replace(nxt, trajectory=np.asarray(nxt.trajectory).ravel()), r"\(p, 3\) array"),
+        "nan distance": (dataclasses.replace(nxt, distance=float("nan")), "distance must be a finite number"),
+        "text distance": (dataclasses.replace(nxt, distance="far"), "distance must be a finite number"),
     }
 
 
@@ -115,7 +120,7 @@ def _bad_inputs(stream, mgr):
     ["unknown robot", "repeated index", "negative index", "out-of-order index", "nan transform", "asymmetric covariance",
      "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
      "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
-     "far tree", "trees wrong shape"],
+     "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
