@@ -236,41 +236,55 @@ def summary_table(summary: dict, title: str = "replay"):
 
 
 def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """Whether two names are one regular file (or would be): devices such as
+    /dev/null and FIFOs never count, whatever writes to them."""
     pa, pb = Path(a), Path(b)
     try:
+        if any(p.exists() and not p.is_file() for p in (pa, pb)):
+            return False
         if pa.exists() and pb.exists():
             return os.path.samefile(pa, pb)
-    except OSError:
-        pass
-    return pa.resolve() == pb.resolve()
+        return pa.resolve() == pb.resolve()
+    except (OSError, RuntimeError):  # a symlink loop (RuntimeError before Python 3.13)
+        return False
 
 
-def _check_distinct_outputs(args) -> None:
-    """Refuse ``--json`` and ``--save`` naming one file, or an output that is the config file."""
+def _check_distinct_outputs(args, config=None) -> None:
+    """Refuse ``--json`` and ``--save`` naming one file, or an output that is an input
+    (the config file, the data file it names)."""
     outputs = [(opt, getattr(args, opt, None)) for opt in ("json", "save")]
     outputs = [(opt, path) for opt, path in outputs if path]
     if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
         raise MrslamError(f"--json {outputs[0][1]} and --save {outputs[1][1]} are the same file; give two names")
-    config = getattr(args, "config", None)
-    if config and Path(config).is_file():
-        for opt, path in outputs:
-            if _same_file(path, config):
-                raise MrslamError(f"--{opt} {path} is the config file {config}; it would be overwritten")
+    inputs = []
+    name = getattr(args, "config", None)
+    if name and Path(name).is_file():
+        inputs.append(("the config file", name))
+    data_path = getattr(getattr(config, "data", None), "path", "")
+    if data_path and Path(data_path).is_file():
+        inputs.append(("the data file", data_path))
+    for opt, path in outputs:
+        for what, source in inputs:
+            if _same_file(path, source):
+                raise MrslamError(f"--{opt} {path} is {what} {source}; it would be overwritten")
 
 
-def _check_writable(args) -> None:
+def _check_writable(args, config=None) -> None:
     """Refuse an output file that cannot be written before spending a replay on it.
 
     The file is opened for appending (nothing in an existing file changes); one
     created only to ask is removed again.
     """
-    _check_distinct_outputs(args)
+    _check_distinct_outputs(args, config)
     for opt in ("json", "save"):
         path = getattr(args, opt, None)
         if not path:
             continue
         target = Path(path)
-        parent = target.resolve().parent
+        try:
+            parent = target.resolve().parent
+        except (OSError, RuntimeError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+            raise MrslamError(f"cannot write --{opt} {path}: {exc}") from None
         if not parent.is_dir():
             raise MrslamError(f"cannot write --{opt} {path}: no such directory {parent}")
         if target.is_dir():
@@ -358,6 +372,13 @@ def _check_viewer(args) -> None:
             why = port_in_use(port)
             if why:
                 raise MrslamError(f"--serve: cannot listen on {opt} {port}: {why}")
+        if getattr(args, "viewer", None) == "spawn":  # the spawned viewer listens on --grpc-port + 1
+            spawn_port = args.grpc_port + 1
+            if spawn_port > 65535 or spawn_port == args.web_port:
+                raise MrslamError(
+                    f"--serve with --viewer spawn: the viewer needs port {spawn_port} (--grpc-port + 1), "
+                    f"{'beyond 65535' if spawn_port > 65535 else 'which is --web-port'}; choose another --grpc-port"
+                )
     if url:
         from .viz.spawn import viewer_listening
 
@@ -418,7 +439,7 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
                                    grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
-            raise MrslamError(f"cannot open the viewer: {_one_line(exc)}") from None  # not a solver failure
+            raise _ViewerError(f"cannot open the viewer: {_one_line(exc)}") from exc
         out.note(f"viewer: could not spawn ({exc}); running without it", always=True)
         return None, None
     for note in sinks.notes:
@@ -519,7 +540,7 @@ def _serve_forever(out: _Out, sinks) -> None:
 
 def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
-    _check_writable(args)
+    _check_writable(args, config)
     _check_viewer(args)
     with _StagedSave(args) as staged:
         viewer, sinks = _open_viewer(args, out, config)
@@ -574,7 +595,7 @@ def regional_table(region, asked=None):
 
 def _cmd_region(args, out: _Out) -> int:
     config = _load_config(args.config)
-    _check_writable(args)
+    _check_writable(args, config)
     result = _replay_config(
         _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
     )
@@ -661,8 +682,14 @@ def _input_failure(exc: BaseException) -> str | None:
     return None
 
 
+class _ViewerError(MrslamError):
+    """The viewer could not open: said as it is, never as an input failure of the solver."""
+
+
 def _input_failure_behind(exc: BaseException) -> str | None:
     """:func:`_input_failure` of the library exception an MrslamError was raised from, if any."""
+    if isinstance(exc, _ViewerError):
+        return None
     seen = set()
     cause = exc.__cause__
     while cause is not None and id(cause) not in seen:

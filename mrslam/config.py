@@ -381,6 +381,8 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         raise _Invalid(key, f"expected a boolean, got {_type_name(value)} {value!r}")
     if tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
+            if not -(2**63) <= value < 2**63:
+                raise _Invalid(key, f"expected a 64-bit integer, got one of {len(str(abs(value)))} digits")
             return value
         raise _Invalid(key, f"expected an integer, got {_type_name(value)} {value!r}")
     if tp is float:
@@ -527,17 +529,23 @@ def load_config(path: str | os.PathLike) -> Config:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     config = config_from_dict({"name": path.stem, **table}, str(path))
-    return _data_path_from(config, path.parent)
+    return _data_path_from(config, path)
 
 
-def _data_path_from(config: Config, folder: Path) -> Config:
-    """``[data] path`` relative to the config file's folder (``~`` expanded), as a user writes it."""
+def _data_path_from(config: Config, config_path: Path) -> Config:
+    """``[data] path`` relative to the config file's folder (``~`` expanded), as a user writes it.
+
+    The two are joined, not normalised: ``link/../x`` means what the OS makes of it.
+    """
     given = config.data.path
     if not given:
         return config
-    data_path = Path(given).expanduser()
+    try:
+        data_path = Path(given).expanduser()
+    except RuntimeError as exc:  # ~nosuchuser
+        raise ConfigError(f"{config_path} [data]: path: cannot expand {given!r} ({exc})") from None
     if not data_path.is_absolute():
-        data_path = Path(os.path.normpath(folder / data_path))
+        data_path = config_path.parent / data_path
     return dataclasses.replace(config, data=dataclasses.replace(config.data, path=str(data_path)))
 
 

@@ -366,7 +366,7 @@ class MapManager:
         except (TypeError, ValueError) as e:
             raise SubmitError(f"{where}: {e}") from None
         trees = fields["trees"]
-        if not np.issubdtype(trees.dtype, np.number) or trees.ndim != 2 or trees.shape[1] != 2:
+        if trees.dtype.kind not in "iuf" or trees.ndim != 2 or trees.shape[1] != 2:
             raise SubmitError(f"{where}: trees must be a (k, 2) array of numbers, got shape {trees.shape} {trees.dtype}")
         k = len(trees)
         bad = ~np.isfinite(trees).all(axis=1)
@@ -392,14 +392,20 @@ class MapManager:
         except (TypeError, ValueError) as e:
             raise SubmitError(f"{where}: {e}") from None
         traj = fields["trajectory"]
-        if not np.issubdtype(traj.dtype, np.number) or traj.ndim != 2 or traj.shape[1] != 3 or not len(traj):
+        if traj.dtype.kind not in "iuf" or traj.ndim != 2 or traj.shape[1] != 3 or not len(traj):
             raise SubmitError(f"{where}: trajectory must be a (p, 3) array of poses (x, y, theta), got shape {traj.shape} {traj.dtype}")
         if not np.isfinite(traj).all():
             i = int(np.flatnonzero(~np.isfinite(traj).all(axis=1))[0])
             raise SubmitError(f"{where}: trajectory is not finite (first row {i}: {traj[i].tolist()})")
         d = m.distance
-        if isinstance(d, bool) or not isinstance(d, (int, float, np.integer, np.floating)) or not math.isfinite(d) or d < 0:
-            raise SubmitError(f"{where}: distance must be a finite number of metres >= 0, got {d!r}")
+        try:
+            ok = not isinstance(d, (bool, np.bool_)) and isinstance(d, (int, float, np.integer, np.floating)) \
+                and math.isfinite(d) and d >= 0
+        except OverflowError:  # an int beyond float range
+            ok = False
+        if not ok:
+            shown = f"an integer of {len(str(d))} digits" if isinstance(d, int) and d.bit_length() > 64 else repr(d)
+            raise SubmitError(f"{where}: distance must be a finite number of metres >= 0, got {shown}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
         to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
         return dataclasses.replace(m, to_next=to_next, **fields)

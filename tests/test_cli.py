@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
-from mrslam.errors import ConfigError
+from mrslam.errors import ConfigError, MrslamError
 
 from test_viz import rrd_chunks
 
@@ -543,9 +543,21 @@ def test_viewer_colours_include_the_extra_robot_of_the_remainder():
     assert _config_robots(config_from_dict({})) == list(range(1, 7))
 
 
+def _never_serve(monkeypatch):
+    """Without the port checks these tests would replay and then serve forever: fail instead."""
+    import mrslam.cli as cli
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the replay ran and started serving")
+
+    monkeypatch.setattr(cli, "_serve_forever", refuse)
+
+
 @pytest.mark.parametrize("busy", ["--grpc-port", "--web-port"])
-def test_serve_on_a_busy_port_is_one_line_before_the_replay(busy, capsys):
+def test_serve_on_a_busy_port_is_one_line_before_the_replay(busy, capsys, monkeypatch):
     import socket
+
+    _never_serve(monkeypatch)
 
     with socket.socket() as taken:
         taken.bind(("0.0.0.0", 0))
@@ -564,10 +576,34 @@ def test_serve_on_a_busy_port_is_one_line_before_the_replay(busy, capsys):
     assert f"{busy} {port}" in lines[0] and "solver" not in lines[0], lines[0]
 
 
-def test_serve_with_one_port_for_both_is_refused(capsys):
+def test_serve_with_one_port_for_both_is_refused(capsys, monkeypatch):
+    _never_serve(monkeypatch)
     port = _free_port()
-    assert main(["replay", "--serve", "--quiet", "--grpc-port", str(port), "--web-port", str(port)]) == 2
+    assert main(["replay", "--serve", "--steps", "1", "--quiet", "--grpc-port", str(port), "--web-port", str(port)]) == 2
     assert "give two ports" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("grpc, web, needle", [(9089, 9090, "which is --web-port"), (65535, 9090, "beyond 65535")])
+def test_serve_and_spawn_need_a_third_port(grpc, web, needle, capsys, monkeypatch):
+    _never_serve(monkeypatch)
+    argv = ["replay", "--serve", "--viewer", "spawn", "--steps", "1", "--quiet", "--grpc-port", str(grpc), "--web-port", str(web)]
+    if any(__import__("mrslam.viz.spawn", fromlist=["x"]).port_in_use(p) for p in (grpc, web)):
+        pytest.skip("a port this test names is taken on this machine")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--grpc-port + 1" in err and needle in err, err
+
+
+def test_a_viewer_error_keeps_its_traceback_under_debug(monkeypatch):
+    from mrslam import viz
+
+    def refuse(**kwargs):
+        raise RuntimeError("Failed to create server: Address already in use")
+
+    monkeypatch.setattr(viz, "open_recording", refuse)
+    with pytest.raises(MrslamError) as info:
+        main(["--debug", "replay", "--save", "/dev/null", "--steps", "1", "--quiet"])
+    assert isinstance(info.value.__cause__, RuntimeError)
 
 
 def test_a_viewer_that_cannot_open_is_not_called_a_solver_failure(monkeypatch, capsys):
@@ -604,6 +640,30 @@ def test_an_output_that_is_the_config_file_is_refused(tmp_path, capsys):
         assert main(["replay", str(cfg), "--viewer", "none", opt, str(cfg)]) == 2
         assert "is the config file" in capsys.readouterr().err
     assert cfg.read_text() == text
+
+
+def test_an_output_that_is_the_data_file_is_refused(tmp_path, capsys):
+    import gtsam
+
+    data = tmp_path / "vp.txt"
+    data.write_bytes(Path(gtsam.findExampleDataFile("victoria_park.txt")).read_bytes())
+    (tmp_path / "vp.toml").write_text('[data]\npath = "vp.txt"\n')
+    assert main(["replay", str(tmp_path / "vp.toml"), "--viewer", "none", "--steps", "1", "--json", str(data)]) == 2
+    assert "is the data file" in capsys.readouterr().err
+    assert data.read_bytes() == Path(gtsam.findExampleDataFile("victoria_park.txt")).read_bytes()
+
+
+def test_devices_are_not_the_same_file(capsys):
+    assert main(["replay", "synthetic", "--steps", "1", "--quiet", "--viewer", "none",
+                 "--json", "/dev/null", "--save", "/dev/null"]) == 0
+
+
+def test_an_output_in_a_symlink_loop_is_one_line(tmp_path, capsys):
+    loop = tmp_path / "loop"
+    loop.symlink_to(loop)
+    assert main(["replay", "--viewer", "none", "--json", str(loop)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot write --json" in err and "solver" not in err, err
 
 
 def test_the_no_display_note_names_the_save_target(tmp_path, monkeypatch, capsys):

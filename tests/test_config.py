@@ -138,6 +138,8 @@ def _write(tmp_path, text: str) -> Path:
         ("[solver]\nrelinearize_skip = 3000000000\n", ["[solver]", "relinearize_skip", "C int", "3000000000"]),
         ("[local_maps]\nsegment_length = 1" + "0" * 400 + "\n", ["[local_maps]", "segment_length", "too large for a float"]),
         ("[fusion]\nconfidence = 1" + "0" * 400 + "\n", ["[fusion]", "confidence", "too large for a float"]),
+        ("[data.synthetic]\nobserve_every = 9223372036854775808\n", ["[data.synthetic]", "observe_every", "64-bit integer"]),
+        ("[protocol]\nmaps_per_robot = [21, 99999999999999999999]\n", ["[protocol]", "maps_per_robot[1]", "64-bit integer"]),
         # sane ranges: values that validated but broke gtsam (RuntimeError) or localmap (OverflowError) later
         ("[solver]\nroot_prior_sigmas = [1e-200, 1e-200, 1e-200]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
         ("[solver]\nroot_prior_sigmas = [0.001, 0.001, 1e3]\n", ["[solver]", "root_prior_sigmas", "[1e-09, 10]"]),
@@ -258,5 +260,10 @@ def test_a_relative_data_path_is_taken_from_the_config_files_folder(tmp_path, mo
     monkeypatch.chdir(elsewhere)
     assert load_config(conf / "my.toml").data.path == str(conf / "data" / "vp.txt")
     assert load_config("../conf/my.toml").data.path == str(Path("../conf/data/vp.txt"))
+    (conf / "dots.toml").write_text('[data]\npath = "link/../vp.txt"\n')  # joined, not normalised
+    assert load_config(conf / "dots.toml").data.path == str(conf / "link" / ".." / "vp.txt")
+    (conf / "nouser.toml").write_text('[data]\npath = "~nosuchuser-mrslam/vp.txt"\n')
+    with pytest.raises(ConfigError, match=r"nouser.toml \[data\]: path: cannot expand '~nosuchuser-mrslam/vp.txt'"):
+        load_config(conf / "nouser.toml")
     assert load_config(conf / "abs.toml").data.path == str(tmp_path / "x.txt")
     assert load_config(conf / "none.toml").data.path == ""

@@ -112,6 +112,9 @@ def _bad_inputs(stream, mgr):
         "flat trajectory": (dataclasses.replace(nxt, trajectory=np.asarray(nxt.trajectory).ravel()), r"\(p, 3\) array"),
         "nan distance": (dataclasses.replace(nxt, distance=float("nan")), "distance must be a finite number"),
         "text distance": (dataclasses.replace(nxt, distance="far"), "distance must be a finite number"),
+        "huge distance": (dataclasses.replace(nxt, distance=10**400), "distance must be a finite number.*401 digits"),
+        "complex trajectory": (dataclasses.replace(nxt, trajectory=np.asarray(nxt.trajectory) + 0j), r"\(p, 3\) array"),
+        "complex trees": (dataclasses.replace(nxt, trees=np.asarray(nxt.trees) + 0j), r"\(k, 2\) array"),
     }
 
 
@@ -120,7 +123,8 @@ def _bad_inputs(stream, mgr):
     ["unknown robot", "repeated index", "negative index", "out-of-order index", "nan transform", "asymmetric covariance",
      "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
      "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
-     "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance"],
+     "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance",
+     "huge distance", "complex trajectory", "complex trees"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
