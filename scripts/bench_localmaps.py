@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from mrslam.argtypes import check_output, int_at_least, run_script
 from mrslam.config import default_config
 from mrslam.datasets import synthetic_park, victoria_park
 from mrslam.localmap import build_local_maps
@@ -88,12 +89,14 @@ def bench_synthetic(name: str, repeat: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3, help="runs per case (min and median reported)")
+    parser.add_argument("--repeat", type=int_at_least(1), default=3,
+                        help="runs per case, min and median reported (default: %(default)s; "
+                             "synthetic_large runs max(1, repeat // 3) times)")
     parser.add_argument("--large", action="store_true", help="also the synthetic_large config (520 maps)")
-    parser.add_argument("--json", type=Path, default=Path("bench_localmaps.json"), help="where to write the JSON")
+    parser.add_argument("--json", type=Path, default=Path("bench_localmaps.json"),
+                        help="where to write the JSON (default: %(default)s, replaced)")
     args = parser.parse_args(argv)
-    if args.repeat < 1:
-        parser.error("--repeat must be >= 1")
+    check_output(parser, args.json)
 
     rows = [bench_victoria_park(args.repeat), bench_synthetic("synthetic", args.repeat)]
     if args.large:
@@ -119,4 +122,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_script(main)

@@ -8,8 +8,9 @@ fresh copy of that n-node basis, alternately as ``add_edge`` (a loop closure)
 and as ``fuse`` (the two maps are the same place). Each timed update is
 followed by a read of ``weight()``; ``stats`` gives the local work.
 Baselines, measured in the same run on the same final graph: our batch
-``depina`` and networkx's ``minimum_cycle_basis`` (only where it takes under
-a minute). Prints a table and writes JSON.
+``depina`` and networkx's ``minimum_cycle_basis`` (at the ``--networkx`` sizes,
+by default 100 and 300, where it takes under a minute). Prints a table and
+writes JSON.
 
 usage: python scripts/bench_mcb.py [--sizes 100 300 1000 3000 10000] [--updates 40] [--json bench_mcb.json]
 """
@@ -25,10 +26,10 @@ import time
 
 import networkx as nx
 
+from mrslam.argtypes import check_output, int_at_least, run_script
 from mrslam.mcb import depina
 from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph
 
-NX_LIMIT_S = 60.0
 
 
 def revisit_pairs(G: nx.Graph, rng: random.Random, count: int) -> list[tuple[int, int, float]]:
@@ -108,16 +109,20 @@ def measure(n: int, updates: int, seed: int, nx_sizes: set[int], family: str = "
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[100, 300, 1000, 3000, 10000])
-    ap.add_argument("--updates", type=int, default=40)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--sizes", type=int_at_least(50), nargs="+", default=[100, 300, 1000, 3000, 10000],
+                    help="graph sizes n (maps), at least 50 (default: %(default)s)")
+    ap.add_argument("--updates", type=int_at_least(1), default=40,
+                    help="timed add_edge and as many fuse updates per size (default: %(default)s)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the graphs and revisits (default: %(default)s)")
     ap.add_argument("--networkx", type=int, nargs="*", default=[100, 300],
-                    help="sizes at which to time networkx (about 6.6 s at 300, 250 s at 1,000 here)")
+                    help="sizes at which to time networkx (about 6.6 s at 300, 250 s at 1,000 here; "
+                         "default: %(default)s)")
     ap.add_argument("--family", choices=["slam", "corridor"], default="slam",
                     help="slam: random walk at constant density (largest cycles grow with n); "
                          "corridor: out and back along a corridor (all cycles short)")
-    ap.add_argument("--json", default="bench_mcb.json")
+    ap.add_argument("--json", default="bench_mcb.json", help="where to write the JSON (default: %(default)s, replaced)")
     args = ap.parse_args()
+    check_output(ap, args.json)
     rows = []
     hdr = (f"{'n':>6} {'N':>5} {'add_edge':>9} {'fuse':>9} {'depina':>8} {'networkx':>9} "
            f"{'nx/upd':>8} {'dp/upd':>7} {'settled':>8} {'reexam':>6}")
@@ -153,4 +158,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

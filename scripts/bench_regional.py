@@ -28,6 +28,7 @@ import dataclasses
 import numpy as np
 
 import mrslam
+from mrslam.argtypes import int_at_least, positive_float, run_script
 from mrslam.backend.se2 import compose, inverse
 from mrslam.backend.solver import as_xyt, batch_solve
 from mrslam.config import default_config
@@ -113,14 +114,18 @@ def run_world(a, sensor_range):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", type=int, default=8)
-    ap.add_argument("--distance", type=float, default=2600.0)
-    ap.add_argument("--size", type=float, default=700.0)
-    ap.add_argument("--trees", type=int, default=10000)
-    ap.add_argument("--sensor-range", type=float, nargs="+", default=[8.0, 10.0, 12.0, 14.0])
-    ap.add_argument("--centres", type=int, default=20)
-    ap.add_argument("--hops", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--robots", type=int_at_least(1), default=8, help="robots in the park (default: %(default)s)")
+    ap.add_argument("--distance", type=positive_float, default=2600.0,
+                    help="metres each robot drives (default: %(default)s)")
+    ap.add_argument("--size", type=positive_float, default=700.0,
+                    help="side of the square park in metres (default: %(default)s)")
+    ap.add_argument("--trees", type=int_at_least(1), default=10000, help="trees in the park (default: %(default)s)")
+    ap.add_argument("--sensor-range", type=positive_float, nargs="+", default=[8.0, 10.0, 12.0, 14.0],
+                    help="one park per sensor range, metres (default: %(default)s)")
+    ap.add_argument("--centres", type=int_at_least(1), default=20,
+                    help="random region centres per park (default: %(default)s)")
+    ap.add_argument("--hops", type=int_at_least(0), default=2, help="region size in cycle-graph hops (default: %(default)s)")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the park and the centres (default: %(default)s)")
     a = ap.parse_args(argv)
     results = []
     for sr in a.sensor_range:
@@ -147,4 +152,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -22,11 +22,10 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-
+from mrslam.argtypes import int_at_least
 
 def run(args: list[str], workdir: Path) -> tuple[float, dict]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ)  # the mrslam this Python imports (installed, or on the caller's PYTHONPATH)
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
     t0 = time.perf_counter()
@@ -42,11 +41,15 @@ def run(args: list[str], workdir: Path) -> tuple[float, dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("config", nargs="?", default=None)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("config", nargs="?", default=None,
+                    help="a config TOML or a built-in name (default: the six-robot Victoria Park)")
+    ap.add_argument("--repeat", type=int_at_least(1), default=3, help="runs per variant (default: %(default)s)")
+    ap.add_argument("--steps", type=int_at_least(1), default=None, help="only the protocol's first N steps")
     opts = ap.parse_args()
-    common = ([opts.config] if opts.config else []) + (["--steps", str(opts.steps)] if opts.steps else [])
+    config = opts.config
+    if config and Path(config).exists():  # the runs happen in a scratch folder: name the file absolutely
+        config = str(Path(config).resolve())
+    common = ([config] if config else []) + (["--steps", str(opts.steps)] if opts.steps is not None else [])
     variants = {"--viewer none": ["--viewer", "none"], "--save (all logging)": ["--viewer", "none", "--save", "bench.rrd"]}
     walls: dict[str, list[float]] = {k: [] for k in variants}
     replays: dict[str, list[float]] = {k: [] for k in variants}

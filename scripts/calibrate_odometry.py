@@ -29,6 +29,7 @@ import dataclasses
 import gtsam
 import numpy as np
 
+from mrslam.argtypes import positive_float, run_script
 from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_quantile
 from mrslam.config import DEFAULT_CONFIG_NAMES, default_config, load_config
@@ -71,7 +72,8 @@ def revisit_nees(maps_by_robot, min_shared_trees=4, min_shared_ratio=0.3):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("config", nargs="?", default="victoria_park", help="a built-in config name or a TOML file")
-    ap.add_argument("--scales", type=float, nargs="+", default=[1, 2, 4, 6, 8, 10, 12, 15])
+    ap.add_argument("--scales", type=positive_float, nargs="+", default=[1, 2, 4, 6, 8, 10, 12, 15],
+                    help="odometry sigma scales to try (default: %(default)s)")
     a = ap.parse_args(argv)
     cfg = default_config(a.config) if a.config in DEFAULT_CONFIG_NAMES else load_config(a.config)
     bound = chi2_quantile(cfg.fusion.confidence, 3)
@@ -89,4 +91,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -1,0 +1,66 @@
+"""The benchmark scripts' command lines: help, and bad options as one line (no traceback, exit 2).
+
+The scripts' full runs are benchmarks, run by hand; ``bench_localmaps`` also has a
+short real run in test_localmap.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+_ENV = dict(os.environ, PYTHONPATH=str(SCRIPTS.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def script(name, *args, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPTS / name), *map(str, args)], cwd=cwd, env=_ENV,
+                          capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+
+
+NAMES = ["bench_mcb.py", "bench_regional.py", "bench_localmaps.py", "bench_viewer.py", "calibrate_odometry.py"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_help_explains_every_option(name, tmp_path):
+    proc = script(name, "--help", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    options = [ln.split()[0] for ln in proc.stdout.splitlines() if ln.strip().startswith("--")]
+    assert options, proc.stdout
+    for chunk in proc.stdout.split("options:")[1].split("\n  -")[1:]:
+        first, *rest = chunk.split("\n")
+        has_help = "  " in first.strip() or bool(rest and rest[0].strip())
+        assert has_help, f"{name}: an option without help: -{first.strip()}"
+
+
+@pytest.mark.parametrize(
+    "name, args, needle",
+    [
+        ("bench_mcb.py", ["--sizes", "-5"], "--sizes"),
+        ("bench_mcb.py", ["--sizes", "3"], "at least 50"),
+        ("bench_mcb.py", ["--updates", "-3"], "--updates"),
+        ("bench_mcb.py", ["--sizes", "100", "--json", "no/such/dir/x.json"], "no such directory"),
+        ("bench_mcb.py", ["--sizes", "100", "--json", "."], "is a directory"),
+        ("bench_regional.py", ["--robots", "0"], "--robots"),
+        ("bench_regional.py", ["--sensor-range", "-5"], "--sensor-range"),
+        ("bench_regional.py", ["--centres", "0"], "--centres"),
+        ("bench_regional.py", ["--hops", "-1"], "--hops"),
+        ("bench_regional.py", ["--size", "nan"], "--size"),
+        ("bench_localmaps.py", ["--repeat", "0"], "--repeat"),
+        ("bench_localmaps.py", ["--json", "no/such/dir/x.json"], "no such directory"),
+        ("bench_viewer.py", ["--repeat", "0"], "--repeat"),
+        ("bench_viewer.py", ["--steps", "0"], "--steps"),
+        ("calibrate_odometry.py", ["--scales", "-1"], "--scales"),
+        ("calibrate_odometry.py", ["nosuch.toml"], "configuration file not found"),
+    ],
+)
+def test_bad_options_are_one_line(name, args, needle, tmp_path):
+    proc = script(name, *args, cwd=tmp_path)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("usage:") and not ln.startswith(" ")]
+    assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr
+    assert needle in lines[0], (needle, lines[0])
