@@ -20,7 +20,15 @@ __all__ = ["int_at_least", "positive_float", "check_output", "run_script"]
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
-    """An argparse type: an integer >= ``minimum``."""
+    """An argparse type: an integer >= ``minimum``.
+
+    Examples
+    --------
+    >>> int_at_least(1)("0")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be at least 1, got 0
+    """
 
     def parse(text: str) -> int:
         try:
@@ -35,7 +43,15 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
 
 
 def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
+    """An argparse type: a finite number > 0.
+
+    Examples
+    --------
+    >>> positive_float("nan")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a finite positive number, got 'nan'
+    """
     try:
         value = float(text)
     except ValueError:
@@ -46,7 +62,12 @@ def positive_float(text: str) -> float:
 
 
 def check_output(parser: argparse.ArgumentParser, path: str | Path, opt: str = "--json") -> None:
-    """Refuse, before a long run, an output file whose folder is missing or that is a folder."""
+    """Refuse, before a long run, an output file whose folder is missing or that is a folder.
+
+    Examples
+    --------
+    >>> check_output(argparse.ArgumentParser(), "out.json")  # a file in this folder: fine
+    """
     target = Path(path)
     if target.is_dir():
         parser.error(f"{opt} {path}: is a directory")

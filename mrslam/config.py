@@ -550,7 +550,13 @@ def _data_path_from(config: Config, config_path: Path) -> Config:
 
 
 def default_config_path(name: str = "victoria_park"):
-    """The built-in configuration file ``name`` (a :mod:`importlib.resources` traversable)."""
+    """The built-in configuration file ``name`` (a :mod:`importlib.resources` traversable).
+
+    Examples
+    --------
+    >>> default_config_path("synthetic").name
+    'synthetic.toml'
+    """
     if name not in DEFAULT_CONFIG_NAMES:
         raise ConfigError(f"no built-in configuration {name!r}; choose one of {list(DEFAULT_CONFIG_NAMES)}")
     return resources.files("mrslam.configs").joinpath(f"{name}.toml")

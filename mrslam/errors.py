@@ -19,7 +19,17 @@ __all__ = [
 
 
 class MrslamError(Exception):
-    """Base class of every error mrslam raises on purpose."""
+    """Base class of every error mrslam raises on purpose.
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> try:
+    ...     CycleBasis().add_edge("a", "b", 1.0)
+    ... except MrslamError as e:  # also a KeyError: "unknown node 'a'"
+    ...     print(type(e).__name__, isinstance(e, KeyError))
+    UnknownKeyError True
+    """
 
 
 class ConfigError(MrslamError, ValueError):

@@ -31,6 +31,17 @@ def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
     ``weight()`` to be the sum of its cycles' weights; if any of that fails
     both are False. Cost: one de Pina run plus one ``check``, both
     O(N·m) bit operations on small graphs (a few ms for Victoria Park).
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.protocol import load_stream
+    >>> config = default_config("synthetic")
+    >>> manager = MapManager(config)
+    >>> for _, m in load_stream(config).order[:12]:
+    ...     _ = manager.submit(m)
+    >>> verify_basis(manager)[0]
+    True
     """
     from .mcb import depina
 

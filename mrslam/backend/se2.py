@@ -25,7 +25,13 @@ def wrap_angle(theta: float) -> float:
 
 
 def rot(theta: float) -> np.ndarray:
-    """2x2 rotation matrix."""
+    """2x2 rotation matrix.
+
+    Examples
+    --------
+    >>> rot(np.pi / 2).round(6).tolist()
+    [[0.0, -1.0], [1.0, 0.0]]
+    """
     c, s = np.cos(theta), np.sin(theta)
     return np.array([[c, -s], [s, c]])
 
@@ -43,18 +49,37 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def inverse(a: np.ndarray) -> np.ndarray:
-    """``a⁻¹``."""
+    """``a⁻¹``.
+
+    Examples
+    --------
+    >>> a = np.array([1.0, 2.0, 0.3])
+    >>> compose(a, inverse(a)).round(12).tolist()
+    [0.0, 0.0, 0.0]
+    """
     t = -rot(a[2]).T @ a[:2]
     return np.array([t[0], t[1], wrap_angle(-a[2])])
 
 
 def transform_points(a: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (k, 2) given in frame ``a`` expressed in ``a``'s parent frame."""
+    """Points (k, 2) given in frame ``a`` expressed in ``a``'s parent frame.
+
+    Examples
+    --------
+    >>> transform_points(np.array([1.0, 0, np.pi / 2]), [[1.0, 0.0]]).round(6).tolist()
+    [[1.0, 1.0]]
+    """
     return np.asarray(points, float) @ rot(a[2]).T + a[:2]
 
 
 def expmap(delta: np.ndarray) -> np.ndarray:
-    """Exponential map of SE(2) (gtsam ``Pose2.Expmap``)."""
+    """Exponential map of SE(2) (gtsam ``Pose2.Expmap``).
+
+    Examples
+    --------
+    >>> expmap(np.array([np.pi / 2, 0.0, np.pi / 2])).round(6).tolist()  # a quarter circle of radius 1
+    [1.0, 1.0, 1.570796]
+    """
     vx, vy, w = (float(v) for v in delta)
     if abs(w) < 1e-10:
         return np.array([vx, vy, w])

@@ -41,7 +41,13 @@ def pose2(xyt: Sequence[float]) -> gtsam.Pose2:
 
 
 def as_xyt(pose: gtsam.Pose2) -> np.ndarray:
-    """``(x, y, theta)`` of a ``gtsam.Pose2``."""
+    """``(x, y, theta)`` of a ``gtsam.Pose2``.
+
+    Examples
+    --------
+    >>> as_xyt(gtsam.Pose2(1.0, 2.0, 0.5)).tolist()
+    [1.0, 2.0, 0.5]
+    """
     return np.array([pose.x(), pose.y(), pose.theta()])
 
 
@@ -64,7 +70,14 @@ def relative_covariance(wTa: gtsam.Pose2, wTb: gtsam.Pose2, joint: np.ndarray) -
 
 
 def gtsam_factor(f: PoseFactor, index: Mapping[Hashable, int]) -> gtsam.NonlinearFactor:
-    """The gtsam factor of a :class:`PoseFactor`, with keys numbered by ``index``."""
+    """The gtsam factor of a :class:`PoseFactor`, with keys numbered by ``index``.
+
+    Examples
+    --------
+    >>> f = PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)
+    >>> type(gtsam_factor(f, {"a": 0, "b": 1})).__name__
+    'BetweenFactorPose2'
+    """
     noise = gtsam.noiseModel.Gaussian.Covariance(np.asarray(f.covariance, float))
     if f.kind == "prior":
         return gtsam.PriorFactorPose2(index[f.a], pose2(f.measured), noise)
@@ -221,6 +234,14 @@ def batch_solve(
     """Solve a pose graph from scratch with Levenberg–Marquardt: (estimates, seconds).
 
     The reference point for timings: a full batch solve of everything.
+
+    Examples
+    --------
+    >>> prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
+    >>> step = PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)
+    >>> poses, seconds = batch_solve([prior, step], {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.8, 0.1, 0.0)})
+    >>> round(poses["b"].x(), 6), seconds >= 0
+    (1.0, True)
     """
     t0 = time.perf_counter()
     index = {k: i for i, k in enumerate(initial)}

@@ -48,6 +48,11 @@ def victoria_park_path() -> Path:
     ------
     DataError
         If the installed gtsam does not ship the file.
+
+    Examples
+    --------
+    >>> victoria_park_path().name
+    'victoria_park.txt'
     """
     import gtsam  # the only reason this module touches gtsam: the wheel owns the data
 

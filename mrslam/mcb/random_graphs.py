@@ -197,7 +197,15 @@ def slam_graph(n: int, cycles: int | None = None, seed: int = 0, density: float 
 
 def build_incrementally(G: nx.Graph, upto: int | None = None, basis: CycleBasis | None = None) -> CycleBasis:
     """Replay a :func:`slam_graph` in time order: node i joins with branch (i-1, i),
-    then its loop closures to earlier nodes arrive as ``add_edge`` calls."""
+    then its loop closures to earlier nodes arrive as ``add_edge`` calls.
+
+    Examples
+    --------
+    >>> G = slam_graph(60, seed=1)
+    >>> b = build_incrementally(G)
+    >>> len(b.cycles()) == G.number_of_edges() - G.number_of_nodes() + 1
+    True
+    """
     b = CycleBasis() if basis is None else basis
     n = G.number_of_nodes() if upto is None else upto
     b.add_node(0)
