@@ -127,10 +127,12 @@ class StepReport:
 
     @property
     def accepted(self) -> int:
+        """How many candidates were accepted (fusions, loop closures, graph fusions)."""
         return sum(c.decision == "accepted" for c in self.candidates)
 
     @property
     def rejected(self) -> int:
+        """How many candidates failed their test (or their alignment)."""
         return sum(c.decision == "rejected" for c in self.candidates)
 
 
@@ -197,7 +199,20 @@ class RegionalMap:
 
 @dataclass(frozen=True, eq=False)
 class ReplayResult:
-    """Result of :func:`mrslam.replay`: ``summary`` dict, every ``StepReport``, the ``manager``."""
+    """Result of :func:`mrslam.replay`: ``summary`` dict, every ``StepReport``, the ``manager``.
+
+    Examples
+    --------
+    >>> import mrslam
+    >>> result = mrslam.replay(mrslam.default_config("synthetic"), max_steps=2)
+    >>> len(result.steps) == result.summary["maps"] == result.manager.submissions
+    True
+    >>> last = result.steps[-1]
+    >>> last.cycles_after == len(result.manager.basis.cycles())
+    True
+    >>> sorted(last.timings)
+    ['basis', 'match', 'solve', 'total']
+    """
 
     summary: Mapping[str, Any]
     steps: tuple[StepReport, ...]
