@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["int_at_least", "positive_float", "check_output", "run_script"]
+__all__ = ["int_at_least", "positive_float", "non_negative_float", "check_output", "run_script"]
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
@@ -58,6 +58,23 @@ def positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"must be a finite positive number, got {text!r}")
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """An argparse type: a finite number >= 0.
+
+    Examples
+    --------
+    >>> non_negative_float("0")
+    0.0
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
     return value
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import __version__
-from .argtypes import int_at_least, positive_float
+from .argtypes import int_at_least, non_negative_float
 from .errors import ConfigError, MrslamError, first_paragraph
 from .keys import MapKey
 
@@ -114,9 +114,6 @@ def _path(text: str) -> str:
     return text
 
 
-_positive_float = positive_float
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``mrslam`` argument parser (subcommands ``replay`` and ``region``)."""
     common = argparse.ArgumentParser(add_help=False)
@@ -158,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     region.add_argument("--center", type=_map_key, required=True, metavar="KEY", help="centre map, e.g. r1:5")
     extent = region.add_mutually_exclusive_group()
     extent.add_argument("--hops", type=_non_negative_int, metavar="N", help="graph hops from the centre (default: the config's)")
-    extent.add_argument("--radius", type=_positive_float, metavar="M", help="metres from the centre")
+    extent.add_argument("--radius", type=non_negative_float, metavar="M", help="metres from the centre (0: the centre's node)")
     region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON")
     region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
@@ -575,10 +572,15 @@ def regional_table(region, asked=None):
 def _cmd_region(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args, config)
+    robots = _config_robots(config)
+    if robots and args.center.robot not in robots:  # known before replaying: say so now
+        raise MrslamError(f"--center {args.center}: the config has robots {robots[0]}..{robots[-1]}, no robot {args.center.robot}")
     result = _replay_config(
         _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
     )
     manager = result.manager
+    if args.center not in manager.maps and args.steps is not None:
+        raise MrslamError(f"map {args.center} has not been submitted in the first {args.steps} protocol steps (--steps)")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
     if args.json:

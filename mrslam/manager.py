@@ -311,7 +311,11 @@ class MapManager:
     @staticmethod
     def _as_key(key: Any) -> Any:
         """A ``"r1:5"`` string as the MapKey it names (every read takes both)."""
-        return MapKey.parse(key) if isinstance(key, str) else key
+        if isinstance(key, str):
+            return MapKey.parse(key)
+        if not isinstance(key, MapKey):
+            raise UnknownKeyError(f"{key!r} is not a map key (a MapKey, or a string such as 'r1:5')")
+        return key
 
     def _known(self, key: Any) -> MapKey:
         key = self._as_key(key)
@@ -982,10 +986,11 @@ class MapManager:
         Raises
         ------
         UnknownKeyError
-            ``center`` was not submitted.
+            ``center`` was not submitted, or is not a map key at all.
         ValueError
-            ``hops``, ``radius`` or ``cycle_basis`` is not valid (named in the
-            message with the value); nothing is cached then.
+            ``center`` is a malformed key string (``"r1-5"``), or ``hops``,
+            ``radius``, ``cycle_basis`` or ``covariances`` is not valid (named in
+            the message with the value); nothing is cached then.
 
         Notes
         -----
@@ -999,6 +1004,8 @@ class MapManager:
         """
         t0 = time.perf_counter()
         ckey = self._known(center)
+        if not isinstance(covariances, (bool, np.bool_)):
+            raise ValueError(f"regional_map: covariances must be True or False, got {covariances!r}")
         if cycle_basis not in ("minimum", "fundamental", "all"):
             raise ValueError(f"cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
         try:

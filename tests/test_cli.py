@@ -674,3 +674,23 @@ def test_the_no_display_note_names_the_save_target(tmp_path, monkeypatch, capsys
     err = capsys.readouterr().err
     assert f"recording to {target} only" in err and ".partial" not in err, err
     assert target.exists()
+
+
+def test_region_radius_zero_is_the_centres_node(capsys):
+    assert main(["region", "--center", "r1:0", "--radius", "0", "--steps", "1", "--quiet"]) == 0
+
+
+def test_region_center_of_a_robot_the_config_lacks_is_refused_before_the_replay(capsys, monkeypatch):
+    import mrslam.cli as cli
+
+    def no_replay(*args, **kwargs):
+        raise AssertionError("replayed")
+
+    monkeypatch.setattr(cli, "_replay_with_progress", no_replay)
+    assert main(["region", "--center", "r9:1", "--quiet"]) == 2
+    assert "no robot 9" in capsys.readouterr().err
+
+
+def test_region_center_beyond_steps_says_so(capsys):
+    assert main(["region", "--center", "r1:5", "--steps", "2", "--quiet"]) == 2
+    assert "has not been submitted in the first 2 protocol steps" in capsys.readouterr().err

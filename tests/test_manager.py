@@ -163,6 +163,11 @@ def test_every_read_takes_a_key_string(vp_stream):
         mgr.members("r9:9")
     with pytest.raises(ValueError, match="not a map key"):
         mgr.members("nowhere")
+    for bad in (None, 5, b"r1:5", [1, 5]):
+        with pytest.raises(UnknownKeyError, match="is not a map key"):
+            mgr.regional_map(bad)
+    with pytest.raises(ValueError, match="covariances must be True or False"):
+        mgr.regional_map(u, covariances="no")
 
 
 def _inject_false_candidates(seed: int, every: int = 3):
