@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import stat
 import sys
@@ -334,7 +333,9 @@ class _StagedSave:
 
 
 def _check_viewer(args) -> None:
-    """Refuse ``--connect URL`` when nothing listens there (rerun would only warn and drop the data)."""
+    """Refuse, before the replay, a viewer that cannot work: ``--connect URL`` where nothing
+    listens (rerun would only warn and drop the data), an empty URL, and ``--serve`` ports
+    that are taken or clash (rerun's gRPC server would only log and serve nothing)."""
     url = getattr(args, "connect", None)
     if url is not None and not url.strip():
         raise MrslamError("--connect: an empty URL; expected e.g. rerun+http://127.0.0.1:9876/proxy")
