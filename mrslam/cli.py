@@ -283,11 +283,15 @@ class _StagedSave:
     be made, is written directly, as before.
     """
 
-    def __init__(self, args) -> None:
-        self.args = args
-        self.final = getattr(args, "save", None)
+    def __init__(self, save: str | None) -> None:
+        self.final = save
         self.target: Path | None = None
         self.tmp: str | None = None
+
+    @property
+    def path(self) -> str | None:
+        """Where the recording is written until ``commit()``."""
+        return self.tmp if self.tmp is not None else self.final
 
     def __enter__(self) -> "_StagedSave":
         if not self.final:
@@ -311,8 +315,6 @@ class _StagedSave:
         except OSError:
             pass
         self.target, self.tmp = target, tmp
-        self.args.save = tmp
-        self.args.save_shown = self.final  # what notes call it
         return self
 
     def commit(self) -> None:
@@ -323,10 +325,8 @@ class _StagedSave:
             except OSError as exc:
                 Path(tmp).unlink(missing_ok=True)
                 raise MrslamError(f"cannot write --save {self.final}: {exc.strerror or exc}") from None
-        self.args.save = self.final
 
     def __exit__(self, *exc) -> None:
-        self.args.save = self.final
         if self.tmp is not None:
             Path(self.tmp).unlink(missing_ok=True)
             self.tmp = None
@@ -392,8 +392,11 @@ def _load_config(path: str | None):
     return cfg.load_config(path)
 
 
-def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
-    """(viewer, sinks) for the options given, or (None, None): rerun is imported only here."""
+def _open_viewer(args, out: _Out, config, save_to: str | None = None) -> tuple[Any, Any]:
+    """(viewer, sinks) for the options given, or (None, None): rerun is imported only here.
+
+    ``save_to`` is where ``--save`` is written (its staging file); notes name ``--save``.
+    """
     mode = getattr(args, "viewer", "none")
     save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
     # auto: spawn a native viewer unless the user already named one (--connect, --serve)
@@ -403,8 +406,7 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
 
         ok, why = can_spawn()
         if not ok:
-            shown = getattr(args, "save_shown", None) or save
-            rest = f"recording to {shown} only" if save else "running without it (try --save FILE.rrd or --serve)"
+            rest = f"recording to {save} only" if save else "running without it (try --save FILE.rrd or --serve)"
             out.note(f"viewer: cannot spawn one here, {why}; {rest}", always=mode == "spawn")
             want_spawn = False
     if not (want_spawn or save or connect or serve):
@@ -412,7 +414,7 @@ def _open_viewer(args, out: _Out, config) -> tuple[Any, Any]:
     from . import viz
 
     try:
-        sinks = viz.open_recording(spawn=want_spawn, save=save, connect=connect, serve=serve,
+        sinks = viz.open_recording(spawn=want_spawn, save=save_to or save, connect=connect, serve=serve,
                                    grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
@@ -519,8 +521,8 @@ def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args, config)
     _check_viewer(args)
-    with _StagedSave(args) as staged:
-        viewer, sinks = _open_viewer(args, out, config)
+    with _StagedSave(args.save) as staged:
+        viewer, sinks = _open_viewer(args, out, config, save_to=staged.path)
         result = _replay_config(
             _config_origin(args.config),
             lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
@@ -588,8 +590,8 @@ def _cmd_region(args, out: _Out) -> int:
         _write_json(args.json, region)
     if args.save:
         args.viewer = "none"  # region writes a file; it opens no live viewer
-        with _StagedSave(args) as staged:
-            viewer, _ = _open_viewer(args, out, config)
+        with _StagedSave(args.save) as staged:
+            viewer, _ = _open_viewer(args, out, config, save_to=staged.path)
             if result.steps:
                 viewer.on_step(result.steps[-1], manager)
             viewer.log_regional_map(region)

@@ -314,15 +314,12 @@ def test_save_with_a_long_file_name(tmp_path):
 
 def test_save_to_a_target_that_is_not_a_regular_file_is_not_staged(tmp_path):
     """A FIFO or a device is written directly, never replaced by a regular file."""
-    from types import SimpleNamespace
-
     from mrslam.cli import _StagedSave
 
     fifo = tmp_path / "pipe.rrd"
     os.mkfifo(fifo)
-    args = SimpleNamespace(save=str(fifo))
-    with _StagedSave(args) as staged:
-        assert args.save == str(fifo)
+    with _StagedSave(str(fifo)) as staged:
+        assert staged.path == str(fifo)
         staged.commit()
     assert fifo.is_fifo() and [p.name for p in tmp_path.iterdir()] == ["pipe.rrd"]
 
