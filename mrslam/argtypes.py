@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["int_at_least", "positive_float", "non_negative_float", "check_output", "run_script"]
+__all__ = ["int_at_least", "positive_float", "non_negative_float", "output_problem", "check_output", "run_script"]
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
@@ -42,6 +43,16 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
     return parse
 
 
+def _finite_float(text: str, ok: Callable[[float], bool], requirement: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"must be {requirement}, got {text!r}")
+    return value
+
+
 def positive_float(text: str) -> float:
     """An argparse type: a finite number > 0.
 
@@ -52,13 +63,7 @@ def positive_float(text: str) -> float:
     ...
     argparse.ArgumentTypeError: must be a finite positive number, got 'nan'
     """
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite positive number, got {text!r}")
-    return value
+    return _finite_float(text, lambda v: v > 0, "a finite positive number")
 
 
 def non_negative_float(text: str) -> float:
@@ -69,37 +74,59 @@ def non_negative_float(text: str) -> float:
     >>> non_negative_float("0")
     0.0
     """
+    return _finite_float(text, lambda v: v >= 0, "a finite number >= 0")
+
+
+def output_problem(path: str | os.PathLike, opt: str) -> str | None:
+    """Why output file ``path`` (option ``opt``) cannot be written, or None.
+
+    Asked before a long run: a missing folder, a folder, a symlink loop, no
+    permission. The file is opened for appending (nothing in an existing file
+    changes); one created only to ask is removed again.
+
+    Examples
+    --------
+    >>> output_problem("no/such/folder/out.json", "--json")
+    'cannot write --json no/such/folder/out.json: no such directory ...'
+    """
+    target = Path(path)
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
+        parent = target.resolve().parent
+    except (OSError, RuntimeError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
+        return f"cannot write {opt} {path}: {exc}"
+    if not parent.is_dir():
+        return f"cannot write {opt} {path}: no such directory {parent}"
+    if target.is_dir():
+        return f"cannot write {opt} {path}: it is a directory"
+    existed = target.exists()
+    try:  # O_NONBLOCK: a FIFO without a reader fails instead of hanging
+        os.close(os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o666))
+    except OSError as exc:
+        return f"cannot write {opt} {path}: {exc.strerror or exc}"
+    if not existed:
+        target.unlink(missing_ok=True)
+    return None
 
 
-def check_output(parser: argparse.ArgumentParser, path: str | Path, opt: str = "--json") -> None:
-    """Refuse, before a long run, an output file whose folder is missing or that is a folder.
+def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: str = "--json") -> None:
+    """Refuse, before a long run, an output file that cannot be written (:func:`output_problem`).
 
     Examples
     --------
     >>> check_output(argparse.ArgumentParser(), "out.json")  # a file in this folder: fine
     """
-    target = Path(path)
-    if target.is_dir():
-        parser.error(f"{opt} {path}: is a directory")
-    parent = target.resolve().parent
-    if not parent.is_dir():
-        parser.error(f"{opt} {path}: no such directory {parent}")
+    problem = output_problem(path, opt)
+    if problem:
+        parser.error(problem)
 
 
 def run_script(main: Callable[[], object]) -> None:
     """Run a script's ``main``: an input error from mrslam (a bad config, data that
     cannot be solved) becomes one line on stderr and exit code 2."""
-    from .errors import MrslamError
+    from .errors import MrslamError, one_line
 
     try:
         main()
     except MrslamError as exc:
-        print(f"{Path(sys.argv[0]).name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"{Path(sys.argv[0]).name}: error: {one_line(exc)}", file=sys.stderr)
         sys.exit(2)

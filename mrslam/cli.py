@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from . import __version__
-from .argtypes import int_at_least, non_negative_float
-from .errors import ConfigError, MrslamError, first_paragraph
+from .argtypes import int_at_least, non_negative_float, output_problem
+from .errors import ConfigError, MrslamError, first_paragraph, one_line
 from .keys import MapKey
 
 __all__ = ["main", "build_parser", "SUMMARY_ROWS"]
@@ -253,24 +253,9 @@ def _check_writable(args, config=None) -> None:
     _check_distinct_outputs(args, config)
     for opt in ("json", "save"):
         path = getattr(args, opt, None)
-        if not path:
-            continue
-        target = Path(path)
-        try:
-            parent = target.resolve().parent
-        except (OSError, RuntimeError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
-            raise MrslamError(f"cannot write --{opt} {path}: {exc}") from None
-        if not parent.is_dir():
-            raise MrslamError(f"cannot write --{opt} {path}: no such directory {parent}")
-        if target.is_dir():
-            raise MrslamError(f"cannot write --{opt} {path}: it is a directory")
-        existed = target.exists()
-        try:  # O_NONBLOCK: a FIFO without a reader fails instead of hanging
-            os.close(os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o666))
-        except OSError as exc:
-            raise MrslamError(f"cannot write --{opt} {path}: {exc.strerror or exc}") from None
-        if not existed:
-            target.unlink(missing_ok=True)
+        problem = path and output_problem(path, f"--{opt}")
+        if problem:
+            raise MrslamError(problem)
 
 
 class _StagedSave:
@@ -418,7 +403,7 @@ def _open_viewer(args, out: _Out, config, save_to: str | None = None) -> tuple[A
                                    grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
-            raise _ViewerError(f"cannot open the viewer: {_one_line(exc)}") from exc
+            raise _ViewerError(f"cannot open the viewer: {one_line(exc)}") from exc
         out.note(f"viewer: could not spawn ({exc}); running without it", always=True)
         return None, None
     for note in sinks.notes:
@@ -628,25 +613,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         what = _input_failure_behind(exc)
         if what is not None:  # e.g. a submission refused because gtsam could not solve it
-            origin = _config_origin(getattr(args, "config", None))
-            print(f"{PROG}: error: {origin}: {what}: {first_paragraph(exc)} (--debug shows the traceback)",
-                  file=sys.stderr)
+            _say_input_failure(args, what, exc)
         else:
-            print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
+            print(f"{PROG}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except (RuntimeError, OverflowError, UnicodeDecodeError) as exc:
         what = _input_failure(exc)
         if debug or what is None:  # a RuntimeError subclass (RecursionError, ...) is a bug: keep its traceback
             raise
-        origin = _config_origin(getattr(args, "config", None))
-        print(f"{PROG}: error: {origin}: {what}: {first_paragraph(exc)} (--debug shows the traceback)",
-              file=sys.stderr)
+        _say_input_failure(args, what, exc)
         return 2
     except KeyboardInterrupt:
         if debug:
             raise
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+
+
+def _say_input_failure(args, what: str, exc: BaseException) -> None:
+    origin = _config_origin(getattr(args, "config", None))
+    print(f"{PROG}: error: {origin}: {what}: {first_paragraph(exc)} (--debug shows the traceback)", file=sys.stderr)
 
 
 def _input_failure(exc: BaseException) -> str | None:
@@ -685,11 +671,6 @@ def _input_failure_behind(exc: BaseException) -> str | None:
     return None
 
 
-def _one_line(exc: BaseException) -> str:
-    text = str(exc) or type(exc).__name__
-    if isinstance(exc, FileNotFoundError) and exc.filename and str(exc.filename) not in text:
-        text = f"{text}: {exc.filename}"
-    return " ".join(text.split())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -65,3 +65,17 @@ def first_paragraph(exc: BaseException) -> str:
     """
     text = str(exc).strip()
     return " ".join(text.split("\n\n")[0].split()) or type(exc).__name__
+
+
+def one_line(exc: BaseException) -> str:
+    """The whole message on one line (a missing file's name added when the message lacks it).
+
+    Examples
+    --------
+    >>> one_line(ValueError("bad\\n  value"))
+    'bad value'
+    """
+    text = str(exc) or type(exc).__name__
+    if isinstance(exc, FileNotFoundError) and exc.filename and str(exc.filename) not in text:
+        text = f"{text}: {exc.filename}"
+    return " ".join(text.split())
