@@ -147,14 +147,15 @@ def build_parser() -> argparse.ArgumentParser:
     region = sub.add_parser(
         "region", parents=[common], help="solve and print a regional map after a replay",
         description="Replay CONFIG, then solve the regional map around --center from the basis "
-        "cycles within --hops (or --radius metres) and print its poses.",
+        "cycles within --hops and/or --radius metres (both: the nodes within both) and print its poses.",
     )
     region.add_argument("config", nargs="?", metavar="CONFIG",
                         help="a config TOML or a built-in name: victoria_park (default), synthetic, synthetic_large")
     region.add_argument("--center", type=_map_key, required=True, metavar="KEY", help="centre map, e.g. r1:5")
-    extent = region.add_mutually_exclusive_group()
-    extent.add_argument("--hops", type=_non_negative_int, metavar="N", help="graph hops from the centre (default: the config's)")
-    extent.add_argument("--radius", type=non_negative_float, metavar="M", help="metres from the centre (0: the centre's node)")
+    region.add_argument("--hops", type=_non_negative_int, metavar="N",
+                        help="graph hops from the centre (default: the config's, unless --radius is given)")
+    region.add_argument("--radius", type=non_negative_float, metavar="M",
+                        help="metres from the centre (0: the centre's node); with --hops, nodes within both")
     region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON")
     region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
@@ -585,12 +586,25 @@ def _cmd_region(args, out: _Out) -> int:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
         out.console.print(regional_table(region, asked=args.center))
-        extent = f"{args.radius:g} m" if args.radius is not None else f"{args.hops if args.hops is not None else config.regional.hops} hops"
+        extent = _extent_text(args.radius, args.hops, config.regional.hops)
         out.console.print(
             f"{len(region.nodes)} nodes, {len(region.poses)} poses, {len(region.landmarks)} trees, "
             f"{len(region.cycles)} cycles within {extent}; solved in {region.seconds:.3f} s"
         )
     return 0
+
+
+def _extent_text(radius: float | None, hops: int | None, default_hops: int) -> str:
+    """How far the region reaches, as the summary line says it: "2 hops", "60 m",
+    "1 hop and 60 m" (``regional_map`` keeps the nodes within both)."""
+    def hop_text(n: int) -> str:
+        return f"{n} hop" if n == 1 else f"{n} hops"
+
+    if radius is None:
+        return hop_text(default_hops if hops is None else hops)
+    if hops is None:
+        return f"{radius:g} m"
+    return f"{hop_text(hops)} and {radius:g} m"
 
 
 # --- entry point ------------------------------------------------------------------------

@@ -88,7 +88,6 @@ def test_wrong_type_names_the_key(elsewhere):
         (["replay", "--steps", "0"], ["--steps", "at least 1"]),
         (["replay", "--steps", "three"], ["--steps", "three"]),
         (["region", "--center", "nowhere", "--hops", "1"], ["--center", "nowhere"]),
-        (["region", "--center", "r1:0", "--hops", "1", "--radius", "5"], ["--radius", "--hops"]),
         (["region", "--hops", "1"], ["--center"]),
         (["region", "--center", "r1:0", "--radius", "-3"], ["--radius"]),
         (["region", "--center", "r1:0", "--radius", "inf"], ["--radius", "finite", "'inf'"]),
@@ -671,6 +670,21 @@ def test_the_no_display_note_names_the_save_target(tmp_path, monkeypatch, capsys
     err = capsys.readouterr().err
     assert f"recording to {target} only" in err and ".partial" not in err, err
     assert target.exists()
+
+
+def test_region_hops_and_radius_together_keep_the_nodes_within_both(tmp_path, capsys):
+    from mrslam.config import default_config_path, load_config
+    from mrslam.runner import replay
+
+    out = tmp_path / "region.json"
+    assert main(["region", "--center", "r1:0", "--hops", "1", "--radius", "40", "--steps", "4", "--json", str(out)]) == 0
+    assert "within 1 hop and 40 m" in capsys.readouterr().out
+    nodes = set(json.loads(out.read_text())["nodes"])
+    manager = replay(load_config(default_config_path()), max_steps=4).manager
+    by_hops = {str(k) for k in manager.regional_map("r1:0", hops=1, covariances=False).nodes}
+    by_radius = {str(k) for k in manager.regional_map("r1:0", radius=40, covariances=False).nodes}
+    assert nodes == by_hops & by_radius
+    assert nodes < by_hops and nodes < by_radius  # both limits matter here
 
 
 def test_region_radius_zero_is_the_centres_node(capsys):
