@@ -22,7 +22,8 @@ def script(name, *args, cwd) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
 
 
-NAMES = ["bench_mcb.py", "bench_regional.py", "bench_localmaps.py", "bench_viewer.py", "calibrate_odometry.py"]
+NAMES = ["bench_mcb.py", "bench_regional.py", "bench_localmaps.py", "bench_viewer.py", "calibrate_odometry.py",
+         "study_cycleset_radius.py"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -55,6 +56,8 @@ def test_help_explains_every_option(name, tmp_path):
         ("bench_viewer.py", ["--repeat", "0"], "--repeat"),
         ("bench_viewer.py", ["--steps", "0"], "--steps"),
         ("calibrate_odometry.py", ["--scales", "-1"], "--scales"),
+        ("study_cycleset_radius.py", ["--sizes", "10"], "at least 50"),
+        ("study_cycleset_radius.py", ["--updates", "0"], "--updates"),
         ("calibrate_odometry.py", ["nosuch.toml"], "configuration file not found"),
     ],
 )
@@ -64,3 +67,12 @@ def test_bad_options_are_one_line(name, args, needle, tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("usage:") and not ln.startswith(" ")]
     assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr
     assert needle in lines[0], (needle, lines[0])
+
+
+def test_the_radius_study_runs(tmp_path):
+    proc = script("study_cycleset_radius.py", "--sizes", "120", "--updates", "4", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    row = proc.stdout.splitlines()[-1].replace("|", " ").split()
+    assert row[0] == "120", proc.stdout
+    now, lam_all, lam_one = (float(row[i].rstrip("m")) for i in (3, 5, 7))
+    assert now > 0 and lam_all <= lam_one, proc.stdout  # single-edge witnesses only: never better

@@ -1,0 +1,149 @@
+"""How far could a better certificate shrink the CycleSet ball? (a study, not a target)
+
+The median update of ``CycleBasis`` on random-walk graphs is dominated by the
+CycleSet Dijkstra, whose radius is half the heaviest basis cycle that could still
+change (README, "Against the issue's targets"). This script measures, on the
+revisits of ``scripts/bench_mcb.py``, that radius and what it would be with the
+lambda certificate below, computed exactly here by brute force (so it is an upper
+bound on what a maintained version of it could gain; maintaining it is not free).
+
+lambda_k(x) is the weight of the lightest closed walk through node x that is odd
+for witness S_k. For ``add_edge(u, v, w)`` (or a fusion of u and v: w = 0), let
+P be a shortest u-v path, delta = w(P), eps = delta - w. The new chord e enters
+the witnesses with S_k' = S_k + <S_k, P>{e} (the engine does exactly that), so a
+cycle e + P' through e is odd for S_k' iff P + P' is odd for S_k: a closed walk
+of G through u and v of weight w(P') + delta. So C_k can only be replaced if
+lambda_k(u) < length(C_k) + eps and lambda_k(v) < length(C_k) + eps; every other
+witness is certified without a search. (Also, adding e lowers any lambda_k(x)
+by at most 2 eps, and not at all where max(lambda_k(u), lambda_k(v)) - 2 eps
+stays above it: the basis of a maintained version.)
+
+Columns: eps (median, m); the filter's radius today and the share of the graph's
+maps inside it (medians); the radius if every witness the lambda test clears were
+skipped ("lambda, all"), and if only single-edge witnesses could carry it
+("lambda, 1-edge"; a single edge f gives lambda in closed form from two
+Dijkstras, w(f) + d(x, f_a) + d(x, f_b) in G - f).
+
+usage: python scripts/study_cycleset_radius.py [--family slam] [--sizes 300 3000] [--updates 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import math
+import os
+import random
+import statistics
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from bench_mcb import revisit_pairs  # noqa: E402
+
+from mrslam.argtypes import int_at_least, run_script  # noqa: E402
+from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph  # noqa: E402
+
+
+def distances(b, source) -> dict:
+    """Shortest-path distances from ``source`` in the basis's graph."""
+    adj, w = b._adj, b._w
+    dist = {source: 0.0}
+    heap = [(0.0, 0, source)]
+    seq, done = 1, {}
+    while heap:
+        d, _, x = heapq.heappop(heap)
+        if x in done:
+            continue
+        done[x] = d
+        for y, e in adj[x].items():
+            nd = d + w[e]
+            if nd < dist.get(y, math.inf):
+                dist[y] = nd
+                heapq.heappush(heap, (nd, seq, y))
+                seq += 1
+    return done
+
+
+def odd_walk(b, k, x, bound: float) -> float:
+    """lambda_k(x) if below ``bound``, else ``bound``: a Dijkstra in the two-layer cover."""
+    S, adj, w = b._S[k], b._adj, b._w
+    dist = {(x, 0): 0.0}
+    heap = [(0.0, 0, x, 0)]
+    seq, done = 1, set()
+    while heap:
+        d, _, y, layer = heapq.heappop(heap)
+        if (y, layer) in done:
+            continue
+        if d >= bound:
+            return bound
+        if y == x and layer == 1:
+            return d
+        done.add((y, layer))
+        for z, e in adj[y].items():
+            nl = layer ^ (e in S)
+            nd = d + w[e]
+            if nd < dist.get((z, nl), math.inf):
+                dist[(z, nl)] = nd
+                heapq.heappush(heap, (nd, seq, z, nl))
+                seq += 1
+    return bound
+
+
+def study(n: int, family: str, updates: int, seed: int) -> dict:
+    G = (slam_graph if family == "slam" else corridor_graph)(n, seed=seed)
+    base = build_incrementally(G)
+    order = sorted(base._cw, key=base._cw.get, reverse=True)
+    rows = {"eps": [], "now": [], "now_share": [], "all": [], "all_share": [], "one": [], "one_share": []}
+    for t, (u, v, d) in enumerate(revisit_pairs(G, random.Random(seed), 2 * updates)):
+        w = d if t % 2 == 0 else 0.0
+        b = base.copy()
+        if t % 2 == 0:
+            b.add_edge(u, v, d)
+        else:
+            b.fuse(u, v)
+        du = distances(base, u)
+        delta = du[v]
+        eps = delta - w
+        new_cycle = delta + w
+        radius_all = radius_one = 0.0
+        one_open = True
+        for k in order:
+            L = base._cw[k]
+            if L <= new_cycle:  # not heavier than the new cycle: nothing lighter can replace it
+                break
+            cleared = odd_walk(base, k, u, L + eps) >= L + eps or odd_walk(base, k, v, L + eps) >= L + eps
+            if one_open and not (cleared and len(base._S[k]) == 1):
+                radius_one, one_open = L / 2, False
+            if not cleared:
+                radius_all = L / 2
+                break
+        now = b._ball["radius"] if b._ball is not None else 0.0
+        total = len(du)
+        for key, r in (("now", now), ("all", radius_all), ("one", radius_one)):
+            rows[key].append(r)
+            rows[f"{key}_share"].append(sum(1 for x in du.values() if x <= r) / total)
+        rows["eps"].append(eps)
+    return {"n": G.number_of_nodes(), "N": len(base._cw), **{k: statistics.median(v) for k, v in rows.items()}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int_at_least(50), nargs="+", default=[300, 3000],
+                    help="graph sizes n (maps), at least 50 (default: %(default)s)")
+    ap.add_argument("--updates", type=int_at_least(1), default=40,
+                    help="add_edge and as many fuse revisits per size (default: %(default)s)")
+    ap.add_argument("--seed", type=int, default=1, help="seed of the graphs and revisits (default: %(default)s)")
+    ap.add_argument("--family", choices=["slam", "corridor"], default="slam",
+                    help="slam: random walk at constant density; corridor: out and back (default: %(default)s)")
+    args = ap.parse_args()
+    print(f"{'n':>6} {'N':>5} {'eps':>6} | {'radius now':>10} {'share':>6} | {'lambda, all':>11} {'share':>6} | "
+          f"{'lambda, 1-edge':>14} {'share':>6}")
+    for n in args.sizes:
+        r = study(n, args.family, args.updates, args.seed)
+        print(f"{r['n']:>6} {r['N']:>5} {r['eps']:>5.1f}m | {r['now']:>9.1f}m {r['now_share']:>6.0%} | "
+              f"{r['all']:>10.1f}m {r['all_share']:>6.0%} | {r['one']:>13.1f}m {r['one_share']:>6.0%}", flush=True)
+
+
+if __name__ == "__main__":
+    run_script(main)
