@@ -122,7 +122,22 @@ def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: 
 
 def run_script(main: Callable[[], object]) -> None:
     """Run a script's ``main``: an input error from mrslam (a bad config, data that
-    cannot be solved) becomes one line on stderr and exit code 2."""
+    cannot be solved) becomes one line on stderr and exit code 2.
+
+    Examples
+    --------
+    >>> import contextlib, io
+    >>> from mrslam.config import load_config
+    >>> stderr = io.StringIO()
+    >>> with contextlib.redirect_stderr(stderr):
+    ...     try:
+    ...         run_script(lambda: load_config("missing.toml"))
+    ...     except SystemExit as exc:
+    ...         print("exit code", exc.code)
+    exit code 2
+    >>> print(stderr.getvalue().partition(": error: ")[2], end="")  # after "SCRIPT: error: "
+    missing.toml: configuration file not found
+    """
     from .errors import MrslamError, one_line
 
     try:

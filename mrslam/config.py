@@ -169,6 +169,16 @@ class SyntheticConfig:
     """Parameters of :func:`mrslam.datasets.synthetic_park` (``[data.synthetic]``).
 
     Distances in metres, angles in radians; see ``synthetic_park`` for each.
+
+    Examples
+    --------
+    >>> from mrslam.datasets import synthetic_park
+    >>> park_config = default_config("synthetic").data.synthetic
+    >>> park_config.robots, park_config.distance
+    (4, 620.0)
+    >>> small = dataclasses.replace(park_config, robots=2, distance=50.0)
+    >>> synthetic_park(**small.park_arguments()).robots
+    2
     """
 
     robots: int = 4
@@ -213,7 +223,18 @@ class SyntheticConfig:
 
 @dataclass(frozen=True)
 class DataConfig:
-    """``[data]``: where the runs come from."""
+    """``[data]``: where the runs come from.
+
+    Examples
+    --------
+    >>> data = default_config("synthetic").data
+    >>> data.source, data.path, data.synthetic.trees
+    ('synthetic', '', 200)
+    >>> config_from_dict({"data": {"source": "kitti"}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [data]: source: must be one of ['victoria_park', 'synthetic'], got 'kitti'
+    """
 
     source: str = "victoria_park"
     #: A Victoria Park format file; "" = gtsam's bundled copy. In a config file a relative
@@ -227,7 +248,15 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class LocalMapsConfig:
-    """``[local_maps]``: how runs are cut (see :func:`mrslam.localmap.build_local_maps`)."""
+    """``[local_maps]``: how runs are cut (see :func:`mrslam.localmap.build_local_maps`).
+
+    Examples
+    --------
+    >>> default_config("victoria_park").local_maps
+    LocalMapsConfig(segment_length=40.0, keep_remainder=False, odometry_sigma_scale=10.0)
+    >>> default_config("synthetic").local_maps
+    LocalMapsConfig(segment_length=30.0, keep_remainder=False, odometry_sigma_scale=1.0)
+    """
 
     segment_length: float = 40.0
     keep_remainder: bool = False
@@ -251,6 +280,15 @@ class ProtocolConfig:
 
     ``maps_per_robot`` empty means "as many as each run gives" (synthetic
     park) or "all maps to one robot" (Victoria Park).
+
+    Examples
+    --------
+    >>> default_config("victoria_park").protocol
+    ProtocolConfig(maps_per_robot=(21, 14, 13, 13, 17, 21), remainder='drop')
+    >>> config_from_dict({"protocol": {"remainder": "keep"}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [protocol]: remainder: must be one of ['drop', 'last_robot', 'extra_robot'], got 'keep'
     """
 
     maps_per_robot: tuple[int, ...] = (21, 14, 13, 13, 17, 21)
@@ -271,7 +309,17 @@ class ProtocolConfig:
 
 @dataclass(frozen=True)
 class FusionConfig:
-    """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV)."""
+    """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV).
+
+    Examples
+    --------
+    >>> from mrslam.backend import chi2_quantile
+    >>> fusion = default_config().fusion
+    >>> fusion.min_shared_trees, fusion.fuse_overlap, fusion.confidence
+    (4, 0.5, 0.99)
+    >>> round(chi2_quantile(fusion.confidence, 3), 2)  # the manager's chi2 threshold (3 dof)
+    11.34
+    """
 
     min_shared_trees: int = 4
     min_shared_ratio: float = 0.3  # shared / min(trees in a, trees in b): a candidate at all
@@ -295,7 +343,17 @@ class FusionConfig:
 
 @dataclass(frozen=True)
 class RegionalConfig:
-    """``[regional]``: size of a regional map, in cycle-graph hops."""
+    """``[regional]``: size of a regional map, in cycle-graph hops.
+
+    Examples
+    --------
+    >>> config_from_dict({"regional": {"hops": 3}}).regional
+    RegionalConfig(hops=3)
+    >>> config_from_dict({"regional": {"hops": -1}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [regional]: hops: must be >= 0, got -1
+    """
 
     hops: int = 2
 
@@ -305,7 +363,17 @@ class RegionalConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """``[solver]``: iSAM2 parameters and the prior that anchors each graph's root."""
+    """``[solver]``: iSAM2 parameters and the prior that anchors each graph's root.
+
+    Examples
+    --------
+    >>> default_config().solver
+    SolverConfig(relinearize_threshold=0.01, relinearize_skip=1, root_prior_sigmas=(0.001, 0.001, 0.0001))
+    >>> config_from_dict({"solver": {"root_prior_sigmas": [0.001, 0.001]}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [solver]: root_prior_sigmas: expected an array of 3 numbers, got 2 items
+    """
 
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1

@@ -33,26 +33,84 @@ class MrslamError(Exception):
 
 
 class ConfigError(MrslamError, ValueError):
-    """A configuration file or value is malformed (unknown key, wrong type, bad value)."""
+    """A configuration file or value is malformed (unknown key, wrong type, bad value).
+
+    Examples
+    --------
+    >>> from mrslam.config import config_from_dict
+    >>> try:
+    ...     config_from_dict({"fusion": {"confidence": 1.5}})
+    ... except ValueError as e:  # a ConfigError is a ValueError too
+    ...     print(type(e).__name__, "-", e)
+    ConfigError - <dict> [fusion]: confidence: must be in (0, 1), got 1.5
+    """
 
 
 class DataError(MrslamError, ValueError):
-    """A data file is malformed; the message names the file and the line."""
+    """A data file is malformed; the message names the file and the line.
+
+    Examples
+    --------
+    >>> from mrslam.datasets.victoria import read_dataset
+    >>> read_dataset("no/such/victoria_park.txt")
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.DataError: no/such/victoria_park.txt: cannot read data file: No such file or directory
+    """
 
 
 class GraphError(MrslamError, ValueError):
-    """An operation on the map graph / cycle basis is invalid (the state is unchanged)."""
+    """An operation on the map graph / cycle basis is invalid (the state is unchanged).
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> basis = CycleBasis()
+    >>> basis.add_node("a")
+    >>> basis.add_edge("a", "a", 1.0)
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.GraphError: add_edge: self-loop at 'a'
+    >>> basis.nodes()  # unchanged
+    ['a']
+    """
 
 
 class UnknownKeyError(MrslamError, KeyError):
-    """A node key is not in the graph."""
+    """A node key is not in the graph.
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> try:
+    ...     CycleBasis().root("r9:0")
+    ... except KeyError as e:  # str() is the message, without KeyError's quotes
+    ...     print(type(e).__name__, "-", e)
+    UnknownKeyError - unknown node 'r9:0'
+    """
 
     def __str__(self) -> str:  # KeyError quotes its argument; keep the message readable
         return str(self.args[0]) if self.args else ""
 
 
 class SubmitError(MrslamError, ValueError):
-    """A local map submitted to the manager is invalid (the manager is unchanged)."""
+    """A local map submitted to the manager is invalid (the manager is unchanged).
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> first = build_local_maps(synthetic_park(robots=1, distance=45.0).runs[0], keep_remainder=False)[0]
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> _ = manager.submit(first)
+    >>> manager.submit(first)
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.SubmitError: local map r1:0: repeated index 0, expected index 1 of robot 1
+    >>> manager.submissions
+    1
+    """
 
 
 def first_paragraph(exc: BaseException) -> str:
