@@ -40,6 +40,17 @@ class Alignment:
         Number of trees used.
     iterations : int
         Gauss–Newton iterations run.
+
+    Examples
+    --------
+    >>> pb = np.array([[1.0, 0.0], [0.0, 2.0], [3.0, 1.0], [2.0, -2.0]])  # four trees in B
+    >>> pa = pb @ rot(0.5).T + [2.0, -1.0]  # the same trees seen from A
+    >>> cov = np.tile(np.eye(2) * 0.01, (4, 1, 1))  # 10 cm standard deviation each
+    >>> a = align_trees(pa, cov, pb, cov)
+    >>> a.pose.round(6).tolist(), a.count, 2 * a.count - 3  # aTb, trees used, chi2 dof
+    ([2.0, -1.0, 0.5], 4, 5)
+    >>> np.sqrt(np.diag(a.covariance)).round(3).tolist()  # sigma of x, y, theta
+    [0.071, 0.091, 0.038]
     """
 
     pose: np.ndarray

@@ -145,6 +145,16 @@ class PoseFactor:
         ``(x, y, theta)`` of ``aTb`` (or of the prior pose).
     covariance : numpy.ndarray, shape (3, 3)
         In gtsam's right-tangent convention.
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> cov = check_conditioning(np.diag([0.01, 0.01, 0.001]))
+    >>> loop = PoseFactor("loop", MapKey(1, 0), MapKey(1, 7), np.array([2.0, -1.0, 0.5]), cov)
+    >>> loop.keys
+    (MapKey(robot=1, index=0), MapKey(robot=1, index=7))
+    >>> PoseFactor("prior", MapKey(2, 0), None, np.zeros(3), np.diag([1e-6, 1e-6, 1e-8])).keys
+    (MapKey(robot=2, index=0),)
     """
 
     kind: FactorKind

@@ -33,6 +33,13 @@ class Region:
 
     ``edges`` are node pairs of the basis graph (each once, in a canonical
     order); ``cycles`` the node sequences of the basis cycles used.
+
+    Examples
+    --------
+    >>> g = nx.path_graph("abcde"); nx.set_edge_attributes(g, "branch", "kind")
+    >>> g.add_edge("a", "c", kind="chord")
+    >>> select_region(g, [("a", "b", "c")], "b", region_nodes(g, "b", hops=1))
+    Region(center='b', nodes=('a', 'b', 'c'), edges=(('a', 'b'), ('a', 'c'), ('b', 'c')), cycles=(('a', 'b', 'c'),))
     """
 
     center: Hashable
