@@ -32,7 +32,15 @@ Adjacency = Mapping[Hashable, Mapping[Hashable, int]]
 
 
 def bits(mask: int) -> list[int]:
-    """Positions of the set bits of ``mask`` (edge ids of a GF(2) vector)."""
+    """Positions of the set bits of ``mask`` (edge ids of a GF(2) vector).
+
+    Examples
+    --------
+    >>> bits(0b10110)
+    [1, 2, 4]
+    >>> bits(mask_of([7, 0]))
+    [0, 7]
+    """
     out = []
     while mask:
         low = mask & -mask
@@ -42,7 +50,15 @@ def bits(mask: int) -> list[int]:
 
 
 def mask_of(ids: Iterable[int]) -> int:
-    """GF(2) vector (Python int) with the bits ``ids`` set."""
+    """GF(2) vector (Python int) with the bits ``ids`` set.
+
+    Examples
+    --------
+    >>> bin(mask_of([1, 2, 4]))
+    '0b10110'
+    >>> mask_of([1, 3, 1])  # an id given twice cancels (addition modulo 2)
+    8
+    """
     m = 0
     for i in ids:
         m ^= 1 << i
@@ -50,7 +66,16 @@ def mask_of(ids: Iterable[int]) -> int:
 
 
 def decompose(edge_ids: Iterable[int], ends: Sequence | Mapping) -> list[list[int]]:
-    """Split an even-degree edge set into edge-disjoint simple cycles (edge id lists)."""
+    """Split an even-degree edge set into edge-disjoint simple cycles (edge id lists).
+
+    Examples
+    --------
+    A figure eight: triangles 0-1-2 (edges 0, 1, 2) and 0-3-4 (edges 3, 4, 5) share node 0.
+
+    >>> ends = [(0, 1), (1, 2), (2, 0), (0, 3), (3, 4), (4, 0)]
+    >>> decompose(range(6), ends)
+    [[5, 4, 3], [2, 1, 0]]
+    """
     inc: dict[Hashable, list[tuple[Hashable, int]]] = {}
     for e in edge_ids:
         a, b = ends[e]
@@ -101,6 +126,19 @@ def lightest_odd_loop(
     rest splits into edge-disjoint simple cycles, of which the lightest one with
     odd intersection with ``witness`` is returned as ``(weight, edge_ids)``, or
     ``None`` if none is odd. Its weight is at most the walk's.
+
+    Examples
+    --------
+    The figure eight of :func:`decompose`, its second triangle twice as heavy:
+
+    >>> ends = [(0, 1), (1, 2), (2, 0), (0, 3), (3, 4), (4, 0)]
+    >>> weight = [1.0, 1.0, 1.0, 2.0, 2.0, 2.0]
+    >>> lightest_odd_loop([0, 1, 2, 3, 4, 5], ends, weight, witness={4})
+    (6.0, [5, 4, 3])
+    >>> lightest_odd_loop([0, 1, 2, 3, 4, 5], ends, weight, witness={0, 4})
+    (3.0, [2, 1, 0])
+    >>> lightest_odd_loop([0, 1, 2, 0, 1, 2], ends, weight, witness={0}) is None  # it cancels out
+    True
     """
     odd: dict[int, int] = {}
     for e in walk:
@@ -130,6 +168,20 @@ def min_odd_cycle(
     global minimum. Returns ``(weight, edge_ids)`` or ``None`` when no odd cycle
     is lighter than ``bound`` (the bound is strict, with a relative tolerance so
     that ties do not count as improvements).
+
+    Examples
+    --------
+    A unit square a-b-c-d with the diagonal a-c (weight 1.5); the witness is edge d-a:
+
+    >>> ends = {0: ("a", "b"), 1: ("b", "c"), 2: ("c", "d"), 3: ("d", "a"), 4: ("a", "c")}
+    >>> weight = {0: 1.0, 1: 1.0, 2: 1.0, 3: 1.0, 4: 1.5}
+    >>> adj = {}
+    >>> for e, (u, v) in ends.items():
+    ...     adj.setdefault(u, {})[v] = e; adj.setdefault(v, {})[u] = e
+    >>> min_odd_cycle(adj, weight, ends, sources=["a"], witness={3})  # triangle a-c-d
+    (3.5, [4, 3, 2])
+    >>> min_odd_cycle(adj, weight, ends, ["a"], {3}, bound=3.0) is None
+    True
     """
     best = bound
     rel = 1e-9  # ties within a relative 1e-9 are not improvements
