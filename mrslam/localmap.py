@@ -62,6 +62,18 @@ class LocalMap:
         Distance travelled in the segment, metres.
     pose_ids : tuple[int, int]
         Data-set ids of the segment's first and last pose.
+
+    Examples
+    --------
+    >>> from mrslam.datasets import synthetic_park
+    >>> run = synthetic_park(robots=1, seed=1, distance=45.0).runs[0]
+    >>> m = build_local_maps(run, keep_remainder=False)[0]
+    >>> m.key, m.pose_ids, round(m.distance, 1)
+    (MapKey(robot=1, index=0), (0, 41), 40.9)
+    >>> m.trees.shape == (len(m.tree_ids), 2), m.tree_covariances.shape[1:]
+    (True, (2, 2))
+    >>> bool(np.allclose(m.trajectory[-1], [m.to_next.x(), m.to_next.y(), m.to_next.theta()]))
+    True
     """
 
     robot: int
@@ -84,6 +96,15 @@ class Segment:
     Consecutive segments share their boundary pose (``end`` of one is
     ``start`` of the next). ``full`` is False for the short remainder at the
     end of a run.
+
+    Examples
+    --------
+    >>> from mrslam.datasets import synthetic_park
+    >>> segments = segment_run(synthetic_park(robots=1, distance=100.0).runs[0], 40.0)
+    >>> [(s.start, s.end, s.full) for s in segments]
+    [(0, 40, True), (40, 81, True), (81, 100, False)]
+    >>> [round(s.distance, 1) for s in segments]
+    [40.0, 40.9, 18.6]
     """
 
     start: int

@@ -164,6 +164,18 @@ class Stream:
         in the world frame.
     true_trees : dict[int, numpy.ndarray] or None
         Synthetic park only: each tree's true ``(x, y)`` in the world frame.
+
+    Examples
+    --------
+    >>> from mrslam.config import config_from_dict
+    >>> config = config_from_dict({"data": {"source": "synthetic", "synthetic": {"robots": 2, "distance": 65.0}},
+    ...                            "local_maps": {"segment_length": 30.0, "odometry_sigma_scale": 1.0},
+    ...                            "protocol": {"maps_per_robot": []}})
+    >>> stream = load_stream(config)
+    >>> stream.num_maps, stream.steps, [str(m.key) for _, m in stream.order]
+    (4, 2, ['r1:0', 'r2:0', 'r1:1', 'r2:1'])
+    >>> stream.truth[MapKey(2, 0)].round(1).tolist(), len(stream.true_trees)  # r2:0's true pose; trees
+    ([124.0, 22.5, 0.7], 200)
     """
 
     maps_by_robot: dict[int, list[LocalMap]]

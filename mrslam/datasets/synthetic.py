@@ -48,6 +48,16 @@ class SyntheticPark:
         at the park's lower-left corner.
     seed : int
         The seed that generated it.
+
+    Examples
+    --------
+    >>> park = synthetic_park(robots=2, seed=3, distance=100.0)
+    >>> park.robots, park.size, park.true_trees.shape
+    (2, (160.0, 120.0), (200, 2))
+    >>> [run.num_poses for run in park.runs] == [len(truth) for truth in park.true_poses]
+    True
+    >>> park.true_poses[1][0].round(2).tolist()  # robot 2's true start (x, y, theta), world frame
+    [22.23, 23.51, 2.72]
     """
 
     runs: tuple[Dataset, ...]
