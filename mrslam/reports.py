@@ -41,6 +41,22 @@ class FusionCandidate:
     unless the nodes were already adjacent); empty otherwise. ``node_overlap``
     is that overlap (shared / all trees of the two nodes, see
     ``MapManager.node_overlap``) when it was read.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> c = steps[4].candidates[0]  # r2:1 against r1:1: one place, seen by both robots
+    >>> str(c.a), str(c.b), c.kind, c.decision, c.action, c.chi2 < c.threshold
+    ('r1:1', 'r2:1', 'same-graph', 'accepted', 'fusion', True)
+    >>> first = steps[3].candidates[0]  # r2:0 against r1:0, before the graphs were joined
+    >>> first.kind, first.decision, first.reason
+    ('cross-graph', 'pending', '1 of 2 agreeing pairs')
     """
 
     a: Hashable
@@ -58,7 +74,23 @@ class FusionCandidate:
 
 @dataclass(frozen=True)
 class GraphFusion:
-    """Two robots' graphs merged: ``kept_root`` survives, ``absorbed_root`` is re-expressed."""
+    """Two robots' graphs merged: ``kept_root`` survives, ``absorbed_root`` is re-expressed.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> (g,) = steps[3].graph_fusions  # r2:0, robot 2's first map, joins the two graphs
+    >>> str(g.kept_root), str(g.absorbed_root), [(str(a), str(b)) for a, b in g.pairs]
+    ('r1:0', 'r2:0', [('r1:0', 'r2:0'), ('r1:1', 'r2:0')])
+    >>> manager.graphs()
+    (MapKey(robot=1, index=0),)
+    """
 
     kept_root: Hashable
     absorbed_root: Hashable
@@ -104,6 +136,21 @@ class StepReport:
     chords_added : int
         How many of them became a new basis chord (the others joined an existing
         basis edge between the same two nodes).
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> last = steps[-1]  # r2:2 closes loops with four earlier maps
+    >>> str(last.key), last.accepted, len(last.loop_closures), last.chords_added
+    ('r2:2', 4, 4, 2)
+    >>> last.cycles_before, last.cycles_after, sorted(last.timings)
+    (1, 3, ['basis', 'match', 'solve', 'total'])
     """
 
     submission: int
@@ -152,6 +199,22 @@ class GlobalMap:
         Map key -> root key of the graph it belongs to.
     landmark_graph : Mapping[int, Hashable]
         Tree id -> root key of its graph.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> world = manager.global_map()
+    >>> len(world.poses), len(world.landmarks), set(world.graph_of.values())  # one graph left
+    (6, 48, {MapKey(robot=1, index=0)})
+    >>> root = world.poses[steps[0].key]  # r1:0, the root: the origin of its graph's frame
+    >>> [round(abs(v), 6) for v in (root.x(), root.y(), root.theta())]
+    [0.0, 0.0, 0.0]
     """
 
     poses: Mapping[Hashable, Any]
@@ -184,6 +247,21 @@ class RegionalMap:
         Wall time of the whole call (region selection, solve, covariances, landmarks).
     incremental : bool
         True when a cached regional solve was updated rather than built afresh.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> region = manager.regional_map("r2:2", hops=1)
+    >>> str(region.center), len(region.nodes), len(region.cycles), sorted(map(str, region.poses))
+    ('r2:2', 4, 3, ['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2'])
+    >>> region.covariances[region.center].shape
+    (3, 3)
     """
 
     center: Hashable
