@@ -90,12 +90,28 @@ REGIONAL_COLOR = (0, 255, 200)
 
 
 def robot_path(robot: int) -> str:
-    """Entity path of one robot: ``world/robot/robot_<robot>``."""
+    """Entity path of one robot: ``world/robot/robot_<robot>``.
+
+    Examples
+    --------
+    >>> robot_path(3)
+    'world/robot/robot_3'
+    >>> f"{robot_path(3)}/trajectory"  # where log_robots draws robot 3's map references
+    'world/robot/robot_3/trajectory'
+    """
     return f"{ROBOTS}/robot_{int(robot)}"
 
 
 def robot_color(robot: int) -> tuple[int, int, int]:
-    """The colour of robot ``robot`` (1-based), the same in every view."""
+    """The colour of robot ``robot`` (1-based), the same in every view.
+
+    Examples
+    --------
+    >>> robot_color(1), robot_color(2)  # Tableau-10 blue and orange
+    ((31, 119, 180), (255, 127, 14))
+    >>> robot_color(11) == robot_color(1)  # ten colours, then they repeat
+    True
+    """
     return _PALETTE[(int(robot) - 1) % len(_PALETTE)]
 
 
@@ -105,6 +121,12 @@ def blueprint():
     Returns
     -------
     rerun.blueprint.Blueprint
+
+    Examples
+    --------
+    >>> columns = blueprint().root_container.contents
+    >>> [[(type(view).__name__, str(view.origin)) for view in column.contents] for column in columns]
+    [[('Spatial2DView', 'world'), ('TextLogView', 'events')], [('GraphView', 'graph'), ('TimeSeriesView', 'series/basis')]]
     """
     import rerun.blueprint as rrb
 

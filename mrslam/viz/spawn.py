@@ -13,7 +13,16 @@ __all__ = ["can_spawn", "port_in_use", "rerun_executable", "viewer_listening"]
 
 
 def rerun_executable() -> str | None:
-    """The ``rerun`` viewer executable: on PATH, or beside this Python (an unactivated venv)."""
+    """The ``rerun`` viewer executable: on PATH, or beside this Python (an unactivated venv).
+
+    None when there is neither (then :func:`can_spawn` says why).
+
+    Examples
+    --------
+    >>> exe = rerun_executable()
+    >>> exe is None or Path(exe).name == "rerun"
+    True
+    """
     found = shutil.which("rerun")
     if found:
         return found
