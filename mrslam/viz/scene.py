@@ -50,19 +50,41 @@ def robot_of(key: Hashable) -> int:
 
 
 def xy(pose: Any) -> np.ndarray:
-    """Position (2,) of a ``gtsam.Pose2`` (or of an ``(x, y[, theta])`` sequence)."""
+    """Position (2,) of a ``gtsam.Pose2`` (or of an ``(x, y[, theta])`` sequence).
+
+    Examples
+    --------
+    >>> import gtsam
+    >>> xy(gtsam.Pose2(3.0, 4.0, 0.5)), xy((1.0, 2.0, 0.3))
+    (array([3., 4.]), array([1., 2.]))
+    """
     if hasattr(pose, "x") and callable(pose.x):
         return np.array([pose.x(), pose.y()], dtype=float)
     return np.asarray(pose, dtype=float)[:2]
 
 
 def positions(poses: Mapping[Hashable, Any]) -> dict[Hashable, np.ndarray]:
-    """Key -> position (2,) for every pose."""
+    """Key -> position (2,) for every pose.
+
+    Examples
+    --------
+    >>> import gtsam
+    >>> positions({MapKey(1, 0): gtsam.Pose2(0, 0, 0), MapKey(1, 1): gtsam.Pose2(40, 5, 0.1)})
+    {MapKey(robot=1, index=0): array([0., 0.]), MapKey(robot=1, index=1): array([40.,  5.])}
+    """
     return {k: xy(p) for k, p in poses.items()}
 
 
 def trajectories(pos: Mapping[Hashable, np.ndarray]) -> dict[int, tuple[list, np.ndarray]]:
-    """Robot -> (keys in map order, positions (n, 2)) of that robot's map references."""
+    """Robot -> (keys in map order, positions (n, 2)) of that robot's map references.
+
+    Examples
+    --------
+    >>> pos = {MapKey(1, 1): np.array([40.0, 0.0]), MapKey(2, 0): np.array([5.0, 5.0]),
+    ...        MapKey(1, 0): np.array([0.0, 0.0])}
+    >>> {robot: ([str(k) for k in keys], pts.tolist()) for robot, (keys, pts) in trajectories(pos).items()}
+    {1: (['r1:0', 'r1:1'], [[0.0, 0.0], [40.0, 0.0]]), 2: (['r2:0'], [[5.0, 5.0]])}
+    """
     by_robot: dict[int, list] = {}
     for k in pos:
         by_robot.setdefault(robot_of(k), []).append(k)
@@ -74,7 +96,19 @@ def trajectories(pos: Mapping[Hashable, np.ndarray]) -> dict[int, tuple[list, np
 
 
 def split_edges(graph) -> tuple[list[tuple], list[tuple]]:
-    """``(branches, chords)`` of a map graph whose edges carry ``kind`` ("branch"/"chord")."""
+    """``(branches, chords)`` of a map graph whose edges carry ``kind`` ("branch"/"chord").
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> basis = CycleBasis()
+    >>> basis.add_node("a")
+    >>> for parent, child in zip("abc", "bcd"):
+    ...     basis.add_node(child, parent=parent, weight=1.0)
+    >>> basis.add_edge("d", "a", 1.0)  # a loop closure
+    >>> split_edges(basis.graph())
+    ([('a', 'b'), ('b', 'c'), ('c', 'd')], [('a', 'd')])
+    """
     branches, chords = [], []
     for u, v, kind in graph.edges(data="kind", default="branch"):
         (chords if kind == "chord" else branches).append((u, v))
@@ -91,6 +125,17 @@ def orient_branches(graph, root_of: Callable[[Hashable], Hashable] | None = None
     Notes
     -----
     One breadth-first search over the branches: O(V + E).
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> basis = CycleBasis()
+    >>> basis.add_node("c")  # the root
+    >>> basis.add_node("b", parent="c", weight=1.0); basis.add_node("a", parent="b", weight=1.0)
+    >>> orient_branches(basis.graph(), basis.root)
+    [('c', 'b'), ('b', 'a')]
+    >>> orient_branches(basis.graph())  # without roots: from the smallest node
+    [('a', 'b'), ('b', 'c')]
     """
     adj: dict[Hashable, list] = {n: [] for n in graph.nodes}
     for u, v in split_edges(graph)[0]:
@@ -124,7 +169,14 @@ def orient_branches(graph, root_of: Callable[[Hashable], Hashable] | None = None
 
 
 def closed_strip(nodes: Sequence[Hashable], pos: Mapping[Hashable, np.ndarray]) -> np.ndarray:
-    """Positions (k + 1, 2) of a cyclic node sequence, first node repeated at the end."""
+    """Positions (k + 1, 2) of a cyclic node sequence, first node repeated at the end.
+
+    Examples
+    --------
+    >>> pos = {"a": np.array([0.0, 0.0]), "b": np.array([1.0, 0.0]), "c": np.array([0.0, 1.0])}
+    >>> closed_strip(("a", "b", "c"), pos).tolist()
+    [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]
+    """
     pts = [pos[n] for n in nodes if n in pos]
     if pts:
         pts.append(pts[0])
@@ -138,6 +190,12 @@ def side_by_side(
 
     Before they fuse, every robot's graph starts at the origin of its own frame;
     drawn as is they would lie on top of each other in the graph view.
+
+    Examples
+    --------
+    >>> pos = {"a": np.array([0.0, 0.0]), "b": np.array([10.0, 0.0]), "c": np.array([0.0, 0.0])}
+    >>> {n: p.tolist() for n, p in side_by_side([["a", "b"], ["c"]], pos, gap=5.0).items()}
+    {'a': [0.0, 0.0], 'b': [10.0, 0.0], 'c': [15.0, 0.0]}
     """
     out: dict[Hashable, np.ndarray] = {}
     x_next = None
@@ -156,7 +214,23 @@ def side_by_side(
 
 @dataclass(frozen=True, eq=False)
 class Scene:
-    """One step's picture of the manager, ready to log (arrays in metres)."""
+    """One step's picture of the manager, ready to log (arrays in metres).
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> for r, run in enumerate(park.runs, 1):
+    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> scene = build_scene(manager.global_map(), manager.basis)
+    >>> {robot: [str(k) for k in keys] for robot, (keys, _) in scene.trajectories.items()}
+    {1: ['r1:0', 'r1:1', 'r1:2'], 2: ['r2:0', 'r2:1', 'r2:2']}
+    >>> scene.landmark_xy.shape, len(scene.cycle_strips), scene.cycle_strips[0].shape  # closed triangles
+    ((48, 2), 3, (4, 2))
+    """
 
     trajectories: dict[int, tuple[list, np.ndarray]]
     landmark_ids: np.ndarray
@@ -197,6 +271,22 @@ def build_scene(
         Node -> every map key fused into it; nodes with more than one member are marked.
     graph : networkx.Graph, optional
         ``basis.graph()`` when the caller has it already.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> for r, run in enumerate(park.runs, 1):
+    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> graph = manager.basis.graph()
+    >>> scene = build_scene(manager.global_map(), manager.basis, {n: manager.members(n) for n in graph}, graph)
+    >>> scene.node_labels  # basis nodes; "+1": one more map fused into the node
+    ['r1:0 +1', 'r1:1 +1', 'r1:2', 'r2:2']
+    >>> scene.directed_branches, scene.chords
+    ([('r1:0', 'r1:1'), ('r1:1', 'r1:2'), ('r1:1', 'r2:2')], [('r1:0', 'r1:2'), ('r1:0', 'r2:2'), ('r1:2', 'r2:2')])
     """
     members = members or {}
     pos = positions(global_map.poses)
@@ -245,7 +335,21 @@ def build_scene(
 
 @dataclass(frozen=True, eq=False)
 class RegionScene:
-    """A regional map as arrays: its poses, trees, cycles and centre."""
+    """A regional map as arrays: its poses, trees, cycles and centre.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> for r, run in enumerate(park.runs, 1):
+    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> region = build_region_scene(manager.regional_map("r2:2", hops=1))
+    >>> region.center, region.center_xy.shape, region.pose_xy.shape, region.landmark_xy.shape
+    ('r2:2', (1, 2), (6, 2), (48, 2))
+    """
 
     center: str
     center_xy: np.ndarray
@@ -256,7 +360,21 @@ class RegionScene:
 
 
 def build_region_scene(region) -> RegionScene:
-    """Read a :class:`mrslam.reports.RegionalMap` into a :class:`RegionScene`."""
+    """Read a :class:`mrslam.reports.RegionalMap` into a :class:`RegionScene`.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> for r, run in enumerate(park.runs, 1):
+    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> region = build_region_scene(manager.regional_map("r2:2", hops=1))
+    >>> sorted(region.pose_keys), [strip.shape for strip in region.cycle_strips]
+    (['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2'], [(4, 2), (4, 2), (4, 2)])
+    """
     pos = positions(region.poses)
     keys = list(pos)
     lm = region.landmarks
