@@ -34,7 +34,20 @@ DEFAULT_WEB_PORT = 9090
 
 @dataclass
 class Sinks:
-    """Where a recording goes, and what the user should be told about it."""
+    """Where a recording goes, and what the user should be told about it.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> sinks = open_recording(save=f"{tmp.name}/replay.rrd")
+    >>> sinks.notes, sinks.serving  # nothing to tell the user; no web viewer
+    ([], None)
+    >>> sinks.recording.log("world/x", rr.Points2D([[0.0, 0.0]]))
+    >>> sinks.recording.disconnect(); pathlib.Path(tmp.name, "replay.rrd").stat().st_size > 0
+    True
+    >>> tmp.cleanup()
+    """
 
     recording: rr.RecordingStream
     notes: list[str] = field(default_factory=list)

@@ -40,7 +40,22 @@ def _colors(robots: np.ndarray) -> np.ndarray:
 
 
 def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
-    """Log what never changes, once, as static: robot colours and names, series styles."""
+    """Log what never changes, once, as static: robot colours and names, series styles.
+
+    Examples
+    --------
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> log_static(rec, robots=[1, 2])
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /series/basis/cycles rows=1 static=True ...
+    /series/basis/update_ms rows=1 static=True ...
+    /series/basis/weight rows=1 static=True ...
+    /world rows=1 static=True timelines=[] cols=['AnnotationContext:context']
+    >>> tmp.cleanup()
+    """
     robots = sorted(set(int(r) for r in robots))
     rec.log(
         L.WORLD,
@@ -60,13 +75,45 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
 
 
 def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
-    """Move both timelines to this submission."""
+    """Move both timelines to this submission.
+
+    Examples
+    --------
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> set_step(rec, step=3, submission=17)
+    >>> log_basis_series(rec, cycles=5, weight=212.5, update_seconds=None)
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /series/basis/cycles rows=1 static=False timelines=['log_time', 'step', 'submission'] ...
+    /series/basis/weight rows=1 static=False timelines=['log_time', 'step', 'submission'] ...
+    >>> tmp.cleanup()
+    """
     rec.set_time(L.STEP_TIMELINE, sequence=int(step))
     rec.set_time(L.SUBMISSION_TIMELINE, sequence=int(submission))
 
 
 def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | None = None) -> None:
-    """Each robot's map references: a trajectory strip and labelled points."""
+    """Each robot's map references: a trajectory strip and labelled points.
+
+    Written to ``robot_path(r) + "/trajectory"`` and ``"/references"``, for the
+    robots in ``robots`` (default: every robot of the scene).
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> from mrslam.mcb import CycleBasis
+    >>> from mrslam.reports import GlobalMap
+    >>> from mrslam.viz.scene import build_scene
+    >>> a, b = MapKey(1, 0), MapKey(1, 1)
+    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
+    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
+    >>> scene = build_scene(world, basis)
+    >>> [(robot, [str(k) for k in keys]) for robot, (keys, _) in scene.trajectories.items()]
+    [(1, ['r1:0', 'r1:1'])]
+    >>> log_robots(rr.RecordingStream("doc"), scene)  # world/robot/robot_1/{trajectory,references}
+    """
     for robot, (keys, pts) in scene.trajectories.items():
         if robots is not None and robot not in robots:
             continue
@@ -79,7 +126,24 @@ def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | No
 
 
 def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
-    """Trees, coloured by the robot whose graph they belong to."""
+    """Trees, coloured by the robot whose graph they belong to.
+
+    Written to :data:`~mrslam.viz.layout.LANDMARKS`, one class id (robot) per tree.
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> from mrslam.mcb import CycleBasis
+    >>> from mrslam.reports import GlobalMap
+    >>> from mrslam.viz.scene import build_scene
+    >>> a, b = MapKey(1, 0), MapKey(1, 1)
+    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
+    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
+    >>> scene = build_scene(world, basis)
+    >>> scene.landmark_ids.tolist(), scene.landmark_robot.tolist()  # tree 7, in robot 1's graph
+    ([7], [1])
+    >>> log_landmarks(rr.RecordingStream("doc"), scene)  # world/landmark/trees
+    """
     rec.log(
         L.LANDMARKS,
         rr.Points2D(
@@ -93,7 +157,24 @@ def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
 
 
 def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
-    """The map graph over the map: thin branches, thick orange chords, fused nodes ringed."""
+    """The map graph over the map: thin branches, thick orange chords, fused nodes ringed.
+
+    Written to :data:`~mrslam.viz.layout.WORLD_BRANCHES`, ``WORLD_CHORDS`` and ``WORLD_FUSED``.
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> from mrslam.mcb import CycleBasis
+    >>> from mrslam.reports import GlobalMap
+    >>> from mrslam.viz.scene import build_scene
+    >>> a, b = MapKey(1, 0), MapKey(1, 1)
+    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
+    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
+    >>> scene = build_scene(world, basis)
+    >>> scene.branch_segments.tolist(), scene.chord_segments.shape  # one branch, no chord yet
+    ([[[0.0, 0.0], [40.0, 0.0]]], (0, 2, 2))
+    >>> log_world_graph(rr.RecordingStream("doc"), scene)  # world/graph/{branches,chords,fused}
+    """
     rec.log(L.WORLD_BRANCHES, rr.LineStrips2D(scene.branch_segments, radii=_BRANCH_RADIUS, colors=(170, 170, 170)))
     rec.log(L.WORLD_CHORDS, rr.LineStrips2D(scene.chord_segments, radii=_CHORD_RADIUS, colors=L.CHORD_COLOR))
     rec.log(
@@ -105,7 +186,20 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
 
 
 def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[str] | None = None) -> None:
-    """Every basis cycle as one closed line strip, all in one batch."""
+    """Every basis cycle as one closed line strip, all in one batch.
+
+    Examples
+    --------
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> triangle = np.array([[0.0, 0.0], [40.0, 0.0], [20.0, 35.0], [0.0, 0.0]])
+    >>> log_cycles(rec, [triangle], labels=["w=120"])
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /world/basis/cycle rows=1 static=False ...
+    >>> tmp.cleanup()
+    """
     n = len(strips)
     colors = None
     if n:
@@ -123,6 +217,20 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
     Graph-view nodes belong to one entity, and edges carry no colour, so the
     same nodes are logged under two entities at the same fixed positions:
     branches (arrows from the root) and chords (plain lines) overlay exactly.
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> from mrslam.mcb import CycleBasis
+    >>> from mrslam.reports import GlobalMap
+    >>> from mrslam.viz.scene import build_scene
+    >>> a, b = MapKey(1, 0), MapKey(1, 1)
+    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
+    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
+    >>> scene = build_scene(world, basis)
+    >>> scene.node_ids, scene.directed_branches, scene.chords
+    (['r1:0', 'r1:1'], [('r1:0', 'r1:1')], [])
+    >>> log_graph_view(rr.RecordingStream("doc"), scene)  # graph/branches and graph/chords
     """
     colors = _colors(scene.node_robot)
     colors[scene.node_fused] = L.FUSED_COLOR
@@ -140,7 +248,21 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
 
 
 def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update_seconds: float | None) -> None:
-    """One point of each basis time series: size, total weight, update time."""
+    """One point of each basis time series: size, total weight, update time.
+
+    Examples
+    --------
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> log_basis_series(rec, cycles=5, weight=212.5, update_seconds=0.0015)  # logged in ms
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /series/basis/cycles rows=1 static=False ...
+    /series/basis/update_ms rows=1 static=False ...
+    /series/basis/weight rows=1 static=False ...
+    >>> tmp.cleanup()
+    """
     rec.log(L.SERIES_SIZE, rr.Scalars(float(cycles)))
     rec.log(L.SERIES_WEIGHT, rr.Scalars(float(weight)))
     if update_seconds is not None:
@@ -148,7 +270,28 @@ def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update
 
 
 def log_events(rec: rr.RecordingStream, report) -> None:
-    """One text line per accepted or rejected fusion and per graph fusion of a step."""
+    """One text line per accepted or rejected fusion and per graph fusion of a step.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> log_events(rec, steps[3])  # r2:0: an accepted candidate that joined the graphs
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /events rows=2 static=False ...
+    >>> steps[3].accepted + steps[3].rejected + len(steps[3].graph_fusions)
+    2
+    >>> tmp.cleanup()
+    """
     for c in report.candidates:
         if c.decision not in ("accepted", "rejected"):
             continue
@@ -167,7 +310,24 @@ def log_events(rec: rr.RecordingStream, report) -> None:
 
 
 def log_regional_map(rec: rr.RecordingStream, region: RegionScene) -> None:
-    """The latest regional map, highlighted over the global map."""
+    """The latest regional map, highlighted over the global map.
+
+    Examples
+    --------
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> region = RegionScene("r1:1", np.array([[40.0, 0.0]]), ["r1:0", "r1:1"],
+    ...                      np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 5.0]]), [])
+    >>> log_regional_map(rec, region)
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /world/regional/center rows=1 ...
+    /world/regional/cycle rows=1 ...
+    /world/regional/landmarks rows=1 ...
+    /world/regional/poses rows=1 ...
+    >>> tmp.cleanup()
+    """
     rec.log(
         f"{L.REGIONAL}/poses",
         rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=10),
@@ -178,7 +338,37 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene) -> None:
 
 
 def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
-    """Everything of a scene: robots, landmarks, graph over the map, cycles, graph view."""
+    """Everything of a scene: robots, landmarks, graph over the map, cycles, graph view.
+
+    Examples
+    --------
+    >>> from mrslam import MapManager, default_config
+    >>> from mrslam.datasets import synthetic_park
+    >>> from mrslam.localmap import build_local_maps
+    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
+    >>> manager = MapManager(default_config("synthetic"))
+    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
+    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.viz.scene import build_scene
+    >>> import tempfile, rerun.chunk
+    >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
+    >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> log_scene(rec, build_scene(manager.global_map(), manager.basis))
+    >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
+    /__properties ...
+    /graph/branches rows=1 ...
+    /graph/chords rows=1 ...
+    /world/basis/cycle rows=1 ...
+    /world/graph/branches rows=1 ...
+    /world/graph/chords rows=1 ...
+    /world/graph/fused rows=1 ...
+    /world/landmark/trees rows=1 ...
+    /world/robot/robot_1/references rows=1 ...
+    /world/robot/robot_1/trajectory rows=1 ...
+    /world/robot/robot_2/references rows=1 ...
+    /world/robot/robot_2/trajectory rows=1 ...
+    >>> tmp.cleanup()
+    """
     log_robots(rec, scene)
     log_landmarks(rec, scene)
     log_world_graph(rec, scene)
