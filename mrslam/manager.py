@@ -528,12 +528,13 @@ class MapManager:
         a, b = self._known(a), self._known(b)
         if a == b:
             raise ValueError(f"propose_fusion: a map cannot fuse with itself ({a})")
-        z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else np.asarray(measured, float)
+        # copies: the caller may reuse its buffers (a pending pair keeps them)
+        z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else np.array(measured, float)
         if z.shape != (3,) or not np.isfinite(z).all():
             raise ValueError(f"propose_fusion {a}–{b}: measured must be a finite (x, y, theta)")
         if math.hypot(z[0], z[1]) > MAX_COORDINATE:
             raise ValueError(f"propose_fusion {a}–{b}: measured translation exceeds {MAX_COORDINATE:.0e} m")
-        cov = check_conditioning(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance")
+        cov = np.array(check_conditioning(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance"))
         try:
             with self._transaction():
                 return self._decide(a, b, z, cov, 0, 0.0, _Step())

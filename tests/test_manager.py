@@ -304,13 +304,20 @@ def test_a_partial_overlap_adds_a_chord_between_distinct_nodes(syn_stream):
     cycles, factors = len(mgr.basis.cycles()), len(mgr.factors)
     t = syn_stream.truth
     aTb = gtsam.Pose2(*t[a]).between(gtsam.Pose2(*t[b]))
-    cand = mgr.propose_fusion(a, b, aTb, np.diag([0.3, 0.3, 0.02]) ** 2)
+    z, cov = as_xyt(aTb), np.diag([0.3, 0.3, 0.02]) ** 2
+    cand = mgr.propose_fusion(a, b, z, cov)
     assert (cand.decision, cand.action, cand.node_overlap) == ("accepted", "loop closure", 0.0)
+    kept_z, kept_cov = z.copy(), cov.copy()
+    z[0] += 30.0  # the caller reuses its buffers: the stored factor must not follow
+    cov[0, 0] = 99.0
     assert mgr.node_of(a) != mgr.node_of(b)  # the two maps stay distinct nodes
     assert mgr.basis.edge_kind(mgr.node_of(a), mgr.node_of(b)) == "chord"
     assert len(mgr.basis.cycles()) == cycles + 1 and len(mgr.factors) == factors + 1
     (f,) = [f for f in mgr.factors.values() if f.kind == "loop" and {f.a, f.b} == {a, b}]
     assert mgr.factors_of_edge(mgr.node_of(a), mgr.node_of(b)) == (f,)
+    assert np.array_equal(f.measured, kept_z) and np.array_equal(f.covariance, kept_cov)
+    with pytest.raises(ValueError, match="read-only"):  # nor can a reader write into it
+        f.measured[0] += 50.0
     mgr.basis.check()
     assert verify_basis(mgr)[0]
 

@@ -153,6 +153,8 @@ class PoseFactor:
     >>> loop = PoseFactor("loop", MapKey(1, 0), MapKey(1, 7), np.array([2.0, -1.0, 0.5]), cov)
     >>> loop.keys
     (MapKey(robot=1, index=0), MapKey(robot=1, index=7))
+    >>> loop.measured.flags.writeable  # a read-only copy of what it was given
+    False
     >>> PoseFactor("prior", MapKey(2, 0), None, np.zeros(3), np.diag([1e-6, 1e-6, 1e-8])).keys
     (MapKey(robot=2, index=0),)
     """
@@ -162,6 +164,14 @@ class PoseFactor:
     b: Hashable | None
     measured: np.ndarray
     covariance: np.ndarray
+
+    def __post_init__(self) -> None:
+        # the factor owns read-only copies: a caller reusing its buffers (or writing
+        # into what ``MapManager.factors`` returns) cannot change a stored factor
+        for name in ("measured", "covariance"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
     @property
     def keys(self) -> tuple[Hashable, ...]:
