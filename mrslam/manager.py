@@ -54,8 +54,8 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .config import dealt_robots
-from .errors import GraphError, SubmitError, UnknownKeyError, first_paragraph
+from .config import C_INT_MAX, dealt_robots
+from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
 from .mcb import CycleBasis
@@ -187,6 +187,17 @@ class MapManager:
         self.regional_hops = int(_cfg(regional, "hops", 2))
         self.relinearize_threshold = float(_cfg(solver, "relinearize_threshold", 0.01))
         self.relinearize_skip = int(_cfg(solver, "relinearize_skip", 1))
+        # load_config checks these too; a config built in Python reaches iSAM2 as is
+        # (relinearize_skip = 0 kills the process with SIGFPE inside gtsam)
+        if not 1 <= self.relinearize_skip <= C_INT_MAX:
+            raise ConfigError(
+                f"[solver] relinearize_skip must be in [1, {C_INT_MAX}] (iSAM2 takes a C int), "
+                f"got {self.relinearize_skip!r}"
+            )
+        if not (math.isfinite(self.relinearize_threshold) and self.relinearize_threshold >= 0):
+            raise ConfigError(f"[solver] relinearize_threshold must be finite and >= 0, got {self.relinearize_threshold!r}")
+        if self.regional_hops < 0:
+            raise ConfigError(f"[regional] hops must be >= 0, got {self.regional_hops!r}")
         sig = np.asarray(_cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001)), float)
         self.root_prior_covariance = np.diag(sig**2)
         self.threshold = chi2_quantile(self.confidence, 3)

@@ -14,7 +14,7 @@ import pytest
 from mrslam import manager as manager_module
 from mrslam.backend.solver import as_xyt
 from mrslam.config import default_config
-from mrslam.errors import GraphError, SubmitError, UnknownKeyError
+from mrslam.errors import ConfigError, GraphError, SubmitError, UnknownKeyError
 from mrslam.keys import MapKey
 from mrslam.localmap import LocalMap
 from mrslam.manager import MapManager
@@ -555,3 +555,20 @@ def test_an_extra_robot_for_the_remainder_is_known_to_the_manager():
     mgr.submit(first[3])  # robot 3's first map is accepted
     other = config_from_dict({"protocol": {"maps_per_robot": [5, 5], "remainder": "last_robot"}})
     assert MapManager(other).robots == frozenset({1, 2})
+
+
+@pytest.mark.parametrize(
+    "config, needle",
+    [
+        (SimpleNamespace(solver=SimpleNamespace(relinearize_skip=0)), "relinearize_skip"),
+        (SimpleNamespace(solver=SimpleNamespace(relinearize_skip=2**40)), "relinearize_skip"),
+        (SimpleNamespace(solver=SimpleNamespace(relinearize_threshold=float("nan"))), "relinearize_threshold"),
+        (SimpleNamespace(regional=SimpleNamespace(hops=-5)), "hops"),
+        (dataclasses.replace(default_config(), solver=dataclasses.replace(default_config().solver, relinearize_skip=0)),
+         "relinearize_skip"),
+    ],
+)
+def test_a_config_built_in_python_is_checked_before_it_reaches_isam2(config, needle):
+    # relinearize_skip = 0 used to kill the process (SIGFPE in gtsam) at the first submit
+    with pytest.raises(ConfigError, match=needle):
+        MapManager(config, robots=[1])
