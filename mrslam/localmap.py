@@ -15,6 +15,7 @@ The datasets live in :mod:`mrslam.datasets`, the multi-robot dealing in
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -32,6 +33,16 @@ __all__ = ["LocalMap", "Segment", "segment_run", "build_local_maps", "REFERENCE_
 #: Standard deviation (m, m, rad) of the prior that pins a segment's first pose
 #: to the origin: tight, so the map's covariances are relative to its reference.
 REFERENCE_PRIOR_SIGMA = 1e-6
+
+
+def _positive_real(value: object) -> bool:
+    """True for a finite real number > 0: Python or numpy ints and floats, not a bool (``True`` is no length)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value) and value > 0
+    except OverflowError:  # an int beyond float range
+        return False
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,11 +136,17 @@ def segment_run(data: "Dataset", segment_length: float = 40.0) -> list[Segment]:
     ----------
     data : Dataset
     segment_length : float
-        Metres of travel per segment, > 0.
+        Metres of travel per segment: a finite real number > 0 (numpy scalars
+        too; not a bool).
 
     Returns
     -------
     list[Segment]
+
+    Raises
+    ------
+    ValueError
+        If ``segment_length`` is not a finite real number > 0.
 
     Examples
     --------
@@ -139,8 +156,9 @@ def segment_run(data: "Dataset", segment_length: float = 40.0) -> list[Segment]:
     >>> [(s.start, s.end, s.full) for s in segment_run(d, 2.0)]
     [(0, 2, True), (2, 4, True), (4, 5, False)]
     """
-    if not (isinstance(segment_length, (int, float)) and math.isfinite(segment_length) and segment_length > 0):
+    if not _positive_real(segment_length):
         raise ValueError(f"segment_length must be a positive number of metres, got {segment_length!r}")
+    segment_length = float(segment_length)
     cum = data.cumulative_distance()
     n = len(cum)
     segments: list[Segment] = []
@@ -305,9 +323,11 @@ def build_local_maps(
     data : Dataset
         One robot's run.
     segment_length : float
-        Metres of travel per local map (the paper uses 40 m).
+        Metres of travel per local map (the paper uses 40 m): a finite real
+        number > 0 (numpy scalars too; not a bool).
     robot : int
-        Robot number written into each map's ``robot`` and ``key``.
+        Robot number written into each map's ``robot`` and ``key``: an
+        integer >= 1 (not a bool).
     progress : callable(done, total), optional
         Called after each map is built.
     keep_remainder : bool
@@ -315,7 +335,8 @@ def build_local_maps(
         ``segment_length``) becomes a last, shorter map.
     odometry_sigma_scale : float
         Multiplies the standard deviations of the data set's odometry (its
-        covariances by the square) in every segment's problem. 1 uses the data
+        covariances by the square) in every segment's problem: a finite real
+        number > 0 (numpy scalars too; not a bool). 1 uses the data
         set's own noise; Victoria Park's file states noise about ten times
         smaller than the drift its runs show, and its configuration sets 10
         (README, "Data and local maps": calibrated on same-robot revisits).
@@ -330,8 +351,9 @@ def build_local_maps(
     DataError
         If a segment's problem is indeterminate.
     ValueError
-        If ``segment_length`` or ``odometry_sigma_scale`` is not a positive
-        number, or ``odometry_sigma_scale`` squared is not finite and positive.
+        If ``segment_length`` or ``odometry_sigma_scale`` is not a finite
+        real number > 0 (a bool is not), ``odometry_sigma_scale`` squared is
+        not finite and positive, or ``robot`` is not an integer >= 1.
 
     Notes
     -----
@@ -352,8 +374,10 @@ def build_local_maps(
     import gtsam
 
     scale = odometry_sigma_scale
-    if isinstance(scale, bool) or not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+    if not _positive_real(scale):
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
+    if isinstance(robot, (bool, np.bool_)) or not isinstance(robot, numbers.Integral) or robot < 1:
+        raise ValueError(f"robot must be an integer >= 1, got {robot!r}")
     variance_scale = float(scale) * float(scale)  # not ** 2: that raises OverflowError instead of giving inf
     if not 0.0 < variance_scale < math.inf:
         raise ValueError(f"odometry_sigma_scale {scale!r}: its square (the covariance factor) is not finite, > 0")

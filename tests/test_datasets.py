@@ -227,6 +227,42 @@ def test_synthetic_rejects_bad_arguments():
         synthetic_park(detection_probability=1.5)
 
 
+@pytest.mark.parametrize("kwargs, name", [
+    ({"size": (10,)}, "size"),  # was a bare IndexError
+    ({"size": 160.0}, "size"),
+    ({"size": (160.0, -1.0)}, "size"),
+    ({"size": (160.0, True)}, "size"),
+    ({"odometry_sigmas": (0.1, 0.1)}, "odometry_sigmas"),  # was numpy's broadcast error
+    ({"odometry_sigmas": "abc"}, "odometry_sigmas"),
+    ({"seed": -1}, "seed"),  # was numpy's unnamed "expected non-negative integer"
+    ({"seed": 1.5}, "seed"),  # was the park of seed 1, with .seed == 1
+    ({"seed": True}, "seed"),
+    ({"robots": True}, "robots"),  # was one robot
+    ({"robots": 2.0}, "robots"),
+    ({"trees": "many"}, "trees"),  # was int()'s unnamed ValueError
+    ({"observe_every": np.bool_(True)}, "observe_every"),
+    ({"distance": True}, "distance"),
+    ({"distance": "far"}, "distance"),  # was numpy's isfinite TypeError
+    ({"range_sigma": float("nan")}, "range_sigma"),
+    ({"field_of_view": 10**400}, "field_of_view"),
+])
+def test_synthetic_names_the_argument_it_refuses(kwargs, name):
+    with pytest.raises(ValueError, match=f"^synthetic_park: {name} must be"):
+        synthetic_park(**{"distance": 20.0, **kwargs})
+
+
+def test_synthetic_takes_numpy_scalars_as_the_numbers_they_are():
+    ref = synthetic_park(robots=2, seed=3, distance=50.0)
+    same = synthetic_park(
+        robots=np.int64(2), seed=np.uint8(3), distance=np.float32(50.0), size=np.array([160.0, 120.0]),
+        odometry_sigmas=np.array([0.02, 0.01, 0.004]),
+    )
+    assert same.seed == 3 and type(same.seed) is int and same.size == ref.size
+    for a, b in zip(ref.runs, same.runs):
+        np.testing.assert_array_equal(a.odometry, b.odometry)
+        np.testing.assert_array_equal(a.observations, b.observations)
+
+
 # --- SE(2) helpers, with gtsam as the oracle -----------------------------------------------
 
 _pose = st.tuples(

@@ -151,6 +151,40 @@ def test_segment_run_cuts_by_distance():
         segment_run(d, 0.0)
 
 
+@pytest.mark.parametrize("length", [True, np.bool_(True), "40", float("inf"), -1.0, pytest.param(10**400, id="huge-int"), None])
+def test_segment_length_must_be_a_positive_real_not_a_bool(length):
+    # regression: True was taken as 1 m while numpy's int64(40) and float32(40) were refused
+    run = synthetic_park(robots=1, seed=2, distance=100.0).runs[0]
+    with pytest.raises(ValueError, match="segment_length"):
+        segment_run(run, length)
+    with pytest.raises(ValueError, match="segment_length"):
+        build_local_maps(run, length)
+
+
+def test_numpy_scalars_are_numbers_of_metres_and_scales():
+    run = synthetic_park(robots=1, seed=2, distance=100.0).runs[0]
+    expected = [(s.start, s.end, s.full) for s in segment_run(run, 40.0)]
+    for length in (40, np.int64(40), np.float32(40.0), np.float64(40.0)):
+        assert [(s.start, s.end, s.full) for s in segment_run(run, length)] == expected
+    ref = build_local_maps(run, 40.0, odometry_sigma_scale=2.0)
+    for scale in (2, np.int64(2), np.float32(2.0)):
+        maps = build_local_maps(run, np.int64(40), odometry_sigma_scale=scale)
+        assert [m.to_next_covariance.tobytes() for m in maps] == [m.to_next_covariance.tobytes() for m in ref]
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"odometry_sigma_scale": True}, "odometry_sigma_scale"),
+    ({"odometry_sigma_scale": "10"}, "odometry_sigma_scale"),
+    ({"robot": True}, "robot"),
+    ({"robot": 0}, "robot"),
+    ({"robot": 1.5}, "robot"),
+])
+def test_build_local_maps_names_a_bad_argument(kwargs, name):
+    run = synthetic_park(robots=1, seed=2, distance=40.0).runs[0]
+    with pytest.raises(ValueError, match=f"^{name} "):
+        build_local_maps(run, 30.0, **kwargs)
+
+
 def test_a_map_without_trees_is_just_an_edge():
     n = 6
     d = Dataset("bare", "test", np.arange(n), [[1.0, 0.0, 0.1]] * (n - 1), np.tile(np.eye(3) * 1e-4, (n - 1, 1, 1)),

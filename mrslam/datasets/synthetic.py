@@ -18,6 +18,8 @@ streams, so a seed fixes the park.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,10 +79,37 @@ class SyntheticPark:
         return {int(t): self.true_trees[i] for i, t in enumerate(self.tree_ids)}
 
 
-def _check_positive(**values) -> None:
-    for name, v in values.items():
-        if not (np.all(np.isfinite(v)) and np.all(np.asarray(v) > 0)):
-            raise ValueError(f"synthetic_park: {name} must be positive, got {v!r}")
+def _is_real(v: object) -> bool:
+    """A finite real number: Python or numpy ints and floats, not a bool."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an int beyond float range
+        return False
+
+
+def _positive(name: str, v: object) -> float:
+    if not (_is_real(v) and v > 0):
+        raise ValueError(f"synthetic_park: {name} must be a finite number > 0, got {v!r}")
+    return float(v)
+
+
+def _positive_tuple(name: str, v: object, n: int, what: str) -> tuple[float, ...]:
+    try:
+        items = tuple(v) if not isinstance(v, (str, bytes)) else None
+    except TypeError:  # not iterable
+        items = None
+    if items is None or len(items) != n or not all(_is_real(x) and x > 0 for x in items):
+        raise ValueError(f"synthetic_park: {name} must be {n} finite numbers > 0 ({what}), got {v!r}")
+    return tuple(float(x) for x in items)
+
+
+def _integer(name: str, v: object, low: int) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < low:
+        kind = "a positive integer" if low == 1 else f"an integer >= {low}"
+        raise ValueError(f"synthetic_park: {name} must be {kind}, got {v!r}")
+    return int(v)
 
 
 def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn_sigma: float) -> np.ndarray:
@@ -151,6 +180,16 @@ def synthetic_park(
     -------
     SyntheticPark
 
+    Raises
+    ------
+    ValueError
+        Naming the argument: ``robots``, ``trees`` and ``observe_every`` must
+        be integers >= 1 and ``seed`` an integer >= 0 (Python or numpy
+        integers; a bool or a float is refused, not truncated); ``size`` must
+        be two and ``odometry_sigmas`` three finite numbers > 0; every other
+        argument a finite number > 0 (numpy scalars too, not a bool), and
+        ``detection_probability`` at most 1.
+
     Examples
     --------
     >>> park = synthetic_park(robots=2, seed=3, distance=100.0)
@@ -159,16 +198,19 @@ def synthetic_park(
     >>> bool(np.allclose(park.runs[0].dead_reckoning()[0], 0.0))
     True
     """
-    if int(robots) != robots or robots < 1:
-        raise ValueError(f"synthetic_park: robots must be a positive integer, got {robots!r}")
-    if int(trees) != trees or trees < 1:
-        raise ValueError(f"synthetic_park: trees must be a positive integer, got {trees!r}")
-    if int(observe_every) != observe_every or observe_every < 1:
-        raise ValueError(f"synthetic_park: observe_every must be a positive integer, got {observe_every!r}")
-    _check_positive(
-        size=size, distance=distance, step_length=step_length, sensor_range=sensor_range,
-        field_of_view=field_of_view, odometry_sigmas=odometry_sigmas, bearing_sigma=bearing_sigma,
-        range_sigma=range_sigma, detection_probability=detection_probability,
+    robots = _integer("robots", robots, 1)
+    seed = _integer("seed", seed, 0)
+    trees = _integer("trees", trees, 1)
+    observe_every = _integer("observe_every", observe_every, 1)
+    size = _positive_tuple("size", size, 2, "width and height, metres")
+    odometry_sigmas = _positive_tuple("odometry_sigmas", odometry_sigmas, 3, "x m, y m, theta rad")
+    distance, step_length, sensor_range, field_of_view, bearing_sigma, range_sigma, detection_probability = (
+        _positive(name, value)
+        for name, value in (
+            ("distance", distance), ("step_length", step_length), ("sensor_range", sensor_range),
+            ("field_of_view", field_of_view), ("bearing_sigma", bearing_sigma), ("range_sigma", range_sigma),
+            ("detection_probability", detection_probability),
+        )
     )
     if detection_probability > 1:
         raise ValueError(f"synthetic_park: detection_probability must be in (0, 1], got {detection_probability!r}")
