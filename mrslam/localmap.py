@@ -306,6 +306,7 @@ def build_local_maps(
     *,
     keep_remainder: bool = True,
     odometry_sigma_scale: float = 1.0,
+    max_maps: int | None = None,
 ) -> list[LocalMap]:
     """Cut a run into local maps and solve each as its own SLAM problem.
 
@@ -329,7 +330,8 @@ def build_local_maps(
         Robot number written into each map's ``robot`` and ``key``: an
         integer >= 1 (not a bool).
     progress : callable(done, total), optional
-        Called after each map is built.
+        Called after each map is built; ``total`` is the number of maps this
+        call builds.
     keep_remainder : bool
         Whether the short stretch left at the end of the run (less than
         ``segment_length``) becomes a last, shorter map.
@@ -340,6 +342,10 @@ def build_local_maps(
         set's own noise; Victoria Park's file states noise about ten times
         smaller than the drift its runs show, and its configuration sets 10
         (README, "Data and local maps": calibrated on same-robot revisits).
+    max_maps : int, optional
+        Build only the first ``max_maps`` maps of the run (a non-negative
+        integer; ``None``: all). Each map is solved on its own, so these are
+        exactly the first maps a full build gives; the rest are never solved.
 
     Returns
     -------
@@ -353,7 +359,8 @@ def build_local_maps(
     ValueError
         If ``segment_length`` or ``odometry_sigma_scale`` is not a finite
         real number > 0 (a bool is not), ``odometry_sigma_scale`` squared is
-        not finite and positive, or ``robot`` is not an integer >= 1.
+        not finite and positive, ``robot`` is not an integer >= 1 or
+        ``max_maps`` is neither None nor an integer >= 0.
 
     Notes
     -----
@@ -378,6 +385,10 @@ def build_local_maps(
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
     if isinstance(robot, (bool, np.bool_)) or not isinstance(robot, numbers.Integral) or robot < 1:
         raise ValueError(f"robot must be an integer >= 1, got {robot!r}")
+    if max_maps is not None and (
+        isinstance(max_maps, (bool, np.bool_)) or not isinstance(max_maps, numbers.Integral) or max_maps < 0
+    ):
+        raise ValueError(f"max_maps must be None or an integer >= 0, got {max_maps!r}")
     variance_scale = float(scale) * float(scale)  # not ** 2: that raises OverflowError instead of giving inf
     if not 0.0 < variance_scale < math.inf:
         raise ValueError(f"odometry_sigma_scale {scale!r}: its square (the covariance factor) is not finite, > 0")
@@ -387,6 +398,8 @@ def build_local_maps(
     bounds = np.array([s.start for s in segments] + [data.num_poses], dtype=np.int64)
     cut = np.searchsorted(obs["pose"], bounds, side="left")
     parts = [(seg, obs[cut[k] : cut[k + 1]]) for k, seg in enumerate(segments) if keep_remainder or seg.full]
+    if max_maps is not None:
+        parts = parts[: int(max_maps)]
     noise = _NoiseCache(gtsam)
     maps: list[LocalMap] = []
     total = len(parts)

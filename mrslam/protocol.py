@@ -212,11 +212,17 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     ``maps_per_robot``, if not empty, keeps only the first so many of each
     robot's maps.
 
+    Only maps that are kept are built: a synthetic robot's first
+    ``maps_per_robot`` maps, and with ``remainder = "drop"`` Victoria Park's
+    first ``sum(maps_per_robot)``. Each local map is solved on its own, so
+    they are the maps a full build would give, bit for bit.
+
     Parameters
     ----------
     config : mrslam.config.Config
     progress : callable(done, total), optional
-        Called after each local map is built (``total`` over all runs).
+        Called after each local map is built; ``total`` is the number of maps
+        built over all runs, which is the number the stream keeps.
 
     Returns
     -------
@@ -245,9 +251,11 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     counts = tuple(config.protocol.maps_per_robot)
     if config.data.source == "victoria_park":
         data = victoria_park(config.data.path or None)
+        # the maps deal would drop are not built (if the data give fewer, deal says so)
+        limit = sum(int(c) for c in counts) if counts and config.protocol.remainder == "drop" else None
         t0 = time.perf_counter()
         maps = build_local_maps(
-            data, seg_len, robot=1, progress=progress, keep_remainder=keep, odometry_sigma_scale=odo
+            data, seg_len, robot=1, progress=progress, keep_remainder=keep, odometry_sigma_scale=odo, max_maps=limit
         )
         seconds = time.perf_counter() - t0
         by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
@@ -266,12 +274,12 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
         for r, (c, have) in enumerate(zip(counts, totals), start=1):
             if c > have:
                 raise ConfigError(f"[protocol] maps_per_robot: robot {r} needs {c} maps, its run gives {have}")
-    grand_total = sum(min(c, t) for c, t in zip(counts, totals)) if counts else sum(totals)
+    grand_total = sum(counts) if counts else sum(totals)
     done = 0
 
     def _progress(k: int, _total: int) -> None:
         if progress is not None:
-            progress(min(done + k, grand_total), grand_total)
+            progress(done + k, grand_total)
 
     by_robot: dict[int, list[LocalMap]] = {}
     truth: dict[MapKey, np.ndarray] = {}
@@ -279,11 +287,10 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     for r, run in enumerate(park.runs, start=1):
         t0 = time.perf_counter()
         maps = build_local_maps(
-            run, seg_len, robot=r, progress=_progress, keep_remainder=keep, odometry_sigma_scale=odo
+            run, seg_len, robot=r, progress=_progress, keep_remainder=keep, odometry_sigma_scale=odo,
+            max_maps=counts[r - 1] if counts else None,
         )
         seconds += time.perf_counter() - t0
-        if counts:
-            maps = maps[: counts[r - 1]]
         by_robot[r] = maps
         done += len(maps)
         true = park.true_poses[r - 1]

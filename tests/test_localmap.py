@@ -185,6 +185,23 @@ def test_build_local_maps_names_a_bad_argument(kwargs, name):
         build_local_maps(run, 30.0, **kwargs)
 
 
+def test_max_maps_builds_the_first_maps_of_a_full_build():
+    run = synthetic_park(robots=1, seed=2, distance=130.0).runs[0]
+    full = build_local_maps(run, 30.0)
+    calls = []
+    first = build_local_maps(run, 30.0, max_maps=2, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(1, 2), (2, 2)] and len(full) > 2
+    for a, b in zip(first, full):
+        assert a.key == b.key and a.pose_ids == b.pose_ids
+        assert a.to_next_covariance.tobytes() == b.to_next_covariance.tobytes()
+        assert a.trees.tobytes() == b.trees.tobytes() and a.trajectory.tobytes() == b.trajectory.tobytes()
+    assert len(build_local_maps(run, 30.0, max_maps=99)) == len(full)
+    assert build_local_maps(run, 30.0, max_maps=0) == []
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="max_maps"):
+            build_local_maps(run, 30.0, max_maps=bad)
+
+
 def test_a_map_without_trees_is_just_an_edge():
     n = 6
     d = Dataset("bare", "test", np.arange(n), [[1.0, 0.0, 0.1]] * (n - 1), np.tile(np.eye(3) * 1e-4, (n - 1, 1, 1)),

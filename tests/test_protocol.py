@@ -163,6 +163,45 @@ def test_load_stream_progress():
     assert calls == [(k, s.num_maps) for k in range(1, s.num_maps + 1)]
 
 
+def _same_map(a, b) -> bool:
+    arrays = ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory")
+    return (a.key, a.pose_ids, a.distance) == (b.key, b.pose_ids, b.distance) and \
+        _pose_vec(a.to_next).tobytes() == _pose_vec(b.to_next).tobytes() and \
+        all(np.asarray(getattr(a, n)).tobytes() == np.asarray(getattr(b, n)).tobytes() for n in arrays)
+
+
+def test_synthetic_counts_build_only_the_maps_kept():
+    # regression: maps_per_robot = (1, 1, 1, 1) built all 80 maps, reported 80 progress calls and timed them all
+    base = dataclasses.asdict(default_config("synthetic"))
+    base["protocol"]["maps_per_robot"] = [3, 1]
+    base["data"]["synthetic"].update(robots=2, distance=160.0)
+    config = config_from_dict(base)
+    calls = []
+    s = load_stream(config, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, 4) for k in range(1, 5)]
+    # the kept maps are those of a full build, bit for bit
+    park = synthetic_park(**config.data.synthetic.park_arguments())
+    for r, run in enumerate(park.runs, start=1):
+        full = build_local_maps(run, config.local_maps.segment_length, robot=r, keep_remainder=False,
+                                odometry_sigma_scale=config.local_maps.odometry_sigma_scale)
+        assert len(full) > len(s.maps_by_robot[r])
+        assert all(_same_map(a, b) for a, b in zip(s.maps_by_robot[r], full, strict=False))
+
+
+def test_victoria_park_builds_only_the_maps_dealt():
+    base = dataclasses.asdict(default_config("victoria_park"))
+    base["protocol"]["maps_per_robot"] = [5, 5]
+    calls = []
+    s = load_stream(config_from_dict(base), progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, 10) for k in range(1, 11)]
+    assert {r: len(ms) for r, ms in s.maps_by_robot.items()} == {1: 5, 2: 5}
+    # the remainder policies that keep every map still build every map
+    base["protocol"]["remainder"] = "last_robot"
+    calls.clear()
+    s = load_stream(config_from_dict(base), progress=lambda done, total: calls.append((done, total)))
+    assert s.num_maps == 99 and calls[-1] == (99, 99) and len(calls) == 99
+
+
 @pytest.mark.parametrize("module", ['mrslam.protocol'])
 def test_docstring_examples_run(module):
     import doctest
