@@ -131,10 +131,11 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     Examples
     --------
     >>> import tempfile
-    >>> with tempfile.NamedTemporaryFile("w", suffix=".txt", delete=False) as f:
-    ...     _ = f.write("ODOMETRY 0 1 1 0 0 1e-4 0 0 1e-4 0 1e-4\\n"
-    ...                 "LANDMARK 1 2 3 4 0.4 0 0.4\\n")
-    >>> d = read_dataset(f.name)
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "tiny.txt"
+    ...     _ = path.write_text("ODOMETRY 0 1 1 0 0 1e-4 0 0 1e-4 0 1e-4\\n"
+    ...                         "LANDMARK 1 2 3 4 0.4 0 0.4\\n")
+    ...     d = read_dataset(path)
     >>> d.pose_ids.tolist(), float(d.observations["range"][0])
     ([0, 1], 5.0)
     """
