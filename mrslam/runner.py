@@ -11,6 +11,7 @@ same graph, as the paper did (section V).
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, Callable
 
@@ -61,6 +62,23 @@ def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
     return same_weight, same_weight and as_set(batch) == as_set(inc)
 
 
+def _check_config(config: Any, need_sections: bool) -> None:
+    """Raise TypeError unless ``config`` is a configuration (a name or a path is not)."""
+    from .config import DEFAULT_CONFIG_NAMES
+
+    how = "mrslam.default_config(name) for a built-in one, mrslam.load_config(path) for a file"
+    if isinstance(config, (str, bytes, os.PathLike)):
+        hint = (
+            f"mrslam.default_config({config!r})" if isinstance(config, str) and config in DEFAULT_CONFIG_NAMES
+            else f"mrslam.load_config({os.fsdecode(config)!r})"
+        )
+        raise TypeError(f"replay: config must be a Config, not the {type(config).__name__} {config!r}; use {hint}")
+    missing = [s for s in ("data", "local_maps", "protocol") if not hasattr(config, s)] if need_sections else []
+    if config is None or missing:
+        lacks = f" (it has no {', '.join(missing)})" if config is not None and missing else ""
+        raise TypeError(f"replay: config must be a Config, got {type(config).__name__}{lacks}; use {how}")
+
+
 def replay(
     config: Any,
     verify: bool = False,
@@ -75,6 +93,8 @@ def replay(
     Parameters
     ----------
     config : mrslam.config.Config
+        From :func:`mrslam.default_config` (a built-in name) or
+        :func:`mrslam.load_config` (a file); a name or a path itself is refused.
     verify : bool
         After each submission compare the incremental basis with :func:`mrslam.mcb.depina`.
     on_step : callable(StepReport, MapManager), optional
@@ -92,6 +112,8 @@ def replay(
     ReplayResult
         ``summary`` has
 
+        - ``source``: ``"victoria_park"`` (with the file in brackets when
+          ``[data] path`` names one) or ``"synthetic"``;
         - ``maps`` (submissions), ``robots``, ``steps`` (protocol steps run);
         - ``fusions_accepted``: node fusions applied (strong overlaps, and the
           pairs that joined or followed a graph fusion), the sum of
@@ -113,6 +135,9 @@ def replay(
 
     Raises
     ------
+    TypeError
+        ``config`` is not a configuration (e.g. the string ``"victoria_park"``
+        or ``None``); the message says which function makes one.
     ValueError
         ``max_steps`` is not a positive integer.
 
@@ -126,6 +151,7 @@ def replay(
     from .manager import MapManager
     from .protocol import load_stream
 
+    _check_config(config, need_sections=stream is None)
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
         raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()
@@ -158,8 +184,7 @@ def replay(
             on_step(report, manager)
     c = manager.counters
     summary = {
-        # a Victoria Park-format file of the user's own is named, not passed off as the park
-        "source": f"{stream.source} ({config.data.path})" if getattr(getattr(config, "data", None), "path", "") else stream.source,
+        "source": _source(stream, config),
         "maps": len(steps),
         "robots": len(stream.maps_by_robot),
         "steps": steps_run,
@@ -186,3 +211,13 @@ def replay(
         "seconds": time.perf_counter() - t0,
     }
     return ReplayResult(summary=summary, steps=tuple(steps), manager=manager)
+
+
+def _source(stream: Any, config: Any) -> str:
+    """The stream's source; a Victoria Park-format file of the user's own is named, not passed off as the park.
+
+    Only Victoria Park reads ``[data] path``: the synthetic park is generated, so
+    naming a file there would claim a read that never happened.
+    """
+    path = getattr(getattr(config, "data", None), "path", "")
+    return f"{stream.source} ({path})" if path and stream.source == "victoria_park" else stream.source

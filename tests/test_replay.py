@@ -136,3 +136,32 @@ def test_summary_names_a_data_file_of_the_users_own(tmp_path):
     res = mrslam.replay(config_from_dict({"data": {"path": str(own)}}), max_steps=1)
     assert res.summary["source"] == f"victoria_park ({own})"
     assert mrslam.replay(mrslam.default_config(), max_steps=1).summary["source"] == "victoria_park"
+
+
+def test_a_synthetic_summary_does_not_claim_a_data_file():
+    # regression: [data] path = "does_not_exist.txt" gave source 'synthetic (does_not_exist.txt)', a file never read
+    import dataclasses
+
+    from mrslam.config import config_from_dict
+
+    base = dataclasses.asdict(mrslam.default_config("synthetic"))
+    base["data"]["path"] = "does_not_exist.txt"
+    res = mrslam.replay(config_from_dict(base), max_steps=1)
+    assert res.summary["source"] == "synthetic"
+
+
+@pytest.mark.parametrize("config, hint", [
+    ("victoria_park", r"mrslam\.default_config\('victoria_park'\)"),
+    ("my.toml", r"mrslam\.load_config\('my\.toml'\)"),
+    (None, r"default_config\(name\).*load_config\(path\)"),
+    (42, r"got int.*default_config\(name\)"),
+])
+def test_replay_says_it_takes_a_config(config, hint):
+    # regression: a bare AttributeError: 'str' object has no attribute 'local_maps'
+    with pytest.raises(TypeError, match=r"^replay: config must be a Config.*" + hint):
+        mrslam.replay(config)
+
+
+def test_replay_names_a_path_object_as_a_file_to_load(tmp_path):
+    with pytest.raises(TypeError, match="load_config"):
+        mrslam.replay(tmp_path / "my.toml")
