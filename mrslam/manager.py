@@ -40,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import numbers
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
@@ -138,6 +139,23 @@ def _robots_from_config(config: Any) -> frozenset[int] | None:
     return None
 
 
+def _real_array(value: Any) -> np.ndarray | None:
+    """``value`` as a new float array, or None unless it holds real numbers only (no text, complex, bools)."""
+    try:
+        a = np.array(value)
+    except (TypeError, ValueError):  # ragged nesting
+        return None
+    return a.astype(float) if a.dtype.kind in "iuf" else None
+
+
+def _shown(value: Any) -> str:
+    """A short one-line description of a refused argument: an array's shape and dtype, else its repr."""
+    if hasattr(value, "shape") and hasattr(value, "dtype"):
+        return f"shape {tuple(value.shape)} {value.dtype}"
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _mahalanobis(innovation: np.ndarray, covariance: np.ndarray) -> float:
     return float(innovation @ np.linalg.solve(covariance, innovation))
 
@@ -155,6 +173,17 @@ class MapManager:
     robots : iterable of int, optional
         The robots allowed to submit (default: from ``config.protocol``;
         if the config does not say, any robot).
+
+    Attributes
+    ----------
+    counters : collections.Counter
+        Running totals over the submissions and proposals (one that raises
+        adds nothing: its transaction restores them): ``maps``, ``fusions_accepted`` (node fusions
+        applied), ``loop_closures``, ``chords`` (loop closures that became new
+        basis chords), ``fusions_rejected``, ``fusions_redundant``,
+        ``graph_fusions`` and ``pairs_queued`` (cross-graph pairs that were
+        put on the waiting list, ever; :attr:`pending` holds those still
+        waiting, which is the replay summary's ``pairs_pending``).
 
     Examples
     --------
@@ -235,15 +264,25 @@ class MapManager:
 
     @property
     def submissions(self) -> int:
+        """How many maps :meth:`submit` has accepted (a refused submission does not count)."""
         return self._submissions
 
     @property
     def maps(self) -> Mapping[MapKey, LocalMap]:
+        """Every accepted map by key, in submission order: the manager's copies (read-only arrays).
+
+        A new dict at each call; fused maps are still listed under their own key
+        (:meth:`node_of` gives the node that holds them).
+        """
         return dict(self._maps)
 
     @property
     def factors(self) -> Mapping[int, PoseFactor]:
-        """Every factor of the GTSAM map, by id (branches, fusions, root priors)."""
+        """Every factor of the GTSAM map, by id: branches, fusions, loop closures and root priors.
+
+        A new dict at each call (``PoseFactor.kind`` says which is which); an
+        absorbed graph's root prior is gone once its graph fuses into another.
+        """
         return dict(self._factors)
 
     @property
@@ -273,7 +312,14 @@ class MapManager:
         Returns
         -------
         float
-            In [0, 1]; 1 when the two nodes saw exactly the same trees (or are one node).
+            In [0, 1]: 1.0 when ``a`` and ``b`` are in one node (whatever its
+            trees) or their two nodes saw exactly the same trees; 0.0 when the
+            two nodes share no tree (two distinct nodes without trees too).
+
+        Raises
+        ------
+        UnknownKeyError
+            ``a`` or ``b`` was not submitted.
 
         Notes
         -----
@@ -282,8 +328,11 @@ class MapManager:
         ``fuse_overlap``; below it, it becomes a loop closure. O(trees of the
         two nodes).
         """
-        ta, tb = self._node_trees[self.node_of(a)], self._node_trees[self.node_of(b)]
-        return len(ta & tb) / max(1, len(ta | tb))
+        na, nb = self.node_of(a), self.node_of(b)
+        if na == nb:
+            return 1.0
+        ta, tb = self._node_trees[na], self._node_trees[nb]
+        return len(ta & tb) / len(ta | tb) if ta or tb else 0.0
 
     def root_of(self, key: MapKey) -> MapKey:
         """Root key of the graph a map belongs to."""
@@ -376,6 +425,10 @@ class MapManager:
                 raise SubmitError(f"{where}: {name} is not an array ({e})") from None
             a.setflags(write=False)
             fields[name] = a
+        for name, shape in (("to_next_covariance", "(3, 3)"), ("tree_covariances", "(k, 2, 2)")):
+            a = fields[name]
+            if a.dtype.kind not in "iuf":  # complex, text, bool, objects: astype(float) would drop or fail
+                raise SubmitError(f"{where}: {name} must be a {shape} array of real numbers, got shape {a.shape} {a.dtype}")
         try:
             check_conditioning(fields["to_next_covariance"].astype(float), (3, 3), "to_next_covariance")
         except (TypeError, ValueError) as e:
@@ -434,7 +487,9 @@ class MapManager:
         local_map : LocalMap
             The next map of its robot (indices 0, 1, 2, ... per robot).
         step : int
-            Protocol step, for the report only.
+            Protocol step (0-based), for the report only; -1, the default,
+            outside a protocol. An integer >= -1 (numpy integers too; not a
+            bool, not a float).
 
         Returns
         -------
@@ -443,7 +498,8 @@ class MapManager:
         Raises
         ------
         SubmitError
-            Unknown robot, repeated or out-of-order index, non-finite or
+            ``step`` is not an integer >= -1 (named in the message);
+            unknown robot, repeated or out-of-order index, non-finite or
             implausible (beyond ``MAX_COORDINATE``) transform or trees,
             negative tree ids, covariance not symmetric positive definite or
             ill-conditioned (:func:`mrslam.backend.factors.check_conditioning`);
@@ -461,6 +517,8 @@ class MapManager:
         The stored map is a copy with read-only arrays: changing the caller's
         arrays afterwards changes nothing here.
         """
+        if isinstance(step, (bool, np.bool_)) or not isinstance(step, numbers.Integral) or step < -1:
+            raise SubmitError(f"submit: step must be an integer >= -1 (the protocol step; -1 outside one), got {step!r}")
         m = self._validate(local_map)
         where = f"local map {m.key}"
         try:
@@ -530,8 +588,9 @@ class MapManager:
         Whether an accepted same-graph match fuses the maps or becomes a loop
         closure follows ``fuse_overlap``, as for overlap candidates.
 
-        Raises ``ValueError`` for a malformed proposal (non-finite, beyond
-        ``MAX_COORDINATE``, covariance failing
+        Raises ``ValueError`` for a malformed proposal, naming ``measured`` or
+        ``covariance`` (not real numbers, e.g. text or complex; non-finite;
+        beyond ``MAX_COORDINATE``; covariance failing
         :func:`mrslam.backend.factors.check_conditioning`) and
         :class:`~mrslam.errors.GraphError` if applying it fails; the manager is
         then unchanged (transactional, as :meth:`submit`).
@@ -539,13 +598,17 @@ class MapManager:
         a, b = self._known(a), self._known(b)
         if a == b:
             raise ValueError(f"propose_fusion: a map cannot fuse with itself ({a})")
+        where = f"propose_fusion {a}–{b}"
         # copies: the caller may reuse its buffers (a pending pair keeps them)
-        z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else np.array(measured, float)
-        if z.shape != (3,) or not np.isfinite(z).all():
-            raise ValueError(f"propose_fusion {a}–{b}: measured must be a finite (x, y, theta)")
+        z = as_xyt(measured) if isinstance(measured, gtsam.Pose2) else _real_array(measured)
+        if z is None or z.shape != (3,) or not np.isfinite(z).all():
+            raise ValueError(f"{where}: measured must be a gtsam.Pose2 or a finite (x, y, theta), got {_shown(measured)}")
         if math.hypot(z[0], z[1]) > MAX_COORDINATE:
-            raise ValueError(f"propose_fusion {a}–{b}: measured translation exceeds {MAX_COORDINATE:.0e} m")
-        cov = np.array(check_conditioning(covariance, (3, 3), f"propose_fusion {a}–{b}: covariance"))
+            raise ValueError(f"{where}: measured translation exceeds {MAX_COORDINATE:.0e} m")
+        cov = _real_array(covariance)
+        if cov is None:
+            raise ValueError(f"{where}: covariance must be a (3, 3) array of real numbers, got {_shown(covariance)}")
+        cov = np.array(check_conditioning(cov, (3, 3), f"{where}: covariance"))
         try:
             with self._transaction():
                 return self._decide(a, b, z, cov, 0, 0.0, _Step())
@@ -720,7 +783,7 @@ class MapManager:
         group, worst = self._agreeing_pairs(pair)
         if len(group) < self.min_paired_nodes:
             self._pending.append(pair)
-            self.counters["pairs_pending"] += 1
+            self.counters["pairs_queued"] += 1
             return FusionCandidate(
                 a, b, kind, shared, ratio, worst if len(group) > 1 else None, self.threshold, "pending",
                 f"{len(group)} of {self.min_paired_nodes} agreeing pairs",
@@ -1019,7 +1082,7 @@ class MapManager:
         if not isinstance(covariances, (bool, np.bool_)):
             raise ValueError(f"regional_map: covariances must be True or False, got {covariances!r}")
         if cycle_basis not in ("minimum", "fundamental", "all"):
-            raise ValueError(f"cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
+            raise ValueError(f"regional_map: cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
         try:
             check_region_arguments(hops, radius)
         except ValueError as e:

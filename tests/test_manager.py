@@ -115,6 +115,18 @@ def _bad_inputs(stream, mgr):
         "huge distance": (dataclasses.replace(nxt, distance=10**400), "distance must be a finite number.*401 digits"),
         "complex trajectory": (dataclasses.replace(nxt, trajectory=np.asarray(nxt.trajectory) + 0j), r"\(p, 3\) array"),
         "complex trees": (dataclasses.replace(nxt, trees=np.asarray(nxt.trees) + 0j), r"\(k, 2\) array"),
+        # regression: complex covariances passed (their real part was checked) and were stored as complex128
+        "complex covariance": (
+            dataclasses.replace(nxt, to_next_covariance=np.asarray(nxt.to_next_covariance) + 1e3j * np.eye(3)),
+            r"to_next_covariance must be a \(3, 3\) array of real numbers.*complex",
+        ),
+        "complex tree covariances": (
+            dataclasses.replace(nxt, tree_covariances=np.asarray(nxt.tree_covariances) + 5j),
+            r"tree_covariances must be a \(k, 2, 2\) array of real numbers.*complex",
+        ),
+        # regression: "could not convert string to float", naming no field
+        "text covariance": (dataclasses.replace(nxt, to_next_covariance="abc"), "to_next_covariance must be"),
+        "bool covariance": (dataclasses.replace(nxt, to_next_covariance=np.eye(3, dtype=bool)), "to_next_covariance must be"),
     }
 
 
@@ -124,7 +136,8 @@ def _bad_inputs(stream, mgr):
      "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
      "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
      "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance",
-     "huge distance", "complex trajectory", "complex trees"],
+     "huge distance", "complex trajectory", "complex trees", "complex covariance", "complex tree covariances",
+     "text covariance", "bool covariance"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
@@ -141,6 +154,80 @@ def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     mgr.submit(vp_stream.order[40][1])
     ref = _manager_after(vp_stream, 41)
     assert snapshot(mgr, counters=False) == snapshot(ref, counters=False)
+
+
+@pytest.mark.parametrize("step", [1.9, True, np.bool_(False), "two", None, -2, 2.0])
+def test_a_bad_step_is_refused_up_front_and_changes_nothing(vp_stream, step):
+    # regression: step=1.9 and step=True were reported as step 1; "two" failed inside the
+    # transaction with int()'s message, naming neither the argument nor the map
+    mgr = _manager_after(vp_stream, 10)
+    before = snapshot(mgr)
+    with pytest.raises(SubmitError, match=rf"^submit: step must be an integer >= -1.*got {re.escape(repr(step))}$"):
+        mgr.submit(vp_stream.order[10][1], step=step)
+    assert snapshot(mgr) == before
+    report = mgr.submit(vp_stream.order[10][1], step=np.int64(3))
+    assert report.step == 3 and type(report.step) is int
+
+
+@pytest.mark.parametrize("measured, covariance, name", [
+    ("abc", np.eye(3), "measured"),  # regression: a bare "could not convert string to float"
+    (np.zeros(3) + 1j, np.eye(3), "measured"),  # regression: the imaginary part was dropped with a warning
+    ([0.0, [1.0], 2.0], np.eye(3), "measured"),
+    (np.zeros(3), "abc", "covariance"),
+    (np.zeros(3), np.eye(3) + 1j, "covariance"),
+    (np.zeros(3), np.eye(3, dtype=bool), "covariance"),
+])
+def test_a_malformed_proposal_names_the_argument_and_changes_nothing(vp_stream, measured, covariance, name):
+    import warnings
+
+    mgr = _manager_after(vp_stream, 10)
+    before = snapshot(mgr)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's ComplexWarning is not an answer
+        with pytest.raises(ValueError, match=rf"^propose_fusion r1:0–r2:0: {name} must be"):
+            mgr.propose_fusion("r1:0", "r2:0", measured, covariance)
+    assert snapshot(mgr) == before
+
+
+def test_counters_count_queued_pairs_and_pending_lists_those_still_waiting(vp_stream):
+    # the running total and the pairs still waiting had one name, pairs_pending, for two meanings
+    res = replay(default_config("victoria_park"), stream=vp_stream, max_steps=3)
+    mgr = res.manager
+    queued = sum(c.decision == "pending" for r in res.steps for c in r.candidates)
+    assert mgr.counters["pairs_queued"] == queued > len(mgr.pending) == res.summary["pairs_pending"]
+    assert "pairs_pending" not in mgr.counters
+
+
+def test_node_overlap_of_one_node_is_one_even_without_trees():
+    # regression: node_overlap(k, k) of a map without trees was 0.0; its docstring promises 1
+    def bare(robot, index):
+        return LocalMap(robot, index, MapKey(robot, index), gtsam.Pose2(10, 0, 0), np.eye(3) * 0.01,
+                        np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, int), np.zeros((1, 3)), 10.0)
+
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])
+    for m in (bare(1, 0), bare(1, 1), bare(2, 0)):
+        mgr.submit(m)
+    assert mgr.node_overlap("r1:0", "r1:0") == 1.0
+    assert mgr.node_overlap("r1:0", "r1:1") == 0.0 == mgr.node_overlap("r1:0", "r2:0")
+
+
+def test_node_overlap_is_jaccard_of_the_nodes_and_one_within_a_node(vp_stream):
+    mgr = _manager_after(vp_stream, 40)
+    fused = next(n for n in mgr.basis.graph() if len(mgr.members(n)) > 1)
+    a, b = mgr.members(fused)[:2]
+    assert mgr.node_overlap(a, b) == 1.0 == mgr.node_overlap(a, a)
+    u, v = next(iter(mgr.basis.graph().edges))
+    ta, tb = (set().union(*(mgr.maps[k].tree_ids.tolist() for k in mgr.members(n))) for n in (u, v))
+    assert mgr.node_overlap(u, v) == len(ta & tb) / len(ta | tb)
+
+
+def test_the_manager_reads_are_documented():
+    for name in ("basis", "submissions", "maps", "factors", "pending", "counters"):
+        attr = getattr(MapManager, name, None)
+        doc = attr.__doc__ if isinstance(attr, property) else MapManager.__doc__
+        assert doc and (isinstance(attr, property) or f"{name} :" in doc), name
+    # loop closures are factors too (the docstring listed branches, fusions and root priors only)
+    assert "loop closures" in MapManager.factors.__doc__
 
 
 def test_unknown_keys_raise_clear_errors(vp_stream):
@@ -509,7 +596,7 @@ def test_submit_keeps_its_own_read_only_copy_of_the_arrays():
     [({"radius": float("nan")}, "radius"), ({"radius": float("inf")}, "radius"), ({"radius": -1.0}, "radius"),
      ({"radius": "5"}, "radius"), ({"radius": True}, "radius"), ({"hops": 1.5}, "hops"), ({"hops": True}, "hops"),
      ({"hops": "2"}, "hops"), ({"hops": -1}, "hops"), ({"hops": float("nan")}, "hops"),
-     ({"hops": 2, "radius": "x"}, "radius")],
+     ({"hops": 2, "radius": "x"}, "radius"), ({"cycle_basis": "nope"}, "cycle_basis")],
 )
 def test_regional_map_refuses_bad_hops_and_radius(vp_stream, kwargs, name):
     mgr = _manager_after(vp_stream, 20)
