@@ -9,7 +9,7 @@ submitted map) and the CLI (which prints and serialises them with
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any, Hashable, Literal, Mapping
+from typing import Any, Hashable, Iterator, Literal, Mapping
 
 import numpy as np
 
@@ -22,6 +22,40 @@ __all__ = [
     "ReplayResult",
     "to_jsonable",
 ]
+
+
+class _ReadOnlyMapping(Mapping):
+    """A mapping that cannot change, hashable when its values are (a frozen report's dicts).
+
+    Equal to any mapping with the same items (a plain ``dict`` included), and
+    picklable, unlike :class:`types.MappingProxyType`.
+    """
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping = ()) -> None:
+        object.__setattr__(self, "_items", dict(items))
+
+    def __getitem__(self, key):
+        return self._items[key]
+
+    def __iter__(self) -> Iterator:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(frozenset(self._items.items()))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"{type(self).__name__} is read-only")
+
+    def __reduce__(self):
+        return (type(self), (self._items,))
+
+    def __repr__(self) -> str:
+        return repr(self._items)
 
 
 @dataclass(frozen=True)
@@ -137,6 +171,12 @@ class StepReport:
         How many of them became a new basis chord (the others joined an existing
         basis edge between the same two nodes).
 
+    Notes
+    -----
+    A report is immutable: ``basis_stats`` and ``timings`` are read-only
+    copies of the mappings it was given (equal to the same ``dict``), so a
+    report is hashable and equal reports hash alike.
+
     Examples
     --------
     >>> from mrslam import MapManager, default_config
@@ -171,6 +211,11 @@ class StepReport:
     timings: Mapping[str, float] = field(default_factory=dict)
     loop_closures: tuple[tuple[Hashable, Hashable], ...] = ()
     chords_added: int = 0
+
+    def __post_init__(self) -> None:
+        # frozen all the way down: a dict field would make the report unhashable and editable
+        for name in ("basis_stats", "timings"):
+            object.__setattr__(self, name, _ReadOnlyMapping(getattr(self, name)))
 
     @property
     def accepted(self) -> int:
@@ -279,6 +324,9 @@ class RegionalMap:
 class ReplayResult:
     """Result of :func:`mrslam.replay`: ``summary`` dict, every ``StepReport``, the ``manager``.
 
+    :func:`to_jsonable` gives ``summary`` and ``steps``; the manager, a live
+    object, is left out (its state is what ``summary`` and ``steps`` report).
+
     Examples
     --------
     >>> import mrslam
@@ -294,11 +342,14 @@ class ReplayResult:
 
     summary: Mapping[str, Any]
     steps: tuple[StepReport, ...]
-    manager: Any
+    manager: Any = field(metadata={"json": False})
 
 
 def to_jsonable(obj: Any) -> Any:
     """Convert reports (dataclasses, numpy arrays, gtsam poses, keys) to JSON-ready data.
+
+    A dataclass becomes a dict of its fields, except fields marked
+    ``metadata={"json": False}`` (``ReplayResult.manager``).
 
     Examples
     --------
@@ -316,7 +367,7 @@ def to_jsonable(obj: Any) -> Any:
     if is_dataclass(obj) and not isinstance(obj, type):
         if type(obj).__name__ == "MapKey":
             return str(obj)
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj)}
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj) if f.metadata.get("json", True)}
     if isinstance(obj, Mapping):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple, set, frozenset)):

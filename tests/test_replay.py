@@ -165,3 +165,36 @@ def test_replay_says_it_takes_a_config(config, hint):
 def test_replay_names_a_path_object_as_a_file_to_load(tmp_path):
     with pytest.raises(TypeError, match="load_config"):
         mrslam.replay(tmp_path / "my.toml")
+
+
+def test_step_reports_are_immutable_and_hashable(vp):
+    # regression: StepReport was frozen with eq, but hash() raised "unhashable type: 'dict'"
+    # and its timings / basis_stats dicts could be edited in place
+    import copy
+    import pickle
+
+    report = vp[0].steps[-1]
+    assert hash(report) == hash(copy.deepcopy(report)) and report == pickle.loads(pickle.dumps(report))
+    assert len(set(vp[0].steps)) == len(vp[0].steps)
+    for mapping in (report.timings, report.basis_stats):
+        with pytest.raises(TypeError):
+            mapping["solve"] = 0.0
+        assert mapping == dict(mapping) and dict(mapping) == mapping
+    assert set(report.timings) == {"match", "basis", "solve", "total"}
+    # built from a dict the caller keeps: changing the dict afterwards changes nothing
+    import dataclasses
+
+    timings = dict(report.timings)
+    again = dataclasses.replace(report, timings=timings)
+    timings["solve"] = -1.0
+    assert again == report and hash(again) == hash(report)
+
+
+def test_a_replay_result_as_json_leaves_the_manager_out(vp):
+    # regression: "manager": "<mrslam.manager.MapManager object at 0x...>"
+    import json
+
+    data = to_jsonable(vp[0])
+    assert set(data) == {"summary", "steps"}
+    assert data["summary"]["maps"] == 99 and len(data["steps"]) == 99
+    json.dumps(data)
