@@ -202,6 +202,22 @@ def test_victoria_park_builds_only_the_maps_dealt():
     assert s.num_maps == 99 and calls[-1] == (99, 99) and len(calls) == 99
 
 
+@pytest.mark.parametrize("source, counts, message", [
+    ("synthetic", (-1, 20, 20, 20), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # was 79 maps
+    ("synthetic", (0, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # robot 1 had none
+    ("synthetic", (1.5, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),
+    ("victoria_park", (-10,), "maps per robot must be positive counts"),
+])
+def test_bad_counts_of_a_config_built_in_python_are_config_errors(source, counts, message):
+    from types import SimpleNamespace
+
+    config = dataclasses.replace(
+        default_config(source), protocol=SimpleNamespace(maps_per_robot=counts, remainder="drop")
+    )
+    with pytest.raises(ConfigError, match=message):
+        load_stream(config)
+
+
 @pytest.mark.parametrize("module", ['mrslam.protocol'])
 def test_docstring_examples_run(module):
     import doctest
