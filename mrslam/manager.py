@@ -41,6 +41,7 @@ import contextlib
 import dataclasses
 import math
 import numbers
+import operator
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
@@ -160,6 +161,24 @@ def _mahalanobis(innovation: np.ndarray, covariance: np.ndarray) -> float:
     return float(innovation @ np.linalg.solve(covariance, innovation))
 
 
+def _setting(section: Any, name: str, key: str, default: Any, kind: type, ok: Any, rule: str) -> Any:
+    """``section.key`` (or ``default``) as an ``int`` or finite ``float`` that passes ``ok``;
+    else a ConfigError naming ``[name] key``. Bools are not numbers here."""
+    value = _cfg(section, key, default)
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        v = operator.index(value) if kind is int else float(value) if isinstance(value, numbers.Real) else None
+    except TypeError:
+        v = None
+    if v is None:
+        what = "an integer" if kind is int else "a real number"
+        raise ConfigError(f"[{name}] {key} must be {what}, got {value!r}")
+    if (kind is float and not math.isfinite(v)) or not ok(v):
+        raise ConfigError(f"[{name}] {key} {rule}, got {value!r}")
+    return v
+
+
 class MapManager:
     """The central manager of section IV: fuses local maps and graphs, keeps the MCB and the GTSAM map.
 
@@ -206,28 +225,31 @@ class MapManager:
         solver = getattr(config, "solver", None)
         regional = getattr(config, "regional", None)
         self.config = config
-        self.min_shared_trees = int(_cfg(fusion, "min_shared_trees", 4))
-        self.min_shared_ratio = float(_cfg(fusion, "min_shared_ratio", 0.3))
-        self.fuse_overlap = float(_cfg(fusion, "fuse_overlap", 0.5))
-        if not 0.0 < self.fuse_overlap <= 1.0:
-            raise ValueError(f"fuse_overlap must be in (0, 1], got {self.fuse_overlap!r}")
-        self.confidence = float(_cfg(fusion, "confidence", 0.99))
-        self.min_paired_nodes = int(_cfg(fusion, "min_paired_nodes", 2))
-        self.regional_hops = int(_cfg(regional, "hops", 2))
-        self.relinearize_threshold = float(_cfg(solver, "relinearize_threshold", 0.01))
-        self.relinearize_skip = int(_cfg(solver, "relinearize_skip", 1))
-        # load_config checks these too; a config built in Python reaches iSAM2 as is
-        # (relinearize_skip = 0 kills the process with SIGFPE inside gtsam)
-        if not 1 <= self.relinearize_skip <= C_INT_MAX:
-            raise ConfigError(
-                f"[solver] relinearize_skip must be in [1, {C_INT_MAX}] (iSAM2 takes a C int), "
-                f"got {self.relinearize_skip!r}"
-            )
-        if not (math.isfinite(self.relinearize_threshold) and self.relinearize_threshold >= 0):
-            raise ConfigError(f"[solver] relinearize_threshold must be finite and >= 0, got {self.relinearize_threshold!r}")
-        if self.regional_hops < 0:
-            raise ConfigError(f"[regional] hops must be >= 0, got {self.regional_hops!r}")
-        sig = np.asarray(_cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001)), float)
+        # load_config checks these too; a config built in Python (a SimpleNamespace,
+        # dataclasses.replace) reaches the manager as is: check what is read here
+        # (relinearize_skip = 0 killed the process with SIGFPE inside gtsam)
+        self.min_shared_trees = _setting(fusion, "fusion", "min_shared_trees", 4, int, lambda v: v >= 2, "must be >= 2")
+        self.min_shared_ratio = _setting(
+            fusion, "fusion", "min_shared_ratio", 0.3, float, lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]"
+        )
+        self.fuse_overlap = _setting(fusion, "fusion", "fuse_overlap", 0.5, float, lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
+        self.confidence = _setting(fusion, "fusion", "confidence", 0.99, float, lambda v: 0.0 < v < 1.0, "must be in (0, 1)")
+        self.min_paired_nodes = _setting(fusion, "fusion", "min_paired_nodes", 2, int, lambda v: v >= 1, "must be >= 1")
+        self.regional_hops = _setting(regional, "regional", "hops", 2, int, lambda v: v >= 0, "must be >= 0")
+        self.relinearize_threshold = _setting(
+            solver, "solver", "relinearize_threshold", 0.01, float, lambda v: v >= 0.0, "must be finite and >= 0"
+        )
+        self.relinearize_skip = _setting(
+            solver, "solver", "relinearize_skip", 1, int, lambda v: 1 <= v <= C_INT_MAX,
+            f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int)",
+        )
+        raw = _cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001))
+        try:
+            sig = np.array(raw, dtype=float)
+        except (TypeError, ValueError):
+            sig = np.zeros(0)
+        if isinstance(raw, (str, bytes)) or sig.shape != (3,) or not (np.isfinite(sig).all() and (sig > 0).all()):
+            raise ConfigError(f"[solver] root_prior_sigmas must be three positive numbers (x m, y m, theta rad), got {raw!r}")
         self.root_prior_covariance = np.diag(sig**2)
         self.threshold = chi2_quantile(self.confidence, 3)
         if alignment_inflation != "trees" and not (float(alignment_inflation) >= 1.0):

@@ -659,3 +659,29 @@ def test_a_config_built_in_python_is_checked_before_it_reaches_isam2(config, nee
     # relinearize_skip = 0 used to kill the process (SIGFPE in gtsam) at the first submit
     with pytest.raises(ConfigError, match=needle):
         MapManager(config, robots=[1])
+
+
+@pytest.mark.parametrize(
+    "section, values, needle",
+    [
+        ("fusion", {"min_shared_trees": 2.7}, "min_shared_trees must be an integer"),
+        ("fusion", {"min_shared_trees": 1}, "min_shared_trees must be >= 2"),
+        ("fusion", {"min_paired_nodes": True}, "min_paired_nodes must be an integer"),
+        ("fusion", {"confidence": 1.5}, "confidence must be in (0, 1)"),
+        ("fusion", {"min_shared_ratio": "0.3"}, "min_shared_ratio must be a real number"),
+        ("fusion", {"fuse_overlap": 0.0}, "fuse_overlap must be in (0, 1]"),
+        ("solver", {"root_prior_sigmas": (0.001, 0.001)}, "root_prior_sigmas must be three positive"),
+        ("solver", {"root_prior_sigmas": (0.001, 0.001, -1.0)}, "root_prior_sigmas must be three positive"),
+        ("regional", {"hops": 1.5}, "hops must be an integer"),
+    ],
+)
+def test_every_setting_the_manager_reads_is_checked(section, values, needle):
+    # int() used to turn 2.7 into 2 and True into 1 without a word
+    with pytest.raises(ConfigError) as err:
+        MapManager(SimpleNamespace(**{section: SimpleNamespace(**values)}), robots=[1])
+    assert f"[{section}] {needle}" in str(err.value)
+
+
+def test_numpy_settings_are_numbers():
+    mgr = MapManager(SimpleNamespace(fusion=SimpleNamespace(min_shared_trees=np.int64(5), confidence=np.float32(0.95))))
+    assert mgr.min_shared_trees == 5 and isinstance(mgr.min_shared_trees, int) and abs(mgr.confidence - 0.95) < 1e-6
