@@ -568,8 +568,12 @@ def _cmd_region(args, out: _Out) -> int:
         _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
     )
     manager = result.manager
-    if args.center not in manager.maps and args.steps is not None:
-        raise MrslamError(f"map {args.center} has not been submitted in the first {args.steps} protocol steps (--steps)")
+    if args.center not in manager.maps:
+        robot = args.center.robot
+        count = sum(1 for k in manager.maps if k.robot == robot)
+        has = f"robot {robot} submitted r{robot}:0..r{robot}:{count - 1}" if count else f"robot {robot} submitted no map"
+        where = f"in the first {args.steps} protocol steps (--steps)" if args.steps is not None else "in the replay"
+        raise MrslamError(f"--center {args.center}: not submitted {where}; {has}")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
     if args.json:

@@ -704,4 +704,12 @@ def test_region_center_of_a_robot_the_config_lacks_is_refused_before_the_replay(
 
 def test_region_center_beyond_steps_says_so(capsys):
     assert main(["region", "--center", "r1:5", "--steps", "2", "--quiet"]) == 2
-    assert "has not been submitted in the first 2 protocol steps" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--center r1:5: not submitted in the first 2 protocol steps (--steps)" in err, err
+    assert "robot 1 submitted r1:0..r1:1" in err, err
+
+
+def test_region_center_the_replay_never_submitted_names_the_option(capsys):
+    assert main(["region", "--center", "r1:500", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submitted r1:0..r1:20" in err, err
