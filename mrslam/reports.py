@@ -149,7 +149,10 @@ class StepReport:
     node : Hashable
         The basis node the map ended up in (``key`` unless it was fused into another).
     candidates : tuple[FusionCandidate, ...]
-        Every fusion candidate examined.
+        Every fusion candidate examined, in order, with the decision taken when it
+        was examined: a cross-graph pair that had to wait is ``"pending"`` even when
+        a later candidate of the same step then fused the two graphs with it
+        (``graph_fusions`` lists every pair a graph fusion used).
     fusions : tuple[tuple[Hashable, Hashable, Hashable], ...]
         Node fusions applied ``(u, v, survivor)``, in order.
     graph_fusions : tuple[GraphFusion, ...]
