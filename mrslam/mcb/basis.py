@@ -810,11 +810,59 @@ class CycleBasis:
     def _wits_on(self, e: int) -> list[int]:
         return bits(self._edge_wmask.get(e, 0))
 
+    def _chord_cycle(self, e: int) -> tuple[float, list[int]]:
+        """The lightest cycle through chord ``e``: e plus a shortest path between its
+        ends in G - e (a bidirectional Dijkstra; the lightest odd cycle of {e})."""
+        u, v = self._ends[e]
+        adj, wgt = self._adj, self._w
+        heappop, heappush = heapq.heappop, heapq.heappush
+        inf = math.inf
+        dist = ({u: 0.0}, {v: 0.0})  # tentative, from u and from v
+        done: tuple[dict, dict] = ({}, {})
+        pred: tuple[dict, dict] = ({u: None}, {v: None})  # node -> (previous node, edge)
+        heaps = ([(0.0, 0, u)], [(0.0, 0, v)])
+        seq = 1
+        best, meet = inf, None
+        settled = 0
+        while heaps[0] and heaps[1]:
+            if heaps[0][0][0] + heaps[1][0][0] >= best:
+                break
+            side = 0 if heaps[0][0][0] <= heaps[1][0][0] else 1
+            d, _, x = heappop(heaps[side])
+            mine = done[side]
+            if x in mine:
+                continue
+            mine[x] = d
+            settled += 1
+            other = dist[1 - side]
+            tent, pr = dist[side], pred[side]
+            for y, ex in adj[x].items():
+                if ex == e:
+                    continue
+                nd = d + wgt[ex]
+                oy = other.get(y)
+                if oy is not None and nd + oy < best:
+                    best, meet = nd + oy, (side, x, ex, y)
+                if nd < tent.get(y, inf):
+                    tent[y] = nd
+                    pr[y] = (x, ex)
+                    heappush(heaps[side], (nd, seq, y))
+                    seq += 1
+        self.stats["settled"] += settled
+        assert meet is not None, "a chord always closes a cycle"
+        side, x, ex, y = meet
+        edges = [e, ex]
+        for node, pr in ((x, pred[side]), (y, pred[1 - side])):
+            link = pr[node]
+            while link is not None:
+                node, pe = link
+                edges.append(pe)
+                link = pr[node]
+        return math.fsum(wgt[f] for f in edges), edges
+
     def _add_cycle_for_chord(self, e: int, u: Hashable) -> None:
         """Add the lightest cycle through new chord ``e`` with witness {e} (eqs. 5-7)."""
-        res = min_odd_cycle(self._adj, self._w, self._ends, [u], {e}, math.inf, self.stats)
-        assert res is not None, "a chord always closes a cycle"
-        w, es = res
+        w, es = self._chord_cycle(e)
         mask = mask_of(es)
         if self._cfree:
             c = heapq.heappop(self._cfree)
