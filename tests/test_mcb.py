@@ -456,3 +456,52 @@ def test_unknown_key_error_names_the_key():
     with pytest.raises(KeyError) as info:
         b.fuse("a", ("robot", 9))
     assert "('robot', 9)" in str(info.value)
+
+
+def _basis_of(G: nx.Graph) -> CycleBasis:
+    """A CycleBasis holding G (a BFS tree, then the other edges as chords)."""
+    b = CycleBasis()
+    root = min(G)
+    b.add_node(root)
+    for p, k in nx.bfs_edges(G, root):
+        b.add_node(k, parent=p, weight=G[p][k]["weight"])
+    tree = {frozenset(e) for e in nx.bfs_edges(G, root)}
+    for u, v, w in G.edges(data="weight"):
+        if frozenset((u, v)) not in tree:
+            b.add_edge(u, v, w)
+    return b
+
+
+@pytest.mark.parametrize("kind", ["geometric", "grid ties", "ring far ends", "star"])
+def test_a_new_chords_cycle_is_a_shortest_path_between_its_ends_plus_the_chord(kind):
+    # the bidirectional search must return the lightest cycle through the chord, simple;
+    # a wrong one would not break exactness (the repair finds the lighter cycle), only speed
+    rng = random.Random(7)
+    if kind == "geometric":
+        G = nx.random_geometric_graph(60, 0.25, seed=3)
+        G = G.subgraph(max(nx.connected_components(G), key=len)).copy()
+        for u, v in G.edges:
+            G[u][v]["weight"] = math.dist(G.nodes[u]["pos"], G.nodes[v]["pos"]) + 1e-3
+    elif kind == "grid ties":
+        G = nx.convert_node_labels_to_integers(nx.grid_2d_graph(7, 7))
+        nx.set_edge_attributes(G, 1.0, "weight")
+    elif kind == "ring far ends":
+        G = nx.cycle_graph(40)
+        nx.set_edge_attributes(G, 1.0, "weight")
+    else:
+        G = nx.star_graph(50)
+        nx.set_edge_attributes(G, 2.0, "weight")
+    base = _basis_of(G)
+    pairs = [(u, v) for u in G for v in G if u < v and not G.has_edge(u, v)]
+    for u, v in rng.sample(pairs, min(40, len(pairs))):
+        b = base.copy()
+        w = rng.uniform(0.1, 3.0)
+        e = b._new_edge(u, v, w)
+        weight, edges = b._chord_cycle(e)
+        expected = nx.shortest_path_length(G, u, v, weight="weight") + w
+        assert math.isclose(weight, expected, rel_tol=1e-12), (kind, u, v, weight, expected)
+        H = nx.Graph()
+        for f in edges:
+            H.add_edge(*b._ends[f])
+        assert e in edges and len(set(edges)) == len(edges)
+        assert nx.is_connected(H) and all(d == 2 for _, d in H.degree), "not a simple cycle"
