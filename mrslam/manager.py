@@ -56,7 +56,7 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .config import C_INT_MAX, dealt_robots
+from .config import C_INT_MAX, ROOT_PRIOR_SIGMA_RANGE, dealt_robots
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
@@ -169,7 +169,7 @@ def _setting(section: Any, name: str, key: str, default: Any, kind: type, ok: An
         if isinstance(value, bool):
             raise TypeError
         v = operator.index(value) if kind is int else float(value) if isinstance(value, numbers.Real) else None
-    except TypeError:
+    except (TypeError, OverflowError):  # OverflowError: an int beyond float range
         v = None
     if v is None:
         what = "an integer" if kind is int else "a real number"
@@ -244,12 +244,15 @@ class MapManager:
             f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int)",
         )
         raw = _cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001))
-        try:
-            sig = np.array(raw, dtype=float)
-        except (TypeError, ValueError):
-            sig = np.zeros(0)
-        if isinstance(raw, (str, bytes)) or sig.shape != (3,) or not (np.isfinite(sig).all() and (sig > 0).all()):
-            raise ConfigError(f"[solver] root_prior_sigmas must be three positive numbers (x m, y m, theta rad), got {raw!r}")
+        lo, hi = ROOT_PRIOR_SIGMA_RANGE
+        items = list(raw) if isinstance(raw, (tuple, list, np.ndarray)) else []
+        if len(items) != 3 or not all(
+            not isinstance(x, (bool, np.bool_)) and isinstance(x, numbers.Real) and lo <= float(x) <= hi for x in items
+        ):
+            raise ConfigError(
+                f"[solver] root_prior_sigmas must be three numbers in [{lo:g}, {hi:g}] (x m, y m, theta rad), got {raw!r}"
+            )
+        sig = np.array(items, dtype=float)
         self.root_prior_covariance = np.diag(sig**2)
         self.threshold = chi2_quantile(self.confidence, 3)
         if alignment_inflation != "trees" and not (float(alignment_inflation) >= 1.0):
