@@ -250,11 +250,14 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     keep = config.local_maps.keep_remainder
     odo = getattr(config.local_maps, "odometry_sigma_scale", 1.0)
     counts = tuple(config.protocol.maps_per_robot)
+    # load_config checks the counts; a config built in Python may not have been
+    if any(isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1 for c in counts):
+        raise ConfigError(f"[protocol] maps_per_robot: counts must be positive integers, got {list(counts)}")
+    counts = tuple(int(c) for c in counts)
     if config.data.source == "victoria_park":
         data = victoria_park(config.data.path or None)
-        # the maps deal would drop are not built (if the data give fewer, or a count is bad, deal says so)
-        dropping = counts and config.protocol.remainder == "drop" and all(int(c) >= 1 for c in counts)
-        limit = sum(int(c) for c in counts) if dropping else None
+        # the maps deal would drop are not built (if the data give fewer, deal says so)
+        limit = sum(counts) if counts and config.protocol.remainder == "drop" else None
         t0 = time.perf_counter()
         maps = build_local_maps(
             data, seg_len, robot=1, progress=progress, keep_remainder=keep, odometry_sigma_scale=odo, max_maps=limit
@@ -265,8 +268,6 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
 
     if config.data.source != "synthetic":  # Config validates this; a hand-built one may not
         raise ConfigError(f"[data] source: unknown data source {config.data.source!r}; valid: victoria_park, synthetic")
-    if any(isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1 for c in counts):
-        raise ConfigError(f"[protocol] maps_per_robot: counts must be positive integers, got {list(counts)}")
     park = synthetic_park(**config.data.synthetic.park_arguments())
     if counts and len(counts) != park.robots:
         raise ConfigError(

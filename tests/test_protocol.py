@@ -206,7 +206,11 @@ def test_victoria_park_builds_only_the_maps_dealt():
     ("synthetic", (-1, 20, 20, 20), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # was 79 maps
     ("synthetic", (0, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # robot 1 had none
     ("synthetic", (1.5, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),
-    ("victoria_park", (-10,), "maps per robot must be positive counts"),
+    ("victoria_park", (-10,), r"\[protocol\] maps_per_robot: counts must be positive integers"),
+    ("victoria_park", (1.5, 2), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # was 1 map
+    ("victoria_park", (True, 2), r"\[protocol\] maps_per_robot: counts must be positive integers"),
+    ("victoria_park", ("x", 2), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # int() error
+    ("victoria_park", (None,), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # TypeError
 ])
 def test_bad_counts_of_a_config_built_in_python_are_config_errors(source, counts, message):
     from types import SimpleNamespace
@@ -214,8 +218,10 @@ def test_bad_counts_of_a_config_built_in_python_are_config_errors(source, counts
     config = dataclasses.replace(
         default_config(source), protocol=SimpleNamespace(maps_per_robot=counts, remainder="drop")
     )
+    built = []
     with pytest.raises(ConfigError, match=message):
-        load_stream(config)
+        load_stream(config, progress=lambda done, total: built.append(done))
+    assert built == []  # refused before any map is built
 
 
 @pytest.mark.parametrize("module", ['mrslam.protocol'])
