@@ -74,7 +74,7 @@ def _check_config(config: Any, need_sections: bool) -> None:
         )
         raise TypeError(f"replay: config must be a Config, not the {type(config).__name__} {config!r}; use {hint}")
     missing = [s for s in ("data", "local_maps", "protocol") if not hasattr(config, s)] if need_sections else []
-    if config is None or missing:
+    if (config is None and need_sections) or missing:  # with a stream, None means the manager's defaults
         lacks = f" (it has no {', '.join(missing)})" if config is not None and missing else ""
         raise TypeError(f"replay: config must be a Config, got {type(config).__name__}{lacks}; use {how}")
 
@@ -138,8 +138,8 @@ def replay(
     Raises
     ------
     TypeError
-        ``config`` is not a configuration (e.g. the string ``"victoria_park"``
-        or ``None``); the message says which function makes one.
+        ``config`` is not a configuration (e.g. the string ``"victoria_park"``,
+        or ``None`` without a ``stream``); the message says which function makes one.
     ValueError
         ``max_steps`` is not a positive integer.
 

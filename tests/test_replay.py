@@ -162,6 +162,15 @@ def test_replay_says_it_takes_a_config(config, hint):
         mrslam.replay(config)
 
 
+def test_replay_of_a_given_stream_takes_none_for_the_managers_defaults():
+    # regression (this session): the TypeError for None also refused it next to a stream
+    from mrslam.protocol import load_stream
+
+    stream = load_stream(mrslam.default_config("synthetic"))
+    res = mrslam.replay(None, stream=stream, max_steps=2)
+    assert res.summary["maps"] == sum(min(2, len(ms)) for ms in stream.maps_by_robot.values())
+
+
 def test_replay_names_a_path_object_as_a_file_to_load(tmp_path):
     with pytest.raises(TypeError, match="load_config"):
         mrslam.replay(tmp_path / "my.toml")
