@@ -297,6 +297,10 @@ def test_depina_on_slam_graph_and_errors():
         depina(H)
     with pytest.raises(ValueError):
         depina(nx.DiGraph())
+    huge = nx.cycle_graph(3)
+    nx.set_edge_attributes(huge, 1e307, "weight")  # the cycle's weight would be inf
+    with pytest.raises(ValueError, match=r"at most 1e\+300"):
+        depina(huge)
 
 
 def strip_basis(length: int, seed: int = 0) -> CycleBasis:
@@ -421,6 +425,9 @@ BAD_CALLS = [
     ("add_edge", ("a", "ghost", 1.0), {}, KeyError, "ghost"),
     ("add_edge", ("a", "c", float("nan")), {}, ValueError, "weight"),
     ("add_edge", ("a", "c", 0), {}, ValueError, "weight"),
+    ("add_edge", ("a", "c", 1e307), {}, ValueError, r"at most 1e\+300"),  # sums overflowed mid-update
+    ("add_node", ("q",), {"parent": "a", "weight": 1e301}, ValueError, r"at most 1e\+300"),
+    ("fuse", ("a", "c"), {"weights": {"b": 1.5e300}}, ValueError, r"at most 1e\+300"),
     ("add_edge", ("a", "b", 1.0), {}, ValueError, "adjacent"),
     ("fuse", ("a", "a"), {}, ValueError, "itself"),
     ("fuse", ("a", "ghost"), {}, KeyError, "ghost"),

@@ -148,10 +148,17 @@ def _as_float(value: Any, what: str, name: str) -> float:
         raise GraphError(f"{what}: {name} {value!r} is not a finite number") from None
 
 
+#: Largest edge weight: sums over cycles and the basis must stay finite floats (an
+#: overflow in the middle of an update would leave it half done).
+MAX_WEIGHT = 1e300
+
+
 def _valid_weight(w: Any, what: str) -> float:
     x = _as_float(w, what, "weight")
     if math.isnan(x) or math.isinf(x) or x <= 0.0:
         raise GraphError(f"{what}: weight must be finite and > 0, got {w!r}")
+    if x > MAX_WEIGHT:
+        raise GraphError(f"{what}: weight must be at most {MAX_WEIGHT:g} (sums of weights must stay finite), got {w!r}")
     return x
 
 
@@ -371,7 +378,8 @@ class CycleBasis:
         ------
         ValueError
             Duplicate key, a parent without a weight (or a weight without a
-            parent), a weight that is not finite and positive, a priority given
+            parent), a weight that is not finite and positive (or above
+            ``MAX_WEIGHT``), a priority given
             with a parent.
         KeyError
             Unknown parent.
@@ -430,7 +438,7 @@ class CycleBasis:
             Unknown node.
         ValueError
             ``u == v``, nodes of different graphs, already adjacent nodes, or a
-            weight that is not finite and positive.
+            weight that is not finite and positive (or above ``MAX_WEIGHT``).
         """
         self._need(u)
         self._need(v)

@@ -11,6 +11,7 @@ import math
 import networkx as nx
 
 from ._search import bits, mask_of, min_odd_cycle
+from .basis import MAX_WEIGHT
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["depina"]
@@ -21,8 +22,10 @@ def _check_weight(w, u, v) -> float:
         x = float(w)
     except (TypeError, ValueError):
         raise ValueError(f"edge ({u!r}, {v!r}) has a non-numeric weight {w!r}") from None
-    if not math.isfinite(x) or x <= 0.0:
-        raise ValueError(f"edge ({u!r}, {v!r}) has weight {w!r}; weights must be finite and > 0")
+    if not math.isfinite(x) or x <= 0.0 or x > MAX_WEIGHT:
+        raise ValueError(
+            f"edge ({u!r}, {v!r}) has weight {w!r}; weights must be finite, > 0 and at most {MAX_WEIGHT:g}"
+        )
     return x
 
 
