@@ -1328,7 +1328,12 @@ class CycleBasis:
                 self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
                 continue
             w, es = res
-            self._lb[k] = w  # a lightest odd cycle of S_k: certified
+            # lb is about the odd cycles of S_k that avoid the center: the search only
+            # looked at cycles through it (or everywhere, for a witness in `full`), so
+            # the bound they had before still holds; w (the lightest found) can only be
+            # lower. Keeping the larger bound keeps witnesses later merged with S_k local
+            # (a search through the center) instead of searched from all their edges.
+            self._lb[k] = max(w, self._lower_bound(k))
             odd = self._replace(k, mask_of(es), w)
             for j in odd:
                 if self._paper_scope_only or self._cw[j] <= self._lower_bound(j) * (1 + tol):
