@@ -78,13 +78,8 @@ class FusionCandidate:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> c = steps[4].candidates[0]  # r2:1 against r1:1: one place, seen by both robots
     >>> str(c.a), str(c.b), c.kind, c.decision, c.action, c.chi2 < c.threshold
     ('r1:1', 'r2:1', 'same-graph', 'accepted', 'fusion', True)
@@ -112,13 +107,8 @@ class GraphFusion:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> (g,) = steps[3].graph_fusions  # r2:0, robot 2's first map, joins the two graphs
     >>> str(g.kept_root), str(g.absorbed_root), [(str(a), str(b)) for a, b in g.pairs]
     ('r1:0', 'r2:0', [('r1:0', 'r2:0'), ('r1:1', 'r2:0')])
@@ -182,13 +172,8 @@ class StepReport:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> last = steps[-1]  # r2:2 closes loops with four earlier maps
     >>> str(last.key), last.accepted, len(last.loop_closures), last.chords_added
     ('r2:2', 4, 4, 2)
@@ -250,13 +235,8 @@ class GlobalMap:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> world = manager.global_map()
     >>> len(world.poses), len(world.landmarks), set(world.graph_of.values())  # one graph left
     (6, 48, {MapKey(robot=1, index=0)})
@@ -298,13 +278,8 @@ class RegionalMap:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> region = manager.regional_map("r2:2", hops=1)
     >>> str(region.center), len(region.nodes), len(region.cycles), sorted(map(str, region.poses))
     ('r2:2', 4, 3, ['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2'])

@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 from .reports import ReplayResult, StepReport
 
-__all__ = ["replay", "verify_basis"]
+__all__ = ["demo_run", "replay", "verify_basis"]
 
 
 def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
@@ -60,6 +60,46 @@ def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
     same_weight = len(batch) == len(inc) and close(w_batch, w_inc) and close(float(basis.weight()), w_inc)
     as_set = lambda cs: {frozenset(frozenset(e) for e in c.edges) for c in cs}  # noqa: E731
     return same_weight, same_weight and as_set(batch) == as_set(inc)
+
+
+def demo_run() -> tuple[Any, list[StepReport]]:
+    """A tiny real two-robot run, for examples and a first look at the reports.
+
+    Two robots walk 95 m each in a 60 x 50 m synthetic park with 60 trees
+    (``synthetic_park(robots=2, size=(60, 50), trees=60, distance=95)``); their
+    runs are cut into 30 m local maps (three each) and submitted to a new
+    :class:`~mrslam.manager.MapManager` with the ``synthetic`` configuration,
+    robot 1's maps first, then robot 2's. That order makes robot 2's first map
+    a cross-graph candidate that waits, then a graph fusion, map fusions and
+    loop closures: one of each kind of report. About 0.1 s.
+
+    Returns
+    -------
+    manager : MapManager
+    steps : list of StepReport
+        One report per submission: r1:0, r1:1, r1:2, r2:0, r2:1, r2:2.
+
+    Examples
+    --------
+    >>> manager, steps = demo_run()
+    >>> [str(s.key) for s in steps]
+    ['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2']
+    >>> len(steps[3].graph_fusions), len(manager.basis.graphs()), len(manager.basis.cycles())
+    (1, 1, 3)
+    """
+    from .config import default_config
+    from .datasets import synthetic_park
+    from .localmap import build_local_maps
+    from .manager import MapManager
+
+    park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)
+    manager = MapManager(default_config("synthetic"))
+    steps = [
+        manager.submit(m)
+        for r, run in enumerate(park.runs, 1)
+        for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)
+    ]
+    return manager, steps
 
 
 def _check_config(config: Any, need_sections: bool) -> None:

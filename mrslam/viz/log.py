@@ -132,16 +132,10 @@ def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
-    >>> from mrslam.keys import MapKey
-    >>> from mrslam.mcb import CycleBasis
-    >>> from mrslam.reports import GlobalMap
-    >>> from mrslam.viz.scene import build_scene
-    >>> a, b = MapKey(1, 0), MapKey(1, 1)
-    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
-    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
-    >>> scene = build_scene(world, basis)
-    >>> scene.landmark_ids.tolist(), scene.landmark_robot.tolist()  # tree 7, in robot 1's graph
-    ([7], [1])
+    >>> from mrslam.viz.scene import demo_scene
+    >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
+    >>> scene.landmark_xy.shape, sorted(set(scene.landmark_robot.tolist()))  # all in robot 1's graph now
+    ((48, 2), [1])
     >>> log_landmarks(rr.RecordingStream("doc"), scene)  # world/landmark/trees
     """
     rec.log(
@@ -163,16 +157,10 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
-    >>> from mrslam.keys import MapKey
-    >>> from mrslam.mcb import CycleBasis
-    >>> from mrslam.reports import GlobalMap
-    >>> from mrslam.viz.scene import build_scene
-    >>> a, b = MapKey(1, 0), MapKey(1, 1)
-    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
-    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
-    >>> scene = build_scene(world, basis)
-    >>> scene.branch_segments.tolist(), scene.chord_segments.shape  # one branch, no chord yet
-    ([[[0.0, 0.0], [40.0, 0.0]]], (0, 2, 2))
+    >>> from mrslam.viz.scene import demo_scene
+    >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
+    >>> scene.branch_segments.shape, scene.chord_segments.shape  # three branches, three chords
+    ((3, 2, 2), (3, 2, 2))
     >>> log_world_graph(rr.RecordingStream("doc"), scene)  # world/graph/{branches,chords,fused}
     """
     rec.log(L.WORLD_BRANCHES, rr.LineStrips2D(scene.branch_segments, radii=_BRANCH_RADIUS, colors=(170, 170, 170)))
@@ -220,16 +208,10 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
-    >>> from mrslam.keys import MapKey
-    >>> from mrslam.mcb import CycleBasis
-    >>> from mrslam.reports import GlobalMap
-    >>> from mrslam.viz.scene import build_scene
-    >>> a, b = MapKey(1, 0), MapKey(1, 1)
-    >>> basis = CycleBasis(); basis.add_node(a); basis.add_node(b, parent=a, weight=40.0)
-    >>> world = GlobalMap({a: (0.0, 0.0, 0.0), b: (40.0, 0.0, 0.0)}, {7: (20.0, 5.0)}, dict.fromkeys((a, b), a), {7: a})
-    >>> scene = build_scene(world, basis)
-    >>> scene.node_ids, scene.directed_branches, scene.chords
-    (['r1:0', 'r1:1'], [('r1:0', 'r1:1')], [])
+    >>> from mrslam.viz.scene import demo_scene
+    >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
+    >>> len(scene.node_ids), len(scene.directed_branches), len(scene.chords)  # 4 basis nodes
+    (4, 3, 3)
     >>> log_graph_view(rr.RecordingStream("doc"), scene)  # graph/branches and graph/chords
     """
     colors = _colors(scene.node_robot)
@@ -274,13 +256,8 @@ def log_events(rec: rr.RecordingStream, report) -> None:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
@@ -342,13 +319,8 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> steps = [manager.submit(m) for r, run in enumerate(park.runs, 1)  # r1:0..2, then r2:0..2
-    ...          for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> from mrslam.viz.scene import build_scene
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"

@@ -29,6 +29,7 @@ __all__ = [
     "side_by_side",
     "build_scene",
     "build_region_scene",
+    "demo_scene",
 ]
 
 
@@ -218,13 +219,8 @@ class Scene:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> for r, run in enumerate(park.runs, 1):
-    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
     >>> scene = build_scene(manager.global_map(), manager.basis)
     >>> {robot: [str(k) for k in keys] for robot, (keys, _) in scene.trajectories.items()}
     {1: ['r1:0', 'r1:1', 'r1:2'], 2: ['r2:0', 'r2:1', 'r2:2']}
@@ -274,13 +270,8 @@ def build_scene(
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> for r, run in enumerate(park.runs, 1):
-    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
     >>> graph = manager.basis.graph()
     >>> scene = build_scene(manager.global_map(), manager.basis, {n: manager.members(n) for n in graph}, graph)
     >>> scene.node_labels  # basis nodes; "+1": one more map fused into the node
@@ -339,13 +330,8 @@ class RegionScene:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> for r, run in enumerate(park.runs, 1):
-    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
     >>> region = build_region_scene(manager.regional_map("r2:2", hops=1))
     >>> region.center, region.center_xy.shape, region.pose_xy.shape, region.landmark_xy.shape
     ('r2:2', (1, 2), (6, 2), (48, 2))
@@ -364,13 +350,8 @@ def build_region_scene(region) -> RegionScene:
 
     Examples
     --------
-    >>> from mrslam import MapManager, default_config
-    >>> from mrslam.datasets import synthetic_park
-    >>> from mrslam.localmap import build_local_maps
-    >>> park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)  # small: the robots meet
-    >>> manager = MapManager(default_config("synthetic"))
-    >>> for r, run in enumerate(park.runs, 1):
-    ...     _ = [manager.submit(m) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
     >>> region = build_region_scene(manager.regional_map("r2:2", hops=1))
     >>> sorted(region.pose_keys), [strip.shape for strip in region.cycle_strips]
     (['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2'], [(4, 2), (4, 2), (4, 2)])
@@ -387,3 +368,19 @@ def build_region_scene(region) -> RegionScene:
         landmark_xy=np.array([lm[i] for i in lm], dtype=float).reshape(-1, 2),
         cycle_strips=[closed_strip(c, pos) for c in region.cycles],
     )
+
+
+def demo_scene() -> Scene:
+    """The :class:`Scene` at the end of :func:`mrslam.runner.demo_run` (a tiny two-robot
+    park whose graphs have fused): something real to hand to the ``log_*`` functions.
+
+    Examples
+    --------
+    >>> scene = demo_scene()
+    >>> len(scene.node_ids), len(scene.cycle_strips), sorted(scene.trajectories)
+    (4, 3, [1, 2])
+    """
+    from ..runner import demo_run
+
+    manager, _ = demo_run()
+    return build_scene(manager.global_map(), manager.basis)
