@@ -79,7 +79,7 @@ from __future__ import annotations
 import heapq
 import math
 import numbers
-from typing import Any, Hashable, Iterable, Mapping
+from typing import Any, Hashable, Iterable, Iterator, Mapping
 
 import networkx as nx
 import numpy as np
@@ -1075,8 +1075,8 @@ class CycleBasis:
         inf = math.inf
         heappop, heappush = heapq.heappop, heapq.heappush
         # the heaviest undecided witness sets the radius: length(C_k) / 2
-        heaviest = sorted(self._top_weights(), reverse=True)
-        top = 0
+        order = self._heaviest_first()
+        heaviest = next(order, None)
         found_mask = 0
         found_w = 0.0  # the searches of found witnesses reuse the ball: cover them too
         dist = {center: 0.0}  # tentative distances
@@ -1096,12 +1096,9 @@ class CycleBasis:
             if x in settled:
                 continue
             if stale:
-                while top < len(heaviest) and heaviest[top][1] in out:
-                    top += 1
-                if top >= len(heaviest):  # all of the heaviest are decided: the global bound
-                    heaviest = sorted(((w, k) for k, w in cw.items() if k not in out), reverse=True)
-                    top = 0
-                limit = max(heaviest[top][0] if heaviest else 0.0, found_w) * (1 + rel)
+                while heaviest is not None and heaviest[1] in out:
+                    heaviest = next(order, None)
+                limit = max(heaviest[0] if heaviest is not None else 0.0, found_w) * (1 + rel)
                 stale = False
             radius = d
             if d + d >= limit:
@@ -1236,23 +1233,27 @@ class CycleBasis:
             return None
         return cyc
 
-    def _top_weights(self, count: int = 16) -> list[tuple[float, int]]:
-        """The ``count`` heaviest cycles ``(weight, id)``, read off the lazy max-heap
-        best-first (O(count log count), not O(N))."""
+    def _heaviest_first(self) -> Iterator[tuple[float, int]]:
+        """The cycles ``(weight, id)``, heaviest first, read lazily off the max-heap
+        (best-first over its array, skipping stale entries): the k heaviest cost
+        O(k log k), not O(N)."""
         h = self._maxheap
-        out: list[tuple[float, int]] = []
+        cw = self._cw
         seen: set[int] = set()  # a cycle may have several entries, one of them current
         frontier = [(h[0][0], 0)] if h else []
-        while frontier and len(out) < count:
-            negw, i = heapq.heappop(frontier)
+        heappop, heappush = heapq.heappop, heapq.heappush
+        n = len(h)
+        while frontier:
+            negw, i = heappop(frontier)
             c = h[i][1]
-            if c not in seen and self._cw.get(c) == -negw:
+            if c not in seen and cw.get(c) == -negw:
                 seen.add(c)
-                out.append((-negw, c))
-            for j in (2 * i + 1, 2 * i + 2):
-                if j < len(h):
-                    heapq.heappush(frontier, (h[j][0], j))
-        return out
+                yield -negw, c
+            j = 2 * i + 1
+            if j < n:
+                heappush(frontier, (h[j][0], j))
+                if j + 1 < n:
+                    heappush(frontier, (h[j + 1][0], j + 1))
 
     def _replace(self, k: int, mask: int, w: float) -> set[int]:
         """``C_k := C'`` with ``<C', S_k> = 1``; keep S the dual basis (``S_j += S_k``
