@@ -15,13 +15,13 @@ The datasets live in :mod:`mrslam.datasets`, the multi-robot dealing in
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .checks import is_finite_real, is_integer
 from .errors import DataError, first_paragraph
 from .keys import MapKey
 
@@ -36,13 +36,8 @@ REFERENCE_PRIOR_SIGMA = 1e-6
 
 
 def _positive_real(value: object) -> bool:
-    """True for a finite real number > 0: Python or numpy ints and floats, not a bool (``True`` is no length)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value) and value > 0
-    except OverflowError:  # an int beyond float range
-        return False
+    """True for a finite real number > 0 (not a bool: ``True`` is no length)."""
+    return is_finite_real(value) and value > 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,11 +378,9 @@ def build_local_maps(
     scale = odometry_sigma_scale
     if not _positive_real(scale):
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
-    if isinstance(robot, (bool, np.bool_)) or not isinstance(robot, numbers.Integral) or robot < 1:
+    if not is_integer(robot) or robot < 1:
         raise ValueError(f"robot must be an integer >= 1, got {robot!r}")
-    if max_maps is not None and (
-        isinstance(max_maps, (bool, np.bool_)) or not isinstance(max_maps, numbers.Integral) or max_maps < 0
-    ):
+    if max_maps is not None and (not is_integer(max_maps) or max_maps < 0):
         raise ValueError(f"max_maps must be None or an integer >= 0, got {max_maps!r}")
     variance_scale = float(scale) * float(scale)  # not ** 2: that raises OverflowError instead of giving inf
     if not 0.0 < variance_scale < math.inf:

@@ -56,6 +56,7 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
+from .checks import is_finite_real, is_integer
 from .config import C_INT_MAX, ROOT_PRIOR_SIGMA_RANGE, dealt_robots
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
@@ -247,7 +248,7 @@ class MapManager:
         lo, hi = ROOT_PRIOR_SIGMA_RANGE
         items = list(raw) if isinstance(raw, (tuple, list, np.ndarray)) else []
         if len(items) != 3 or not all(
-            not isinstance(x, (bool, np.bool_)) and isinstance(x, numbers.Real) and lo <= float(x) <= hi for x in items
+            is_finite_real(x) and lo <= x <= hi for x in items
         ):
             raise ConfigError(
                 f"[solver] root_prior_sigmas must be three numbers in [{lo:g}, {hi:g}] (x m, y m, theta rad), got {raw!r}"
@@ -542,7 +543,7 @@ class MapManager:
         The stored map is a copy with read-only arrays: changing the caller's
         arrays afterwards changes nothing here.
         """
-        if isinstance(step, (bool, np.bool_)) or not isinstance(step, numbers.Integral) or step < -1:
+        if not is_integer(step) or step < -1:
             raise SubmitError(f"submit: step must be an integer >= -1 (the protocol step; -1 outside one), got {step!r}")
         m = self._validate(local_map)
         where = f"local map {m.key}"

@@ -16,7 +16,6 @@ maps the manager consumes.
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .checks import is_integer
 from .errors import ConfigError
 from .keys import MapKey
 from .localmap import LocalMap
@@ -251,7 +251,7 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     odo = getattr(config.local_maps, "odometry_sigma_scale", 1.0)
     counts = tuple(config.protocol.maps_per_robot)
     # load_config checks the counts; a config built in Python may not have been
-    if any(isinstance(c, bool) or not isinstance(c, numbers.Integral) or c < 1 for c in counts):
+    if any(not is_integer(c) or c < 1 for c in counts):
         raise ConfigError(f"[protocol] maps_per_robot: counts must be positive integers, got {list(counts)}")
     counts = tuple(int(c) for c in counts)
     if config.data.source == "victoria_park":

@@ -17,12 +17,12 @@ for comparison).
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass
 from typing import Callable, Hashable, Iterable, Sequence
 
 import networkx as nx
+
+from ..checks import is_finite_real, is_integer
 
 __all__ = ["Region", "check_region_arguments", "region_nodes", "select_region", "fundamental_cycles"]
 
@@ -63,15 +63,11 @@ def check_region_arguments(hops: object = None, radius: object = None) -> None:
     ValueError: hops must be a non-negative integer, got 1.5
     """
     if hops is not None and (
-        isinstance(hops, bool) or not isinstance(hops, numbers.Integral) or hops < 0
+        not is_integer(hops) or hops < 0
     ):
         raise ValueError(f"hops must be a non-negative integer, got {hops!r}")
     if radius is not None:
-        try:
-            finite = not isinstance(radius, bool) and isinstance(radius, numbers.Real) and math.isfinite(float(radius))
-        except OverflowError:  # an int beyond float range
-            finite = False
-        if not finite or radius < 0:
+        if not is_finite_real(radius) or radius < 0:
             raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
 
 

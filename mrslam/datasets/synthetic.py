@@ -18,12 +18,11 @@ streams, so a seed fixes the park.
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import is_finite_real, is_integer
 from . import se2
 from .dataset import Dataset, make_observations
 
@@ -79,18 +78,8 @@ class SyntheticPark:
         return {int(t): self.true_trees[i] for i, t in enumerate(self.tree_ids)}
 
 
-def _is_real(v: object) -> bool:
-    """A finite real number: Python or numpy ints and floats, not a bool."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
-        return False
-    try:
-        return math.isfinite(v)
-    except OverflowError:  # an int beyond float range
-        return False
-
-
 def _positive(name: str, v: object) -> float:
-    if not (_is_real(v) and v > 0):
+    if not (is_finite_real(v) and v > 0):
         raise ValueError(f"synthetic_park: {name} must be a finite number > 0, got {v!r}")
     return float(v)
 
@@ -100,13 +89,13 @@ def _positive_tuple(name: str, v: object, n: int, what: str) -> tuple[float, ...
         items = tuple(v) if not isinstance(v, (str, bytes)) else None
     except TypeError:  # not iterable
         items = None
-    if items is None or len(items) != n or not all(_is_real(x) and x > 0 for x in items):
+    if items is None or len(items) != n or not all(is_finite_real(x) and x > 0 for x in items):
         raise ValueError(f"synthetic_park: {name} must be {n} finite numbers > 0 ({what}), got {v!r}")
     return tuple(float(x) for x in items)
 
 
 def _integer(name: str, v: object, low: int) -> int:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Integral) or v < low:
+    if not is_integer(v) or v < low:
         kind = "a positive integer" if low == 1 else f"an integer >= {low}"
         raise ValueError(f"synthetic_park: {name} must be {kind}, got {v!r}")
     return int(v)
