@@ -31,6 +31,12 @@ __all__: list[str] = []  # private module
 Adjacency = Mapping[Hashable, Mapping[Hashable, int]]
 
 
+#: Largest edge weight CycleBasis and depina take: sums over cycles and the basis
+#: must stay finite floats (an overflow in the middle of an update would leave it
+#: half done).
+MAX_WEIGHT = 1e300
+
+
 def bits(mask: int) -> list[int]:
     """Positions of the set bits of ``mask`` (edge ids of a GF(2) vector).
 

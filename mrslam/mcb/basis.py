@@ -85,7 +85,7 @@ import networkx as nx
 import numpy as np
 
 from ..errors import GraphError, UnknownKeyError
-from ._search import bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
+from ._search import MAX_WEIGHT, bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
@@ -146,11 +146,6 @@ def _as_float(value: Any, what: str, name: str) -> float:
         return float(value)
     except (TypeError, ValueError, OverflowError):
         raise GraphError(f"{what}: {name} {value!r} is not a finite number") from None
-
-
-#: Largest edge weight: sums over cycles and the basis must stay finite floats (an
-#: overflow in the middle of an update would leave it half done).
-MAX_WEIGHT = 1e300
 
 
 def _valid_weight(w: Any, what: str) -> float:

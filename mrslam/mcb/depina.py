@@ -10,8 +10,7 @@ import math
 
 import networkx as nx
 
-from ._search import bits, mask_of, min_odd_cycle
-from .basis import MAX_WEIGHT
+from ._search import MAX_WEIGHT, bits, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["depina"]
