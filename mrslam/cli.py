@@ -246,11 +246,9 @@ def _check_distinct_outputs(args, config=None) -> None:
 
 
 def _check_writable(args, config=None) -> None:
-    """Refuse an output file that cannot be written before spending a replay on it.
-
-    The file is opened for appending (nothing in an existing file changes); one
-    created only to ask is removed again.
-    """
+    """Refuse, before spending a replay on them, outputs that clash
+    (:func:`_check_distinct_outputs`) or cannot be written
+    (:func:`mrslam.argtypes.output_problem`)."""
     _check_distinct_outputs(args, config)
     for opt in ("json", "save"):
         path = getattr(args, opt, None)
@@ -687,8 +685,6 @@ def _input_failure_behind(exc: BaseException) -> str | None:
             return what
         cause = cause.__cause__
     return None
-
-
 
 
 if __name__ == "__main__":  # pragma: no cover
