@@ -79,8 +79,9 @@ import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
+from .checks import is_finite_real, is_integer
 from .errors import ConfigError
 
 __all__ = [
@@ -99,6 +100,7 @@ __all__ = [
     "SIGMA_RANGE",
     "ROOT_PRIOR_SIGMA_RANGE",
     "SIGMA_SCALE_RANGE",
+    "read_setting",
     "load_config",
     "default_config",
     "default_config_path",
@@ -138,6 +140,43 @@ SIGMA_RANGE = (1e-4, 1e3)
 ROOT_PRIOR_SIGMA_RANGE = (1e-9, 10.0)
 #: Accepted ``[local_maps] odometry_sigma_scale``.
 SIGMA_SCALE_RANGE = (1e-2, 1e3)
+
+
+@dataclass(frozen=True)
+class _Rule:
+    """The type and range of one number the manager reads (see ``_SETTING_RULES``)."""
+
+    kind: type  # int or float
+    ok: Callable[[Any], bool]
+    text: str  # what ``ok`` asks, as in "must be >= 2"
+
+
+#: The numbers :class:`mrslam.manager.MapManager` reads, by section: one rule each,
+#: checked by the loader (the sections' ``_validate``) and by :func:`read_setting`
+#: (for a config built in Python, which the loader never saw).
+_SETTING_RULES: dict[str, dict[str, _Rule]] = {
+    "fusion": {
+        "min_shared_trees": _Rule(int, lambda v: v >= 2, "must be >= 2 (an alignment needs two shared trees)"),
+        "min_shared_ratio": _Rule(float, lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+        "fuse_overlap": _Rule(float, lambda v: 0 < v <= 1, "must be in (0, 1]"),
+        "confidence": _Rule(float, lambda v: 0 < v < 1, "must be in (0, 1)"),
+        "min_paired_nodes": _Rule(int, lambda v: v >= 1, "must be >= 1"),
+    },
+    "regional": {"hops": _Rule(int, lambda v: v >= 0, "must be >= 0")},
+    "solver": {
+        "relinearize_threshold": _Rule(float, lambda v: v >= 0, "must be >= 0"),
+        "relinearize_skip": _Rule(
+            int, lambda v: 1 <= v <= C_INT_MAX, f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int)"
+        ),
+    },
+}
+
+
+def _check_rules(obj: Any, section: str) -> None:
+    """The ``_SETTING_RULES`` of ``section`` on a section dataclass the loader built."""
+    for key, rule in _SETTING_RULES[section].items():
+        value = getattr(obj, key)
+        _require(rule.ok(value), key, f"{rule.text}, got {value!r}")
 
 
 class _Invalid(Exception):
@@ -328,17 +367,7 @@ class FusionConfig:
     min_paired_nodes: int = 2
 
     def _validate(self) -> None:
-        _require(
-            self.min_shared_trees >= 2,
-            "min_shared_trees",
-            f"must be >= 2 (an alignment needs two shared trees), got {self.min_shared_trees!r}",
-        )
-        _require(
-            0 <= self.min_shared_ratio <= 1, "min_shared_ratio", f"must be in [0, 1], got {self.min_shared_ratio!r}"
-        )
-        _require(0 < self.confidence < 1, "confidence", f"must be in (0, 1), got {self.confidence!r}")
-        _require(self.min_paired_nodes >= 1, "min_paired_nodes", f"must be >= 1, got {self.min_paired_nodes!r}")
-        _require(0 < self.fuse_overlap <= 1, "fuse_overlap", f"must be in (0, 1], got {self.fuse_overlap!r}")
+        _check_rules(self, "fusion")
 
 
 @dataclass(frozen=True)
@@ -358,7 +387,7 @@ class RegionalConfig:
     hops: int = 2
 
     def _validate(self) -> None:
-        _require(self.hops >= 0, "hops", f"must be >= 0, got {self.hops!r}")
+        _check_rules(self, "regional")
 
 
 @dataclass(frozen=True)
@@ -380,22 +409,67 @@ class SolverConfig:
     root_prior_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0001)
 
     def _validate(self) -> None:
-        _require(
-            self.relinearize_threshold >= 0,
-            "relinearize_threshold",
-            f"must be >= 0, got {self.relinearize_threshold!r}",
-        )
-        _require(
-            1 <= self.relinearize_skip <= C_INT_MAX,
-            "relinearize_skip",
-            f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int), got {self.relinearize_skip!r}",
-        )
+        _check_rules(self, "solver")
         _require(
             len(self.root_prior_sigmas) == 3 and min(self.root_prior_sigmas) > 0,
             "root_prior_sigmas",
             f"must be three positive numbers (x m, y m, theta rad), got {list(self.root_prior_sigmas)}",
         )
         _require_within(self.root_prior_sigmas, ROOT_PRIOR_SIGMA_RANGE, "root_prior_sigmas", "standard deviations")
+
+
+def read_setting(section: Any, name: str, key: str) -> int | float:
+    """``section.key`` checked by the rule the loader uses: what the manager reads.
+
+    A config built in Python (a ``SimpleNamespace``, ``dataclasses.replace``)
+    never went through the loader, so the manager reads each number it uses
+    through here: a missing section or key gives the default of the section's
+    dataclass; an ``int`` setting must be an integer (not a bool, not 2.7), a
+    ``float`` setting a finite real; both must pass the same range as in a file.
+
+    Parameters
+    ----------
+    section : object or None
+        The section (``config.fusion``, ...), or None for all defaults.
+    name : str
+        The section's name: ``"fusion"``, ``"regional"`` or ``"solver"``.
+    key : str
+        A number of that section the manager reads.
+
+    Returns
+    -------
+    int or float
+
+    Raises
+    ------
+    ConfigError
+        Naming ``[name] key``, the rule and the value.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> read_setting(None, "fusion", "confidence")
+    0.99
+    >>> read_setting(SimpleNamespace(min_shared_trees=1), "fusion", "min_shared_trees")
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: [fusion] min_shared_trees must be >= 2 (an alignment needs two shared trees), got 1
+    """
+    rule = _SETTING_RULES[name][key]
+    default = _SECTION_DEFAULTS[name][key]
+    value = getattr(section, key, default) if section is not None else default
+    if rule.kind is int:
+        ok_type = is_integer(value)
+        v = int(value) if ok_type else None
+    else:
+        ok_type = is_finite_real(value)
+        v = float(value) if ok_type else None
+    if v is None:
+        what = "an integer" if rule.kind is int else "a finite real number"
+        raise ConfigError(f"[{name}] {key} must be {what}, got {value!r}")
+    if not rule.ok(v):
+        raise ConfigError(f"[{name}] {key} {rule.text}, got {value!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -646,3 +720,10 @@ def default_config(name: str = "victoria_park") -> Config:
     resource = default_config_path(name)
     with resources.as_file(resource) as path:
         return load_config(path)
+
+
+#: The defaults :func:`read_setting` gives for a missing section or key: the dataclasses' own.
+_SECTION_DEFAULTS: dict[str, dict[str, Any]] = {
+    name: {f.name: f.default for f in dataclasses.fields(cls)}
+    for name, cls in (("fusion", FusionConfig), ("regional", RegionalConfig), ("solver", SolverConfig))
+}

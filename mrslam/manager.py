@@ -40,8 +40,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import numbers
-import operator
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
@@ -57,7 +55,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import is_finite_real, is_integer
-from .config import C_INT_MAX, ROOT_PRIOR_SIGMA_RANGE, dealt_robots
+from .config import ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
@@ -162,24 +160,6 @@ def _mahalanobis(innovation: np.ndarray, covariance: np.ndarray) -> float:
     return float(innovation @ np.linalg.solve(covariance, innovation))
 
 
-def _setting(section: Any, name: str, key: str, default: Any, kind: type, ok: Any, rule: str) -> Any:
-    """``section.key`` (or ``default``) as an ``int`` or finite ``float`` that passes ``ok``;
-    else a ConfigError naming ``[name] key``. Bools are not numbers here."""
-    value = _cfg(section, key, default)
-    try:
-        if isinstance(value, bool):
-            raise TypeError
-        v = operator.index(value) if kind is int else float(value) if isinstance(value, numbers.Real) else None
-    except (TypeError, OverflowError):  # OverflowError: an int beyond float range
-        v = None
-    if v is None:
-        what = "an integer" if kind is int else "a real number"
-        raise ConfigError(f"[{name}] {key} must be {what}, got {value!r}")
-    if (kind is float and not math.isfinite(v)) or not ok(v):
-        raise ConfigError(f"[{name}] {key} {rule}, got {value!r}")
-    return v
-
-
 class MapManager:
     """The central manager of section IV: fuses local maps and graphs, keeps the MCB and the GTSAM map.
 
@@ -229,27 +209,18 @@ class MapManager:
         # load_config checks these too; a config built in Python (a SimpleNamespace,
         # dataclasses.replace) reaches the manager as is: check what is read here
         # (relinearize_skip = 0 killed the process with SIGFPE inside gtsam)
-        self.min_shared_trees = _setting(fusion, "fusion", "min_shared_trees", 4, int, lambda v: v >= 2, "must be >= 2")
-        self.min_shared_ratio = _setting(
-            fusion, "fusion", "min_shared_ratio", 0.3, float, lambda v: 0.0 <= v <= 1.0, "must be in [0, 1]"
-        )
-        self.fuse_overlap = _setting(fusion, "fusion", "fuse_overlap", 0.5, float, lambda v: 0.0 < v <= 1.0, "must be in (0, 1]")
-        self.confidence = _setting(fusion, "fusion", "confidence", 0.99, float, lambda v: 0.0 < v < 1.0, "must be in (0, 1)")
-        self.min_paired_nodes = _setting(fusion, "fusion", "min_paired_nodes", 2, int, lambda v: v >= 1, "must be >= 1")
-        self.regional_hops = _setting(regional, "regional", "hops", 2, int, lambda v: v >= 0, "must be >= 0")
-        self.relinearize_threshold = _setting(
-            solver, "solver", "relinearize_threshold", 0.01, float, lambda v: v >= 0.0, "must be finite and >= 0"
-        )
-        self.relinearize_skip = _setting(
-            solver, "solver", "relinearize_skip", 1, int, lambda v: 1 <= v <= C_INT_MAX,
-            f"must be in [1, {C_INT_MAX}] (iSAM2 takes a C int)",
-        )
-        raw = _cfg(solver, "root_prior_sigmas", (0.001, 0.001, 0.0001))
+        self.min_shared_trees = read_setting(fusion, "fusion", "min_shared_trees")
+        self.min_shared_ratio = read_setting(fusion, "fusion", "min_shared_ratio")
+        self.fuse_overlap = read_setting(fusion, "fusion", "fuse_overlap")
+        self.confidence = read_setting(fusion, "fusion", "confidence")
+        self.min_paired_nodes = read_setting(fusion, "fusion", "min_paired_nodes")
+        self.regional_hops = read_setting(regional, "regional", "hops")
+        self.relinearize_threshold = read_setting(solver, "solver", "relinearize_threshold")
+        self.relinearize_skip = read_setting(solver, "solver", "relinearize_skip")
+        raw = _cfg(solver, "root_prior_sigmas", SolverConfig.root_prior_sigmas)
         lo, hi = ROOT_PRIOR_SIGMA_RANGE
         items = list(raw) if isinstance(raw, (tuple, list, np.ndarray)) else []
-        if len(items) != 3 or not all(
-            is_finite_real(x) and lo <= x <= hi for x in items
-        ):
+        if len(items) != 3 or not all(is_finite_real(x) and lo <= x <= hi for x in items):
             raise ConfigError(
                 f"[solver] root_prior_sigmas must be three numbers in [{lo:g}, {hi:g}] (x m, y m, theta rad), got {raw!r}"
             )

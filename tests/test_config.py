@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 from hypothesis import given, settings
@@ -267,3 +268,45 @@ def test_a_relative_data_path_is_taken_from_the_config_files_folder(tmp_path, mo
         load_config(conf / "nouser.toml")
     assert load_config(conf / "abs.toml").data.path == str(tmp_path / "x.txt")
     assert load_config(conf / "none.toml").data.path == ""
+
+
+_BAD_SETTINGS = {
+    ("fusion", "min_shared_trees"): 1,
+    ("fusion", "min_shared_ratio"): 1.5,
+    ("fusion", "fuse_overlap"): 0.0,
+    ("fusion", "confidence"): 1.0,
+    ("fusion", "min_paired_nodes"): 0,
+    ("regional", "hops"): -1,
+    ("solver", "relinearize_threshold"): -0.1,
+    ("solver", "relinearize_skip"): 0,
+}
+
+
+def test_every_setting_rule_has_a_bad_value_case():
+    from mrslam.config import _SETTING_RULES
+
+    assert set(_BAD_SETTINGS) == {(s, k) for s, rules in _SETTING_RULES.items() for k in rules}
+
+
+@pytest.mark.parametrize("section, key", sorted(_BAD_SETTINGS))
+def test_the_loader_and_the_manager_refuse_a_setting_by_the_same_rule(section, key):
+    from mrslam.config import _SETTING_RULES, read_setting
+
+    bad = _BAD_SETTINGS[section, key]
+    text = _SETTING_RULES[section][key].text
+    with pytest.raises(ConfigError) as from_file:
+        config_from_dict({section: {key: bad}})
+    with pytest.raises(ConfigError) as from_python:
+        read_setting(SimpleNamespace(**{key: bad}), section, key)
+    assert f"[{section}]: {key}: {text}, got {bad!r}" in str(from_file.value)
+    assert str(from_python.value) == f"[{section}] {key} {text}, got {bad!r}"
+
+
+def test_read_setting_defaults_are_the_default_config():
+    from mrslam.config import _SETTING_RULES, read_setting
+
+    cfg = config_from_dict({})
+    for section, rules in _SETTING_RULES.items():
+        for key in rules:
+            assert read_setting(None, section, key) == getattr(getattr(cfg, section), key)
+            assert read_setting(SimpleNamespace(), section, key) == getattr(getattr(cfg, section), key)
