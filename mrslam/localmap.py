@@ -264,7 +264,7 @@ def _solve_segment(
         tree_covs = [marginals.marginalCovariance(L(int(t))) for t in tree_ids]
     except RuntimeError as exc:  # gtsam reports an indeterminate system this way
         raise DataError(
-            f"{data.name}: local map {index} (poses {int(data.pose_ids[seg.start])}.."
+            f"{data.name} ({data.source}): local map {index} (poses {int(data.pose_ids[seg.start])}.."
             f"{int(data.pose_ids[seg.end])}) cannot be solved: {first_paragraph(exc)}"
         ) from exc
 

@@ -979,7 +979,7 @@ class MapManager:
         new = {}
         for _, q, fuse in plan:
             kind = "fusion" if fuse else "loop"
-            new[self._new_fid()] = PoseFactor(kind, q.a, q.b, np.asarray(q.measured), np.asarray(q.covariance))
+            new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
         sk.update({**moved, **new}, values, iterate=True)
         self._factors.update(new)
         for k, r in self._graph_of.items():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import gtsam
 import numpy as np
@@ -116,15 +117,44 @@ def test_small_file_round_trip(tmp_path):
         ("LANDMARK 1 2 3.0 4.0 0.4 0", 3, "7 fields"),
         ("LANDMARK 1 2 0.0 0.0 0.4 0 0.4", 3, "range 0"),
         ("LANDMARK 1 2 3.0 4.0 -0.4 0 0.4", 3, "positive definite"),
+        # ids gtsam's Symbol cannot hold, or int64 cannot (used to crash in the local-map solve)
+        ("LANDMARK 1 -7 3.0 4.0 0.4 0 0.4", 3, "in [0, 2**56)"),
+        (f"LANDMARK 1 {2**60} 3.0 4.0 0.4 0 0.4", 3, "in [0, 2**56)"),
+        ("LANDMARK 1 99999999999999999999 3.0 4.0 0.4 0 0.4", 3, "in [0, 2**56)"),
+        ("ODOMETRY 1 99999999999999999999 1.0 0.0 0.1 1e-4 0 0 1e-4 0 1e-4", 3, "in [0, 2**56)"),
+        ("LANDMARK 1 9_999 3.0 4.0 0.4 0 0.4", 3, "integers"),
+        # covariances a solver cannot use (used to fail later, naming no file or line)
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1e-300 0 0 1e-300 0 1e-300", 3, "outside [1e-12, 1e+12]"),
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1e300 0 0 1e300 0 1e300", 3, "outside [1e-12, 1e+12]"),
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1e308 0 0 1e308 0 1e308", 3, "outside [1e-12, 1e+12]"),
+        ("ODOMETRY 1 3 1.0 0.0 0.1 1 0.9999999999 0 1 0 1", 3, "ill-conditioned"),
+        ("LANDMARK 1 2 3.0 4.0 1e300 0 1e300", 3, "outside [1e-12, 1e+12]"),
+        ("LANDMARK 1 2 3.0 4.0 1e-300 0 1e-300", 3, "outside [1e-12, 1e+12]"),
+        ("LANDMARK 1 2 3.0 4.0 1e308 1e308 1e308", 3, "too large"),
+        ("LANDMARK 1 2 3.0 4.0 1 2 1", 3, "positive definite"),
     ],
 )
 def test_malformed_line_names_file_and_line(tmp_path, bad_line, line_no, words):
     path = _write(tmp_path, [*_GOOD[:2], bad_line])
-    with pytest.raises(DataError) as info:
+    with warnings.catch_warnings(), pytest.raises(DataError) as info:
+        warnings.simplefilter("error")  # and no numpy overflow warning on the way
         read_dataset(path)
     msg = str(info.value)
     assert msg.startswith(f"{path}:{line_no}:"), msg
     assert words in msg
+
+
+def test_a_byte_order_mark_is_skipped(tmp_path):
+    path = tmp_path / "bom.txt"
+    path.write_text("\ufeff" + "\n".join(_GOOD) + "\n", encoding="utf-8")
+    assert read_dataset(path).num_poses == read_dataset(_write(tmp_path, _GOOD)).num_poses
+
+
+def test_a_dataset_built_in_python_refuses_tree_ids_gtsam_cannot_key():
+    obs = make_observations([1], [2**60], [0.0], [5.0], [0.1], [0.1])
+    with pytest.raises(DataError, match=r"tree ids must be in \[0, 2\*\*56\)"):
+        Dataset(name="toy", source="test", pose_ids=[0, 1], odometry=[[1.0, 0, 0]],
+                odometry_covariances=[np.eye(3) * 1e-4], observations=obs)
 
 
 def test_empty_and_missing_files(tmp_path):

@@ -15,7 +15,10 @@ import numpy.typing as npt
 from ..errors import DataError
 from . import se2
 
-__all__ = ["Dataset", "OBSERVATION_DTYPE", "make_observations"]
+__all__ = ["Dataset", "MAX_ID", "OBSERVATION_DTYPE", "make_observations"]
+
+#: Largest tree (and, in the file format, pose) id: gtsam's ``Symbol`` keeps 56 bits for the index.
+MAX_ID = 2**56 - 1
 
 #: Record type of one tree observation. ``pose`` is the index of the observing
 #: pose in :attr:`Dataset.pose_ids` (0-based, not the data-set id); bearing is
@@ -130,6 +133,9 @@ class Dataset:
             raise DataError(f"{where}: pose ids are not unique")
         if len(obs) and (obs["pose"].min() < 0 or obs["pose"].max() >= n):
             raise DataError(f"{where}: an observation refers to a pose index outside 0..{n - 1}")
+        if len(obs) and (obs["tree"].min() < 0 or obs["tree"].max() > MAX_ID):
+            bad = obs["tree"][(obs["tree"] < 0) | (obs["tree"] > MAX_ID)][0]
+            raise DataError(f"{where}: tree ids must be in [0, 2**56) (gtsam Symbol indices), got {int(bad)}")
         if not np.all(np.isfinite(odometry)) or not np.all(np.isfinite(covs)):
             raise DataError(f"{where}: odometry and its covariances must be finite")
         if n > 1 and np.linalg.eigvalsh(0.5 * (covs + covs.transpose(0, 2, 1)))[:, 0].min() <= 0.0:

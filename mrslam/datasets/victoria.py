@@ -20,6 +20,12 @@ covariance is read as the uncertainty at 10 m, giving
 gtsam (and this reader) fall back to unit sigmas. For Victoria Park
 (``vxx = vyy = 0.4``) that is 0.2 rad and 0.632 m.
 
+Ids are integers in ``[0, 2**56)`` (gtsam's ``Symbol`` index, which the local
+maps use for trees), and every covariance must be positive definite with
+eigenvalues in :data:`COVARIANCE_RANGE` and a condition number of at most
+:data:`MAX_CONDITION` (Victoria Park's: 4e-6 to 0.4, conditions up to 25), so a
+file that could only fail later, in a solver, fails here with its line.
+
 Nothing here imports gtsam except :func:`victoria_park_path`, which asks the
 installed wheel where its copy of the file is.
 """
@@ -33,12 +39,16 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
-from .dataset import Dataset, make_observations
+from .dataset import MAX_ID, Dataset, make_observations
 
-__all__ = ["read_dataset", "victoria_park", "victoria_park_path"]
+__all__ = ["read_dataset", "victoria_park", "victoria_park_path", "COVARIANCE_RANGE", "MAX_CONDITION"]
 
 _ODOMETRY_FIELDS = 12
 _LANDMARK_FIELDS = 8
+#: Accepted eigenvalues of an ODOMETRY or LANDMARK covariance (units squared).
+COVARIANCE_RANGE = (1e-12, 1e12)
+#: Largest accepted ratio of a covariance's largest to smallest eigenvalue.
+MAX_CONDITION = 1e10
 
 
 def victoria_park_path() -> Path:
@@ -99,9 +109,31 @@ def _floats(tokens, where: str, what: str) -> list[float]:
 
 def _ints(tokens, where: str, what: str) -> list[int]:
     try:
-        return [int(t) for t in tokens]
+        if any("_" in t for t in tokens):  # int() takes "9_999"; the format does not
+            raise ValueError
+        values = [int(t) for t in tokens]
     except ValueError:
         raise DataError(f"{where}: {what} must be integers, got {' '.join(tokens)!r}") from None
+    if not all(0 <= v <= MAX_ID for v in values):
+        raise DataError(f"{where}: {what} must be in [0, 2**56), got {' '.join(tokens)!r}")
+    return values
+
+
+def _covariance_problem(eigenvalues: np.ndarray) -> str | None:
+    """Why a covariance with these eigenvalues (ascending) is refused, or None."""
+    lo, hi = COVARIANCE_RANGE
+    if not np.all(np.isfinite(eigenvalues)):
+        return f"has entries too large to factor (beyond {hi:g})"
+    if eigenvalues[0] <= 0.0:
+        return "is not positive definite"
+    if eigenvalues[0] < lo or eigenvalues[-1] > hi:
+        return f"has eigenvalues {eigenvalues[0]:.3g}..{eigenvalues[-1]:.3g}, outside [{lo:g}, {hi:g}]"
+    if eigenvalues[-1] > MAX_CONDITION * eigenvalues[0]:
+        return (
+            f"is too ill-conditioned (condition number {eigenvalues[-1] / eigenvalues[0]:.3g} > {MAX_CONDITION:g}: "
+            "a variable almost perfectly correlated with another)"
+        )
+    return None
 
 
 def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
@@ -141,7 +173,7 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")  # not the locale's: the format is ASCII
+        text = path.read_text(encoding="utf-8-sig")  # not the locale's: the format is ASCII (a BOM is skipped)
     except OSError as exc:
         raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
@@ -198,8 +230,11 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
                 raise DataError(f"{where}: LANDMARK refers to pose {pose}, which no ODOMETRY line has introduced")
             if tree in index_of:
                 raise DataError(f"{where}: LANDMARK tree id {tree} is also a pose id (they share one counter)")
-            if vxx <= 0.0 or vxx * vyy - vxy * vxy <= 0.0:
-                raise DataError(f"{where}: LANDMARK covariance is not positive definite")
+            # eigenvalues in closed form, without the products that overflow or underflow
+            mid, half = vxx / 2.0 + vyy / 2.0, math.hypot(vxx / 2.0 - vyy / 2.0, vxy)
+            problem = _covariance_problem(np.array([mid - half, mid + half]))
+            if problem:
+                raise DataError(f"{where}: LANDMARK covariance {problem}")
             rng = math.hypot(x, y)
             if rng == 0.0:
                 raise DataError(f"{where}: LANDMARK at the robot's own position (range 0)")
@@ -217,9 +252,15 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     if len(pose_ids) < 2:
         raise DataError(f"{path}: no ODOMETRY lines: a run needs at least 2 poses")
     covariances = np.array(covariances, dtype=float)
-    not_pd = np.flatnonzero(np.linalg.eigvalsh(covariances)[:, 0] <= 0.0)  # checked in bulk: fast
-    if len(not_pd):
-        raise DataError(f"{path}:{odometry_lines[not_pd[0]]}: ODOMETRY covariance is not positive definite")
+    lo, hi = COVARIANCE_RANGE
+    with np.errstate(all="ignore"):  # entries near float's range: refused below, without a warning
+        eig = np.linalg.eigvalsh(covariances)  # in bulk: fast; then the first refused line
+        bad = np.flatnonzero(
+            ~np.isfinite(eig).all(axis=1) | (eig[:, 0] < lo) | (eig[:, -1] > hi) | (eig[:, -1] > MAX_CONDITION * eig[:, 0])
+        )
+    if len(bad):
+        problem = _covariance_problem(eig[bad[0]])
+        raise DataError(f"{path}:{odometry_lines[bad[0]]}: ODOMETRY covariance {problem}")
     return Dataset(
         name=name or path.stem,
         source=str(path),
