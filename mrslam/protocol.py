@@ -204,7 +204,9 @@ def _pose_index(pose_ids: np.ndarray, pose_id: int) -> int:
     return i
 
 
-def load_stream(config: "Config", progress: Callable[[int, int], None] | None = None) -> Stream:
+def load_stream(
+    config: "Config", progress: Callable[[int, int], None] | None = None, max_steps: int | None = None
+) -> Stream:
     """Build the local maps a configuration asks for and deal them to robots.
 
     Victoria Park: the run is cut into ``[local_maps] segment_length`` maps
@@ -224,6 +226,12 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     progress : callable(done, total), optional
         Called after each local map is built; ``total`` is the number of maps
         built over all runs, which is the number the stream keeps.
+    max_steps : int, optional
+        Keep only the first ``max_steps`` protocol steps: every robot's first
+        ``max_steps`` maps. A synthetic robot's later maps are not built;
+        Victoria Park's are (they are cut from one run, and the whole build
+        takes under a second), then left out. The configuration is checked
+        as a whole either way.
 
     Returns
     -------
@@ -254,6 +262,8 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
     if any(not is_integer(c) or c < 1 for c in counts):
         raise ConfigError(f"[protocol] maps_per_robot: counts must be positive integers, got {list(counts)}")
     counts = tuple(int(c) for c in counts)
+    if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
+        raise ValueError(f"load_stream: max_steps must be a positive integer, got {max_steps!r}")
     if config.data.source == "victoria_park":
         data = victoria_park(config.data.path or None)
         # the maps deal would drop are not built (if the data give fewer, deal says so)
@@ -264,6 +274,8 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
         )
         seconds = time.perf_counter() - t0
         by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
+        if max_steps is not None:
+            by_robot = {r: ms[:max_steps] for r, ms in by_robot.items()}
         return Stream(by_robot, schedule(by_robot), "victoria_park", seconds)
 
     if config.data.source != "synthetic":  # Config validates this; a hand-built one may not
@@ -279,7 +291,10 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
         for r, (c, have) in enumerate(zip(counts, totals), start=1):
             if c > have:
                 raise ConfigError(f"[protocol] maps_per_robot: robot {r} needs {c} maps, its run gives {have}")
-    grand_total = sum(counts) if counts else sum(totals)
+    keep_counts = list(counts) if counts else totals
+    if max_steps is not None:
+        keep_counts = [min(c, max_steps) for c in keep_counts]
+    grand_total = sum(keep_counts)
     done = 0
 
     def _progress(k: int, _total: int) -> None:
@@ -293,7 +308,7 @@ def load_stream(config: "Config", progress: Callable[[int, int], None] | None = 
         t0 = time.perf_counter()
         maps = build_local_maps(
             run, seg_len, robot=r, progress=_progress, keep_remainder=keep, odometry_sigma_scale=odo,
-            max_maps=counts[r - 1] if counts else None,
+            max_maps=keep_counts[r - 1],
         )
         seconds += time.perf_counter() - t0
         by_robot[r] = maps

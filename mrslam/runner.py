@@ -15,6 +15,7 @@ import os
 import time
 from typing import Any, Callable
 
+from .checks import is_integer
 from .reports import ReplayResult, StepReport
 
 __all__ = ["demo_run", "replay", "verify_basis"]
@@ -141,7 +142,9 @@ def replay(
         Called after each submission (e.g. the rerun viewer). Its exceptions propagate.
     max_steps : int, optional
         Stop after this many protocol steps (every robot's first ``max_steps``
-        maps); ``summary["steps"]`` is then the number of steps run.
+        maps); ``summary["steps"]`` is then the number of steps run. Without
+        ``stream``, only those maps are kept (:func:`~mrslam.protocol.load_stream`'s
+        ``max_steps``), so a synthetic park builds no others.
     progress : callable(done, total), optional
         Passed to :func:`mrslam.protocol.load_stream` while local maps are built.
     stream : mrslam.protocol.Stream, optional
@@ -194,11 +197,11 @@ def replay(
     from .protocol import load_stream
 
     _check_config(config, need_sections=stream is None)
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+    if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()
     if stream is None:
-        stream = load_stream(config, progress=progress)
+        stream = load_stream(config, progress=progress, max_steps=max_steps)  # builds only what is replayed
     manager = MapManager(config, robots=stream.maps_by_robot.keys())
     steps = []
     checks = mismatches = identical = 0

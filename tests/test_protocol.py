@@ -202,6 +202,29 @@ def test_victoria_park_builds_only_the_maps_dealt():
     assert s.num_maps == 99 and calls[-1] == (99, 99) and len(calls) == 99
 
 
+def test_max_steps_builds_only_the_synthetic_maps_replayed(synthetic_stream):
+    # regression: replay(max_steps=1) built all of synthetic_large's 520 maps first
+    calls = []
+    s = load_stream(default_config("synthetic"), progress=lambda done, total: calls.append((done, total)),
+                    max_steps=2)
+    robots = len(synthetic_stream.maps_by_robot)
+    assert calls == [(k, 2 * robots) for k in range(1, 2 * robots + 1)]
+    assert s.steps == 2 and {r: len(ms) for r, ms in s.maps_by_robot.items()} == {r: 2 for r in range(1, robots + 1)}
+    full = [m for _, m in synthetic_stream.order[: s.num_maps]]
+    assert all(_same_map(a, b) for (_, a), b in zip(s.order, full, strict=True))
+    assert set(s.truth) == {m.key for _, m in s.order}
+    assert all(np.array_equal(s.truth[k], synthetic_stream.truth[k]) for k in s.truth)
+
+
+def test_max_steps_keeps_victoria_parks_first_steps(vp_stream):
+    s = load_stream(default_config("victoria_park"), max_steps=3)
+    assert s.steps == 3 and s.num_maps == 18
+    assert all(_same_map(a, b) for (_, a), (_, b) in zip(s.order, vp_stream.order[:18], strict=True))
+    for bad in (0, 2.5, True, "3"):
+        with pytest.raises(ValueError, match="max_steps must be a positive integer"):
+            load_stream(default_config("victoria_park"), max_steps=bad)
+
+
 @pytest.mark.parametrize("source, counts, message", [
     ("synthetic", (-1, 20, 20, 20), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # was 79 maps
     ("synthetic", (0, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # robot 1 had none

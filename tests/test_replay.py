@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import mrslam
@@ -100,6 +101,7 @@ def test_max_steps_stops_after_that_many_protocol_steps(vp):
     # the first 18 reports are those of the full run
     full = vp[0].steps[:18]
     assert [(r.key, r.node, len(r.fusions)) for r in res.steps] == [(r.key, r.node, len(r.fusions)) for r in full]
+    assert mrslam.replay(mrslam.default_config("victoria_park"), max_steps=np.int64(1)).summary["steps"] == 1
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="max_steps"):
             mrslam.replay(mrslam.default_config("victoria_park"), max_steps=bad)
