@@ -240,7 +240,8 @@ def load_stream(
     Raises
     ------
     ConfigError
-        If the protocol asks for more maps than the data give.
+        If the protocol asks for more maps than the data give, or the data
+        give no local map at all (``segment_length`` longer than every run).
     DataError
         If a data file is malformed.
 
@@ -273,6 +274,11 @@ def load_stream(
             data, seg_len, robot=1, progress=progress, keep_remainder=keep, odometry_sigma_scale=odo, max_maps=limit
         )
         seconds = time.perf_counter() - t0
+        if not maps:
+            raise ConfigError(
+                f"[local_maps] segment_length: {seg_len:g} m gives no local map: the run is {data.distance:.1f} m"
+                f"{' (keep_remainder = false drops a shorter last piece)' if not keep else ''}"
+            )
         by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
         if max_steps is not None:
             by_robot = {r: ms[:max_steps] for r, ms in by_robot.items()}
@@ -287,6 +293,12 @@ def load_stream(
             "(give one count per robot, or [] for as many as each run gives)"
         )
     totals = [sum(1 for s in segment_run(run, seg_len) if keep or s.full) for run in park.runs]
+    if not any(totals):
+        longest = max(run.distance for run in park.runs)
+        raise ConfigError(
+            f"[local_maps] segment_length: {seg_len:g} m gives no local map: the longest synthetic run is "
+            f"{longest:.1f} m{' (keep_remainder = false drops a shorter last piece)' if not keep else ''}"
+        )
     if counts:
         for r, (c, have) in enumerate(zip(counts, totals), start=1):
             if c > have:

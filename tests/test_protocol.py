@@ -225,6 +225,17 @@ def test_max_steps_keeps_victoria_parks_first_steps(vp_stream):
             load_stream(default_config("victoria_park"), max_steps=bad)
 
 
+@pytest.mark.parametrize("table", [
+    {"data": {"source": "synthetic", "synthetic": {"robots": 2, "distance": 20.0}},
+     "local_maps": {"segment_length": 30.0}, "protocol": {"maps_per_robot": []}},
+    {"local_maps": {"segment_length": 5000.0}, "protocol": {"maps_per_robot": []}},
+])
+def test_data_that_give_no_local_map_are_a_config_error(table):
+    # regression: the replay ran, submitted nothing and reported success with every count 0
+    with pytest.raises(ConfigError, match=r"\[local_maps\] segment_length: .* m gives no local map"):
+        load_stream(config_from_dict(table))
+
+
 @pytest.mark.parametrize("source, counts, message", [
     ("synthetic", (-1, 20, 20, 20), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # was 79 maps
     ("synthetic", (0, 1, 1, 1), r"\[protocol\] maps_per_robot: counts must be positive integers"),  # robot 1 had none
