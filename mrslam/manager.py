@@ -127,6 +127,18 @@ def _cfg(section: Any, name: str, default: Any) -> Any:
     return getattr(section, name, default) if section is not None else default
 
 
+def _robot_set(robots: Any) -> frozenset[int]:
+    """``robots=`` as a set of robot numbers: integers >= 1 (``int(1.7)`` made robot 1)."""
+    try:
+        items = list(robots)
+    except TypeError:
+        raise TypeError(f"MapManager: robots must be an iterable of robot numbers, got {robots!r}") from None
+    bad = [r for r in items if not is_integer(r) or r < 1]
+    if bad:
+        raise ValueError(f"MapManager: robots must be integers >= 1, got {bad[0]!r}")
+    return frozenset(int(r) for r in items)
+
+
 def _robots_from_config(config: Any) -> frozenset[int] | None:
     protocol = getattr(config, "protocol", None)
     for name in ("robots", "maps_per_robot"):
@@ -227,10 +239,13 @@ class MapManager:
         sig = np.array(items, dtype=float)
         self.root_prior_covariance = np.diag(sig**2)
         self.threshold = chi2_quantile(self.confidence, 3)
-        if alignment_inflation != "trees" and not (float(alignment_inflation) >= 1.0):
-            raise ValueError(f"alignment_inflation must be 'trees' or a number >= 1, got {alignment_inflation!r}")
+        if not (alignment_inflation == "trees" if isinstance(alignment_inflation, str)
+                else is_finite_real(alignment_inflation) and alignment_inflation >= 1.0):
+            raise ValueError(
+                f"MapManager: alignment_inflation must be 'trees' or a finite number >= 1, got {alignment_inflation!r}"
+            )
         self.alignment_inflation = alignment_inflation
-        self.robots = frozenset(int(r) for r in robots) if robots is not None else _robots_from_config(config)
+        self.robots = _robot_set(robots) if robots is not None else _robots_from_config(config)
 
         self._basis = CycleBasis()
         self._maps: dict[MapKey, LocalMap] = {}

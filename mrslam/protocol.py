@@ -93,9 +93,10 @@ def deal(
     >>> {r: [m.index for m in ms] for r, ms in dealt.items()}
     {1: [0, 1, 2], 2: [0, 1], 3: [0, 1]}
     """
-    counts = [int(c) for c in counts]
-    if not counts or any(c < 1 for c in counts):
-        raise ConfigError(f"protocol: maps per robot must be positive counts, got {counts}")
+    given = list(counts)
+    if not given or any(not is_integer(c) or c < 1 for c in given):  # int() turned 2.5 into 2
+        raise ConfigError(f"protocol: maps per robot must be positive integer counts, got {given}")
+    counts = [int(c) for c in given]
     if remainder not in ("drop", "last_robot", "extra_robot"):
         raise ConfigError(
             f"protocol: unknown remainder policy {remainder!r}; valid: drop, last_robot, extra_robot"

@@ -689,3 +689,23 @@ def test_every_setting_the_manager_reads_is_checked(section, values, needle):
 def test_numpy_settings_are_numbers():
     mgr = MapManager(SimpleNamespace(fusion=SimpleNamespace(min_shared_trees=np.int64(5), confidence=np.float32(0.95))))
     assert mgr.min_shared_trees == 5 and isinstance(mgr.min_shared_trees, int) and abs(mgr.confidence - 0.95) < 1e-6
+
+
+@pytest.mark.parametrize("robots, error, needle", [
+    ([1.7], ValueError, "robots must be integers >= 1, got 1.7"),  # was robot 1, without a word
+    ([1, True], ValueError, "got True"),
+    ([0, 1], ValueError, "got 0"),
+    (5, TypeError, "robots must be an iterable of robot numbers, got 5"),  # was "'int' object is not iterable"
+])
+def test_robots_are_checked(robots, error, needle):
+    with pytest.raises(error, match=re.escape(needle)):
+        MapManager(SimpleNamespace(), robots=robots)
+    assert MapManager(SimpleNamespace(), robots=[np.int64(2), 1]).robots == {1, 2}
+
+
+@pytest.mark.parametrize("value", ["foo", float("inf"), float("nan"), 0.5, True, None])
+def test_alignment_inflation_is_checked(value):
+    # "foo" gave a bare float() error; inf was taken, and every candidate then failed with numpy warnings
+    with pytest.raises(ValueError, match=r"alignment_inflation must be 'trees' or a finite number >= 1"):
+        MapManager(SimpleNamespace(), alignment_inflation=value)
+    assert MapManager(SimpleNamespace(), alignment_inflation=2).alignment_inflation == 2

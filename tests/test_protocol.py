@@ -91,6 +91,10 @@ def test_deal_errors(small_maps):
         deal(small_maps, counts=(6, 6))
     with pytest.raises(ConfigError, match="positive"):
         deal(small_maps, counts=(3, 0))
+    for bad in ((2.5,), (True, 2), ("3",)):  # 2.5 used to deal 2 maps
+        with pytest.raises(ConfigError, match="positive integer counts"):
+            deal(small_maps, counts=bad)
+    assert [len(v) for v in deal(small_maps, counts=(np.int64(2), 3)).values()] == [2, 3]
     with pytest.raises(ConfigError, match="remainder"):
         deal(small_maps, counts=(3,), remainder="keep")
 
