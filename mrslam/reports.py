@@ -327,12 +327,20 @@ def to_jsonable(obj: Any) -> Any:
     """Convert reports (dataclasses, numpy arrays, gtsam poses, keys) to JSON-ready data.
 
     A dataclass becomes a dict of its fields, except fields marked
-    ``metadata={"json": False}`` (``ReplayResult.manager``).
+    ``metadata={"json": False}`` (``ReplayResult.manager``). Mapping keys
+    become strings (a :class:`~mrslam.keys.MapKey` ``"r1:0"``); two keys
+    with the same string are a ValueError, not one silently dropped.
+    Non-finite floats become the strings ``"nan"``, ``"inf"``, ``"-inf"``
+    (JSON has no such numbers).
 
     Examples
     --------
-    >>> to_jsonable({"a": (1, 2.5)})
-    {'a': [1, 2.5]}
+    >>> to_jsonable({"a": (1, 2.5), "b": float("inf")})
+    {'a': [1, 2.5], 'b': 'inf'}
+    >>> to_jsonable({1: "x", "1": "y"})
+    Traceback (most recent call last):
+    ...
+    ValueError: to_jsonable: keys 1 and '1' both become the JSON key '1'
     """
     if obj is None or isinstance(obj, (bool, int, str)):
         return obj
@@ -347,7 +355,15 @@ def to_jsonable(obj: Any) -> Any:
             return str(obj)
         return {f.name: to_jsonable(getattr(obj, f.name)) for f in fields(obj) if f.metadata.get("json", True)}
     if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        out: dict[str, Any] = {}
+        first: dict[str, Any] = {}
+        for k, v in obj.items():
+            sk = str(k)
+            if sk in first:
+                raise ValueError(f"to_jsonable: keys {first[sk]!r} and {k!r} both become the JSON key {sk!r}")
+            first[sk] = k
+            out[sk] = to_jsonable(v)
+        return out
     if isinstance(obj, (list, tuple, set, frozenset)):
         return [to_jsonable(v) for v in obj]
     if hasattr(obj, "x") and hasattr(obj, "theta"):  # gtsam.Pose2

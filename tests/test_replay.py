@@ -209,3 +209,10 @@ def test_a_replay_result_as_json_leaves_the_manager_out(vp):
     assert set(data) == {"summary", "steps"}
     assert data["summary"]["maps"] == 99 and len(data["steps"]) == 99
     json.dumps(data)
+
+
+def test_to_jsonable_refuses_keys_that_would_collide():
+    # {1: "x", "1": "y"} used to become {"1": "y"}, one entry lost without a word
+    with pytest.raises(ValueError, match="keys 1 and '1' both become the JSON key '1'"):
+        to_jsonable({1: "x", "1": "y"})
+    assert to_jsonable({1: "x", 2: [float("nan"), -float("inf")]}) == {"1": "x", "2": ["nan", "-inf"]}
