@@ -172,7 +172,9 @@ def replay(
         - ``verify_checks``, ``verify_mismatches`` (basis weight differs from
           de Pina's, or ``CycleBasis.check`` fails: :func:`verify_basis`),
           ``verify_identical`` (same cycle sets too);
-        - seconds: ``seconds_local_maps`` (building the local maps),
+        - seconds: ``seconds_local_maps`` (building the local maps in this
+          call; 0 when ``stream`` is given, whose own ``seconds`` says how
+          long its build took),
           ``seconds_match`` (overlaps, alignments, χ² tests),
           ``seconds_basis`` (``CycleBasis`` updates), ``seconds_solve``
           (iSAM2 updates), ``seconds_submit`` (all of ``submit``),
@@ -200,6 +202,7 @@ def replay(
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()
+    built_here = stream is None
     if stream is None:
         stream = load_stream(config, progress=progress, max_steps=max_steps)  # builds only what is replayed
     manager = MapManager(config, robots=stream.maps_by_robot.keys())
@@ -247,7 +250,7 @@ def replay(
         "verify_checks": checks,
         "verify_mismatches": mismatches,
         "verify_identical": identical,
-        "seconds_local_maps": float(stream.seconds),
+        "seconds_local_maps": float(stream.seconds) if built_here else 0.0,  # a part of "seconds"
         "seconds_match": phases["match"],
         "seconds_basis": phases["basis"],
         "seconds_solve": phases["solve"],

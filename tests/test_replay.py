@@ -171,6 +171,9 @@ def test_replay_of_a_given_stream_takes_none_for_the_managers_defaults():
     stream = load_stream(mrslam.default_config("synthetic"))
     res = mrslam.replay(None, stream=stream, max_steps=2)
     assert res.summary["maps"] == sum(min(2, len(ms)) for ms in stream.maps_by_robot.values())
+    # the stream was built before the call: its build time is not this call's (was 0.7 s of a 0.01 s call)
+    assert stream.seconds > 0 and res.summary["seconds_local_maps"] == 0.0
+    assert res.summary["seconds"] >= res.summary["seconds_submit"]
 
 
 def test_replay_names_a_path_object_as_a_file_to_load(tmp_path):
