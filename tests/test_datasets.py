@@ -349,3 +349,33 @@ def test_docstring_examples_run(module):
 
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+def _park_bytes(park) -> bytes:
+    return b"".join(
+        np.ascontiguousarray(a).tobytes()
+        for run in park.runs
+        for a in (run.pose_ids, run.odometry, run.odometry_covariances, run.observations)
+    )
+
+
+def test_synthetic_park_is_the_same_whatever_its_chunk_size(monkeypatch):
+    from mrslam.datasets import synthetic as synthetic_module
+
+    kwargs = dict(robots=2, trees=150, distance=120.0, seed=3)
+    whole = _park_bytes(synthetic_park(**kwargs))
+    monkeypatch.setattr(synthetic_module, "_PAIRS_PER_CHUNK", 7 * 150 + 5)  # chunks of 7 poses, a short last one
+    assert _park_bytes(synthetic_park(**kwargs)) == whole
+
+
+def test_synthetic_park_memory_grows_with_sightings_not_poses_times_trees():
+    # regression: a (observing poses x trees x 3) array was built at once: 650 MB for 20,000 trees over 1 km
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        synthetic_park(robots=1, trees=20000, distance=400.0, size=(700.0, 700.0))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 96e6, f"peak {peak / 1e6:.0f} MB"

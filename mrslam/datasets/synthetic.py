@@ -121,6 +121,9 @@ def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn
     return rel
 
 
+#: (observing pose, tree) pairs tested at once by :func:`synthetic_park` (memory: ~40 bytes each).
+_PAIRS_PER_CHUNK = 1 << 18
+
 def synthetic_park(
     robots: int = 4,
     seed: int = 0,
@@ -228,18 +231,28 @@ def synthetic_park(
         measured = se2.compose(rel, se2.expmap(noise))
 
         observing = np.arange(0, len(true), int(observe_every))
-        local = se2.between(true[observing, None, :], np.concatenate([tree_xy, np.zeros((len(tree_xy), 1))], axis=1)[None])
-        rng_true = np.hypot(local[..., 0], local[..., 1])
-        bearing_true = np.arctan2(local[..., 1], local[..., 0])
-        visible = (rng_true < sensor_range) & (np.abs(bearing_true) <= field_of_view / 2.0) & (rng_true > 0.5)
-        visible &= rng.uniform(size=visible.shape) < detection_probability
-        pi, ti = np.nonzero(visible)  # row-major: sorted by pose
+        trees_se2 = np.concatenate([tree_xy, np.zeros((len(tree_xy), 1))], axis=1)[None]
+        # every (observing pose, tree) pair is tested, in chunks of poses so memory stays
+        # O(chunk x trees + sightings); one uniform per pair in row-major order, drawn chunk
+        # by chunk: the same numbers as one draw of the whole matrix, so the same park
+        chunk = max(1, _PAIRS_PER_CHUNK // max(1, len(tree_xy)))
+        parts = []
+        for start in range(0, len(observing), chunk):
+            rows = observing[start : start + chunk]
+            local = se2.between(true[rows, None, :], trees_se2)
+            rng_c = np.hypot(local[..., 0], local[..., 1])
+            bearing_c = np.arctan2(local[..., 1], local[..., 0])
+            visible = (rng_c < sensor_range) & (np.abs(bearing_c) <= field_of_view / 2.0) & (rng_c > 0.5)
+            visible &= rng.uniform(size=visible.shape) < detection_probability
+            pc, tc = np.nonzero(visible)  # row-major: sorted by pose
+            parts.append((pc + start, tc, rng_c[pc, tc], bearing_c[pc, tc]))
+        pi, ti, range_seen, bearing_seen = (np.concatenate(col) for col in zip(*parts))
         k = len(pi)
-        bearing = se2.wrap_angle(bearing_true[pi, ti] + rng.normal(0.0, bearing_sigma, size=k))
-        ranges = rng_true[pi, ti] + rng.normal(0.0, range_sigma, size=k)
+        bearing = se2.wrap_angle(bearing_seen + rng.normal(0.0, bearing_sigma, size=k))
+        ranges = range_seen + rng.normal(0.0, range_sigma, size=k)
         bad = ranges <= 0.0  # a range sensor never reports <= 0: redraw (a truncated Gaussian)
         while bad.any():
-            ranges[bad] = rng_true[pi[bad], ti[bad]] + rng.normal(0.0, range_sigma, size=int(bad.sum()))
+            ranges[bad] = range_seen[bad] + rng.normal(0.0, range_sigma, size=int(bad.sum()))
             bad = ranges <= 0.0
         obs = make_observations(
             observing[pi], tree_ids[ti], bearing, ranges, np.full(k, float(bearing_sigma)), np.full(k, float(range_sigma))
