@@ -376,10 +376,12 @@ def _load_config(path: str | None):
     return cfg.load_config(path)
 
 
-def _open_viewer(args, out: _Out, config, save_to: str | None = None) -> tuple[Any, Any]:
+def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regional: bool = True) -> tuple[Any, Any]:
     """(viewer, sinks) for the options given, or (None, None): rerun is imported only here.
 
     ``save_to`` is where ``--save`` is written (its staging file); notes name ``--save``.
+    ``regional``: the viewer solves a regional map (the config's ``[regional] hops``)
+    after every fusion; ``region`` turns it off, it logs only the region asked for.
     """
     mode = getattr(args, "viewer", "none")
     save, connect, serve = getattr(args, "save", None), getattr(args, "connect", None), getattr(args, "serve", False)
@@ -408,7 +410,7 @@ def _open_viewer(args, out: _Out, config, save_to: str | None = None) -> tuple[A
     for note in sinks.notes:
         out.note(note, always=True)
     robots = _config_robots(config)
-    hops = getattr(getattr(config, "regional", None), "hops", None)
+    hops = getattr(getattr(config, "regional", None), "hops", None) if regional else None
     viewer = viz.Viewer(sinks.recording, robots=robots, regional_hops=hops,
                         warn=lambda m: out.note(m, always=True))
     return viewer, sinks
@@ -511,8 +513,8 @@ def _cmd_replay(args, out: _Out) -> int:
             _config_origin(args.config),
             lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
         )
-        if viewer is not None:
-            viewer.close()
+        if viewer is not None:  # finish the .rrd (its footer) before it is moved into place; keep serving
+            viewer.close(disconnect=not sinks.serving)
         staged.commit()
     summary = _summary(result, viewer)
     if args.json:
@@ -579,11 +581,11 @@ def _cmd_region(args, out: _Out) -> int:
     if args.save:
         args.viewer = "none"  # region writes a file; it opens no live viewer
         with _StagedSave(args.save) as staged:
-            viewer, _ = _open_viewer(args, out, config, save_to=staged.path)
+            viewer, _ = _open_viewer(args, out, config, save_to=staged.path, regional=False)
             if result.steps:
                 viewer.on_step(result.steps[-1], manager)
             viewer.log_regional_map(region)
-            viewer.close()
+            viewer.close(disconnect=True)
             staged.commit()
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:

@@ -1041,6 +1041,7 @@ class MapManager:
         *,
         covariances: bool = True,
         cycle_basis: str = "minimum",
+        cache: bool = True,
     ) -> RegionalMap:
         """Solve the map around ``center`` from the basis cycles local to it, with iSAM2.
 
@@ -1063,6 +1064,10 @@ class MapManager:
             comparison); ``"all"`` takes every basis edge among the region's
             nodes whatever its cycles (the most a region of these nodes can
             know; a reference for benchmarks).
+        cache : bool
+            Use and keep the region's cached iSAM2 (below). ``False`` solves a
+            fresh one and leaves the cache exactly as it was (what a viewer
+            does, so that it never changes what later calls return).
 
         Returns
         -------
@@ -1076,8 +1081,8 @@ class MapManager:
             ``center`` was not submitted, or is not a map key at all.
         ValueError
             ``center`` is a malformed key string (``"r1-5"``), or ``hops``,
-            ``radius``, ``cycle_basis`` or ``covariances`` is not valid (named in
-            the message with the value); nothing is cached then.
+            ``radius``, ``cycle_basis``, ``covariances`` or ``cache`` is not valid
+            (named in the message with the value); nothing is cached then.
 
         Notes
         -----
@@ -1095,6 +1100,8 @@ class MapManager:
             raise ValueError(f"regional_map: covariances must be True or False, got {covariances!r}")
         if cycle_basis not in ("minimum", "fundamental", "all"):
             raise ValueError(f"regional_map: cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
+        if not isinstance(cache, (bool, np.bool_)):
+            raise ValueError(f"regional_map: cache must be True or False, got {cache!r}")
         try:
             check_region_arguments(hops, radius)
         except ValueError as e:
@@ -1130,7 +1137,8 @@ class MapManager:
         variables = {k for n in region.nodes for k in self._members[n]}
 
         cache_key = (ckey, radius, hops, cycle_basis)
-        cache = self._regions.pop(cache_key, None)  # re-inserted last (most recent) once solved
+        use_cache = bool(cache)
+        cache = self._regions.pop(cache_key, None) if use_cache else None  # re-inserted last once solved
         if cache is not None and (set(cache.solver.keys()) - variables or cache.anchor != node):
             cache = None  # a variable would lose all its factors, or the centre moved: start afresh
         prior_id = -1
@@ -1151,9 +1159,10 @@ class MapManager:
                 values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
                 cache.factor_ids = set(fids)
-        self._regions[cache_key] = cache
-        while len(self._regions) > REGION_CACHE_SIZE:
-            self._regions.popitem(last=False)
+        if use_cache:
+            self._regions[cache_key] = cache
+            while len(self._regions) > REGION_CACHE_SIZE:
+                self._regions.popitem(last=False)
         t_solve = time.perf_counter() - t_solve
         # re-anchor at the centre's current global estimate
         out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())

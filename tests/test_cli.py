@@ -19,7 +19,7 @@ import pytest
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
 from mrslam.errors import ConfigError, MrslamError
 
-from test_viz import rrd_chunks
+from test_viz import rrd_chunks, rrd_column
 
 #: Headless, whatever the machine: the default --viewer must fall back to none.
 _ENV = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
@@ -475,6 +475,18 @@ def test_region_command(tmp_path):
     assert "r1:5" in proc.stdout and "regional map" in proc.stdout
     entities = {c["entity"] for c in rrd_chunks(tmp_path / "region.rrd")}
     assert any("regional" in e for e in entities)
+
+
+def test_region_logs_only_the_requested_region(tmp_path):
+    # the viewer also solved an automatic region around the last step's fusion:
+    # the recording held two centres at the last step ("centre r4:12" and "centre r2:3")
+    proc = mrslam("region", "synthetic", "--center", "r2:3", "--hops", "1", "--save", "reg.rrd", "--json", "reg.json",
+                  "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    center = json.loads((tmp_path / "reg.json").read_text())["center"]
+    labels = [v for _, v in rrd_column(tmp_path / "reg.rrd", "world/regional/center", "Points2D:labels")]
+    assert labels == [[f"centre {center}"]]
+    assert "regional map after fusions" not in proc.stderr  # no automatic region was even tried
 
 
 def test_region_unknown_center_is_one_line(tmp_path):

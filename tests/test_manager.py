@@ -625,6 +625,25 @@ def test_regional_cache_keeps_the_most_recently_used_regions(vp_stream):
     assert mgr.regional_map(keys[1], hops=1).incremental  # np.int64(1) and 1 are the same region
 
 
+def test_regional_map_without_the_cache_leaves_it_exactly_as_it_was(vp_stream):
+    # a viewer solving its own regions used to fill the cache, so later calls depended on it
+    mgr = _manager_after(vp_stream, 30)
+    a, b = sorted(mgr.maps)[:2]
+    mgr.regional_map(a, hops=1)
+    mgr.regional_map(b, hops=1)
+    order = list(mgr._regions)
+    solvers = {k: v.solver for k, v in mgr._regions.items()}
+    fresh = mgr.regional_map(a, hops=1, cache=False)
+    assert fresh.incremental is False
+    again = mgr.regional_map(MapKey(2, 0), hops=2, cache=False)  # a region not cached at all
+    assert again.incremental is False
+    assert list(mgr._regions) == order  # nothing added, nothing moved to most recent
+    assert {k: v.solver for k, v in mgr._regions.items()} == solvers
+    assert mgr.regional_map(a, hops=1).incremental  # the cached one is still there
+    with pytest.raises(ValueError, match=r"regional_map: cache must be True or False, got 'no'"):
+        mgr.regional_map(a, hops=1, cache="no")
+
+
 def test_an_extra_robot_for_the_remainder_is_known_to_the_manager():
     """``remainder = "extra_robot"`` deals the maps beyond ``maps_per_robot`` to one
     more robot: a manager built from the config alone must accept its maps."""

@@ -73,6 +73,7 @@ class _Manager:
     def __init__(self, n1=6, n2=4, loop=True, fail=False):
         self.fail = fail
         self.fused = False  # set once r1:5 has been fused into r1:0
+        self.region_calls = []  # the arguments of every regional_map call
         g = nx.Graph()
         poses, roots = {}, {}
         for robot, n in ((1, n1), (2, n2)):
@@ -111,7 +112,8 @@ class _Manager:
     def members(self, node):
         return (node, MapKey(1, 5)) if node == MapKey(1, 0) and self.fused else (node,)
 
-    def regional_map(self, center, radius=None, hops=None, covariances=True):
+    def regional_map(self, center, radius=None, hops=None, *, covariances=True, cycle_basis="minimum", cache=True):
+        self.region_calls.append({"center": center, "hops": hops, "cache": cache})
         nodes = tuple(nx.ego_graph(self._g, center, radius=hops or 1).nodes)
         return RegionalMap(
             center=center,
@@ -171,6 +173,29 @@ def rrd_chunks(path) -> list[dict]:
 
 def _rows(chunks, entity):
     return sum(c["rows"] for c in chunks if c["entity"] == entity)
+
+
+def rrd_column(path, entity, component, *, store=True) -> list[tuple[int, object]]:
+    """(submission, value) of every row of ``entity`` that has ``component``, read with ``rerun.chunk``.
+
+    ``store=True`` reads the file the way a finished recording is read
+    (``RrdReader(path).store()``, which needs the footer rerun writes when the
+    recording is disconnected); ``store=False`` scans it chunk by chunk.
+    """
+    import rerun.chunk
+
+    reader = rerun.chunk.RrdReader(path)
+    chunks = (reader.store() if store else reader).stream().to_chunks()
+    rows = []
+    for chunk in chunks:
+        if chunk.entity_path != "/" + entity.strip("/"):
+            continue
+        batch = chunk.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        subs = batch.column(L.SUBMISSION_TIMELINE).to_pylist() if L.SUBMISSION_TIMELINE in batch.schema.names else [None] * batch.num_rows
+        rows += [(s, v) for s, v in zip(subs, batch.column(component).to_pylist()) if v is not None]
+    return sorted(rows, key=lambda r: -1 if r[0] is None else r[0])
 
 
 # --- the data half ------------------------------------------------------------
@@ -374,3 +399,172 @@ def test_a_spawned_viewer_receives_the_recording(tmp_path, monkeypatch):
             os.kill(int(pid.read_text()), signal.SIGINT)
             time.sleep(1.0)
     assert _rows(rrd_chunks(got), "/world/probe") == 1
+
+
+# --- regressions: the viewer on a real manager, its arguments, its contract -------------
+
+
+@pytest.fixture(scope="module")
+def park_maps():
+    """One robot's local maps of a small synthetic park (a fusion at the fifth map)."""
+    from mrslam.datasets import synthetic_park
+    from mrslam.localmap import build_local_maps
+
+    park = synthetic_park(robots=1, seed=2, distance=300.0)
+    return build_local_maps(park.runs[0], robot=1)
+
+
+def _fresh_manager():
+    from types import SimpleNamespace
+
+    from mrslam.manager import MapManager
+
+    return MapManager(SimpleNamespace(), robots=[1])
+
+
+def test_trees_are_redrawn_at_every_submission_made_outside_a_protocol(park_maps, tmp_path):
+    # plain manager.submit(m) reports step -1 every time: the logged trees stayed at the
+    # first map's until the first fusion, however many maps the manager held
+    path = tmp_path / "plain.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    manager = _fresh_manager()
+    viewer = Viewer(rec, robots=[1])
+    held = {}
+    for local_map in park_maps:
+        report = manager.submit(local_map)
+        assert report.step == -1
+        viewer.on_step(report, manager)
+        held[report.submission] = len(manager.global_map().landmarks)
+    rec.disconnect()  # the file as the steps left it (close() would refresh stale trees)
+    assert viewer.errors == 0
+    logged = {}
+    for submission, positions in rrd_column(path, L.LANDMARKS, "Points2D:positions"):
+        logged[submission] = len(positions)
+    shown = 0
+    for submission in sorted(held):  # what the viewer shows at each submission: the latest logged trees
+        shown = logged.get(submission, shown)
+        assert shown == held[submission], (submission, shown, held[submission])
+    assert len(set(held.values())) > 2  # the trees really grew between fusions
+
+
+def test_a_viewer_never_changes_the_regional_maps_the_manager_returns(park_maps):
+    # the viewer's regional solve after a fusion filled the manager's cache: the user's
+    # next regional_map came back incremental, with poses up to 1.8 mm apart
+    def run(viewer):
+        manager = _fresh_manager()
+        centers = []
+        for local_map in park_maps:
+            report = manager.submit(local_map)
+            centers += [c for _, _, c in report.fusions]
+            if viewer is not None:
+                viewer.on_step(report, manager)
+        assert centers, "the park should have a fusion"
+        return manager.regional_map(centers[-1])
+
+    alone = run(None)
+    manager_hops = _fresh_manager().regional_hops
+    viewer = Viewer(rr.RecordingStream("mrslam_test"), robots=[1], regional_hops=manager_hops, warn=lambda m: None)
+    watched = run(viewer)
+    assert viewer.errors == 0
+    assert watched.incremental == alone.incremental is False
+    assert set(watched.poses) == set(alone.poses)
+    for key, pose in alone.poses.items():
+        assert watched.poses[key].equals(pose, 1e-12), key
+
+
+def test_automatic_regions_are_solved_outside_the_managers_cache(tmp_path):
+    path = tmp_path / "auto.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    m = _Manager()
+    viewer = Viewer(rec, robots=[1, 2], regional_hops=2)
+    fusion = (MapKey(1, 0), MapKey(1, 5), MapKey(1, 2))
+    viewer.on_step(_report(0, 0, MapKey(1, 5), fusions=[fusion]), m)
+    rec.disconnect()
+    assert m.region_calls == [{"center": MapKey(1, 2), "hops": 2, "cache": False}]
+    labels = [v for _, v in rrd_column(path, f"{L.REGIONAL}/center", "Points2D:labels")]
+    assert labels == [["centre r1:2"]]
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, needles",
+    [
+        ({"regional_hops": -1}, ValueError, ["regional_hops", "-1"]),
+        ({"regional_hops": 1.5}, TypeError, ["regional_hops", "1.5", "float"]),
+        ({"regional_hops": "2"}, TypeError, ["regional_hops", "'2'", "str"]),
+        ({"regional_hops": True}, TypeError, ["regional_hops", "True", "bool"]),
+        ({"robots": [1, 0]}, ValueError, ["robots", "0"]),
+        ({"robots": [1, "2"]}, TypeError, ["robots", "'2'"]),
+        ({"robots": [1.0]}, TypeError, ["robots", "1.0"]),
+        ({"robots": 3}, TypeError, ["robots", "3", "int"]),
+        ({"robots": "12"}, TypeError, ["robots", "'12'"]),
+        ({"warn": "stderr"}, TypeError, ["warn", "'stderr'"]),
+        ({"recording": "mrslam"}, TypeError, ["recording", "rerun.RecordingStream", "'mrslam'"]),
+    ],
+)
+def test_viewer_arguments_are_checked(kwargs, error, needles, tmp_path):
+    path = tmp_path / "nothing.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    kwargs = {"recording": rec, **kwargs}
+    with pytest.raises(error) as info:
+        Viewer(kwargs.pop("recording"), **kwargs)
+    message = str(info.value)
+    assert message.startswith("Viewer: ")
+    for needle in needles:
+        assert needle in message, (needle, message)
+    rec.disconnect()
+    assert rrd_column(path, "world", "AnnotationContext:context") == []  # nothing was logged
+
+
+def test_viewer_accepts_numpy_robots_and_hops():
+    viewer = Viewer(rr.RecordingStream("mrslam_test"), robots=np.arange(1, 4), regional_hops=np.int64(2))
+    assert viewer.regional_hops == 2 and type(viewer.regional_hops) is int and viewer.errors == 0
+
+
+def test_on_step_with_something_that_is_not_a_report_never_raises():
+    messages = []
+    m = _Manager()
+    viewer = Viewer(rr.RecordingStream("mrslam_test"), robots=[1, 2], warn=messages.append)
+    viewer.on_step("x", m)  # raised AttributeError: the failure message read report.step
+    viewer.on_step(None, m)
+    assert viewer.errors == 2
+    assert len(messages) == 1 and "'x' (str)" in messages[0] and "the replay goes on" in messages[0]
+    viewer.on_step(_report(0, 0, MapKey(1, 0)), m)  # a real report after them is logged as usual
+    assert viewer.errors == 2
+
+
+def test_close_with_disconnect_finishes_the_rrd_file(tmp_path):
+    m = _Manager()
+    paths = {}
+    for disconnect in (False, True):
+        paths[disconnect] = path = tmp_path / f"closed_{disconnect}.rrd"
+        rec = rr.RecordingStream("mrslam_test")
+        rec.save(path)
+        viewer = Viewer(rec, robots=[1, 2])
+        viewer.on_step(_report(0, 0, MapKey(1, 0)), m)
+        viewer.close(disconnect=disconnect)
+        assert viewer.errors == 0
+    # close() alone flushes: every chunk is in the file, read chunk by chunk ...
+    assert len(rrd_column(paths[False], L.LANDMARKS, "Points2D:positions", store=False)) == 1
+    # ... and close(disconnect=True) also finishes it: it reads as a complete recording, in this process
+    assert len(rrd_column(paths[True], L.LANDMARKS, "Points2D:positions")) == 1
+
+
+def test_log_regional_map_takes_a_regional_map_or_a_region_scene(tmp_path):
+    path = tmp_path / "region.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    m = _Manager()
+    region = m.regional_map(MapKey(1, 2), hops=1)
+    rec.set_time(L.SUBMISSION_TIMELINE, sequence=0)
+    log_regional_map(rec, region)  # AttributeError 'pose_xy' before
+    rec.set_time(L.SUBMISSION_TIMELINE, sequence=1)
+    log_regional_map(rec, build_region_scene(region))
+    with pytest.raises(TypeError, match=r"^log_regional_map: region must be a mrslam.reports.RegionalMap or a "
+                                        r"mrslam.viz.scene.RegionScene, got dict$"):
+        log_regional_map(rec, {"center": "r1:2"})
+    rec.disconnect()
+    poses = rrd_column(path, f"{L.REGIONAL}/poses", "Points2D:positions")
+    assert [s for s, _ in poses] == [0, 1] and poses[0][1] == poses[1][1] and len(poses[0][1]) == len(region.poses)

@@ -22,6 +22,7 @@ import rerun as rr
 
 from . import layout as L
 from . import log as V
+from ..checks import is_integer
 from ..reports import GlobalMap
 from .scene import build_region_scene, build_scene
 from .spawn import can_spawn, rerun_executable
@@ -124,29 +125,55 @@ class Viewer:
     Parameters
     ----------
     recording : rerun.RecordingStream
-        Where to log (see :func:`open_recording`; tests pass their own).
+        Where to log (see :func:`open_recording`; tests pass their own). The
+        viewer logs to it but does not own it: its sinks stay open until
+        ``close(disconnect=True)``, ``recording.disconnect()`` or interpreter exit.
     robots : iterable of int, optional
-        Robots known in advance (their colours are logged once, as static).
+        Robots known in advance, each an ``int`` >= 1 (their colours are logged
+        once, as static).
     regional_hops : int, optional
         After a step with an accepted fusion, solve the regional map this many
-        hops around the fused node and highlight it; ``None`` to skip.
+        hops (an ``int`` >= 0, not a bool) around the fused node and highlight
+        it; ``None`` (default) to skip. The solve does not change the manager
+        (see Notes).
     warn : callable, optional
         Where the single logging-failure message goes (default: stderr).
+
+    Raises
+    ------
+    TypeError
+        ``recording`` is not a :class:`rerun.RecordingStream`, ``robots`` is not
+        an iterable of ints, ``regional_hops`` is neither ``None`` nor an int, or
+        ``warn`` is neither ``None`` nor callable (named in the message).
+    ValueError
+        A robot is below 1 or ``regional_hops`` is negative. Nothing is logged then.
 
     Notes
     -----
     Per step the bridge reads the manager once (poses, ``manager.basis``;
-    the trees of ``manager.global_map()`` once per protocol step and after
-    every fusion, see ``_global_map``) and logs only the entities whose
-    content changed by more than :data:`RESOLUTION` since the last step.
+    the trees of ``manager.global_map()`` once per protocol step, after
+    every fusion and at every submission without a protocol step, see
+    ``_global_map``) and logs only the entities whose content changed by
+    more than :data:`RESOLUTION` since the last step.
     Every exception raised while logging is caught: the first is reported
     through ``warn``, later ones only counted (``errors``).
+
+    Attaching a viewer never changes what the manager computes. The regional
+    map after a fusion is solved with ``manager.regional_map(center,
+    hops=regional_hops, covariances=False, cache=False)``, outside the
+    manager's regional-map cache (a cached solve would make a later
+    ``regional_map`` call of the user incremental, and its poses differ by up
+    to millimetres).
 
     Examples
     --------
     >>> viewer = Viewer(rr.RecordingStream("mrslam_doc"), robots=[1, 2])
     >>> viewer.errors
     0
+    >>> Viewer(rr.RecordingStream("mrslam_doc"), regional_hops=1.5)
+    Traceback (most recent call last):
+    ...
+    TypeError: Viewer: regional_hops must be None or an int >= 0, got 1.5 (float)
     """
 
     def __init__(
@@ -157,12 +184,21 @@ class Viewer:
         regional_hops: int | None = None,
         warn: Callable[[str], None] | None = None,
     ) -> None:
+        if not isinstance(recording, rr.RecordingStream):
+            raise TypeError(f"Viewer: recording must be a rerun.RecordingStream, got {_shown(recording)}")
+        robots = _check_robots(robots)
+        if regional_hops is not None and not is_integer(regional_hops):
+            raise TypeError(f"Viewer: regional_hops must be None or an int >= 0, got {_shown(regional_hops)}")
+        if regional_hops is not None and regional_hops < 0:
+            raise ValueError(f"Viewer: regional_hops must be None or an int >= 0, got {regional_hops!r}")
+        if warn is not None and not callable(warn):
+            raise TypeError(f"Viewer: warn must be None or a callable taking one str, got {_shown(warn)}")
         self.recording = recording
-        self.regional_hops = regional_hops
+        self.regional_hops = None if regional_hops is None else int(regional_hops)
         self.errors = 0
         self.seconds = 0.0
         self._warn = warn or (lambda msg: print(msg, file=sys.stderr))
-        self._robots: set[int] = set(int(r) for r in robots)
+        self._robots: set[int] = robots
         self._last: dict[str, int] = {}
         self._trees = None  # the last GlobalMap read in full (its trees are reused between refreshes)
         self._tree_step: int | None = None
@@ -171,31 +207,56 @@ class Viewer:
 
     # -- the hook -------------------------------------------------------------
     def on_step(self, report, manager) -> None:
-        """Log one submitted map's effect. Never raises."""
-        self._guard(lambda: self._log_step(report, manager), f"step {report.step}")
+        """Log one submitted map's effect (a :class:`mrslam.reports.StepReport`). Never raises.
+
+        Whatever goes wrong, a report that is not a step report included, is
+        counted in ``errors`` and only the first failure is reported (``warn``).
+        """
+        self._guard(lambda: self._log_step(report, manager), lambda: _step_name(report))
 
     __call__ = on_step
 
     def log_regional_map(self, region) -> None:
-        """Highlight a :class:`mrslam.reports.RegionalMap`. Never raises."""
-        self._guard(lambda: V.log_regional_map(self.recording, build_region_scene(region)), "regional map")
+        """Highlight a :class:`mrslam.reports.RegionalMap` (or a ready :class:`~mrslam.viz.scene.RegionScene`). Never raises."""
+        self._guard(lambda: V.log_regional_map(self.recording, region), "regional map")
 
-    def close(self) -> None:
-        """Bring the trees up to date with the last step, then flush. Never raises."""
+    def close(self, *, disconnect: bool = False) -> None:
+        """Bring the trees up to date with the last step, then flush. Never raises.
+
+        Parameters
+        ----------
+        disconnect : bool
+            Also call ``recording.disconnect()``: an ``.rrd`` file sink gets its
+            footer and is closed (readable with ``rerun.chunk.RrdReader(path).store()``
+            right away), gRPC connections and a served gRPC server are closed.
+            Leave it ``False`` to keep serving or logging to the same recording.
+
+        Notes
+        -----
+        Without ``disconnect`` the flush blocks until everything logged so far
+        has reached the sinks (an ``.rrd`` file holds every chunk), but the
+        recording and its sinks stay open: rerun writes the file's footer only
+        at ``recording.disconnect()`` or at interpreter exit, and until then
+        ``RrdReader(path).store()`` refuses the file ("Legacy RRD without
+        footer"; ``RrdReader(path).stream()`` and ``rerun rrd print`` read it).
+        """
         if self._stale is not None:
             report, manager = self._stale
             self._guard(lambda: self._log_trees(report, manager), "the last step's trees")
         self._guard(self.recording.flush, "flush")
+        if disconnect:
+            self._guard(self.recording.disconnect, "disconnect")
 
     # -- internals ------------------------------------------------------------
-    def _guard(self, fn: Callable[[], None], what: str) -> None:
+    def _guard(self, fn: Callable[[], None], what: str | Callable[[], str]) -> None:
         t0 = time.perf_counter()
         try:
             fn()
         except Exception as exc:  # the viewer must never stop the solver
             self.errors += 1
             if self.errors == 1:
-                self._warn(f"viewer: logging {what} failed ({type(exc).__name__}: {exc}); the replay goes on")
+                name = what() if callable(what) else what
+                self._warn(f"viewer: logging {name} failed ({type(exc).__name__}: {exc}); the replay goes on")
         finally:
             self.seconds += time.perf_counter() - t0
 
@@ -219,15 +280,17 @@ class Viewer:
 
         ``manager.global_map()`` recomputes every tree (an information-weighted
         mean over all maps), the most expensive read of a step. Trees are read
-        afresh at the first submission of each protocol step and whenever
-        maps or graphs fused; in between, the poses come from
-        ``manager.estimate`` and the trees from the last full read, so a map's
-        new trees appear at most one protocol step late.
+        afresh at the first submission of each protocol step, at every
+        submission made outside a protocol (``step < 0``: each is its own
+        step) and whenever maps or graphs fused; in between, the poses come
+        from ``manager.estimate`` and the trees from the last full read, so a
+        map's new trees appear at most one protocol step late.
         """
         cheap = hasattr(manager, "estimate") and hasattr(manager, "maps")
         refresh = (
             not cheap
             or self._trees is None
+            or report.step < 0
             or report.step != self._tree_step
             or bool(report.fusions)
             or bool(report.graph_fusions)
@@ -250,6 +313,12 @@ class Viewer:
         if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
             V.log_landmarks(self.recording, scene)
         self._stale = None
+
+    def _automatic_region(self, manager, center):
+        """The regional map around ``center``, solved outside the manager's cache: a
+        cached solve would make the user's own later ``regional_map`` calls
+        incremental (their poses millimetres apart from a viewer-less run)."""
+        return manager.regional_map(center, hops=self.regional_hops, covariances=False, cache=False)
 
     def _log_step(self, report, manager) -> None:
         rec = self.recording
@@ -284,6 +353,35 @@ class Viewer:
         V.log_events(rec, report)
 
         if self.regional_hops is not None and report.fusions:
-            center = report.fusions[-1][2]
-            region = manager.regional_map(center, hops=self.regional_hops, covariances=False)
+            region = self._automatic_region(manager, report.fusions[-1][2])
             V.log_regional_map(rec, build_region_scene(region))
+
+
+def _shown(value) -> str:
+    """A value for an error message: its repr (shortened) and its type."""
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+def _check_robots(robots) -> set[int]:
+    """``robots`` as a set of ints >= 1, or TypeError/ValueError naming the bad one."""
+    if isinstance(robots, (str, bytes)) or not isinstance(robots, Iterable):
+        raise TypeError(f"Viewer: robots must be an iterable of ints >= 1, got {_shown(robots)}")
+    out = set()
+    for r in robots:
+        if not is_integer(r):
+            raise TypeError(f"Viewer: robots must be ints >= 1, got {_shown(r)}")
+        if r < 1:
+            raise ValueError(f"Viewer: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
+        out.add(int(r))
+    return out
+
+
+def _step_name(report) -> str:
+    """How a failure message names the step being logged, whatever ``report`` is."""
+    try:
+        return f"step {int(report.step)}"
+    except Exception:
+        return f"a step report {_shown(report)}"

@@ -13,7 +13,8 @@ import numpy as np
 import rerun as rr
 
 from . import layout as L
-from .scene import RegionScene, Scene
+from ..reports import RegionalMap
+from .scene import RegionScene, Scene, build_region_scene
 
 __all__ = [
     "log_static",
@@ -286,8 +287,22 @@ def log_events(rec: rr.RecordingStream, report) -> None:
         )
 
 
-def log_regional_map(rec: rr.RecordingStream, region: RegionScene) -> None:
+def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap) -> None:
     """The latest regional map, highlighted over the global map.
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+        Where to log.
+    region : RegionScene or mrslam.reports.RegionalMap
+        A regional map as ``MapManager.regional_map`` returns it (read with
+        :func:`~mrslam.viz.scene.build_region_scene`, as :meth:`Viewer.log_regional_map`
+        does), or one already read into a :class:`~mrslam.viz.scene.RegionScene`.
+
+    Raises
+    ------
+    TypeError
+        ``region`` is neither; nothing is logged then.
 
     Examples
     --------
@@ -304,7 +319,20 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene) -> None:
     /world/regional/landmarks rows=1 ...
     /world/regional/poses rows=1 ...
     >>> tmp.cleanup()
+
+    A :class:`~mrslam.reports.RegionalMap` straight from the manager:
+
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
+    >>> log_regional_map(rr.RecordingStream("doc"), manager.regional_map("r2:2", hops=1))
     """
+    if isinstance(region, RegionalMap):
+        region = build_region_scene(region)
+    elif not isinstance(region, RegionScene):
+        raise TypeError(
+            "log_regional_map: region must be a mrslam.reports.RegionalMap or a "
+            f"mrslam.viz.scene.RegionScene, got {type(region).__name__}"
+        )
     rec.log(
         f"{L.REGIONAL}/poses",
         rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=10),
