@@ -576,8 +576,12 @@ def _cmd_region(args, out: _Out) -> int:
         raise MrslamError(f"--center {args.center}: not submitted {where}; {has}")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
-    if args.json:
-        _write_json(args.json, region)
+    if args.json:  # the region, and what was asked for (the key given, the extent taken)
+        from .reports import to_jsonable
+
+        hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
+        _write_json(args.json, {"asked": str(args.center), "hops": hops, "radius": args.radius,
+                                **to_jsonable(region)})
     if args.save:
         args.viewer = "none"  # region writes a file; it opens no live viewer
         with _StagedSave(args.save) as staged:

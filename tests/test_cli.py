@@ -472,6 +472,7 @@ def test_region_command(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     region = json.loads((tmp_path / "region.json").read_text())
     assert "r1:5" in region["poses"] and region["center"] in region["nodes"]  # the centre node holds r1:5
+    assert (region["asked"], region["hops"], region["radius"]) == ("r1:5", 1, None)  # what was asked for
     assert "r1:5" in proc.stdout and "regional map" in proc.stdout
     entities = {c["entity"] for c in rrd_chunks(tmp_path / "region.rrd")}
     assert any("regional" in e for e in entities)
