@@ -9,7 +9,7 @@ submitted map) and the CLI (which prints and serialises them with
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any, Hashable, Iterator, Literal, Mapping
+from typing import Any, Hashable, Literal, Mapping
 
 import numpy as np
 
@@ -24,38 +24,47 @@ __all__ = [
 ]
 
 
-class _ReadOnlyMapping(Mapping):
-    """A mapping that cannot change, hashable when its values are (a frozen report's dicts).
+class _ReadOnlyMapping(dict):
+    """A dict that cannot change, hashable when its values are (a frozen report's dicts).
 
-    Equal to any mapping with the same items (a plain ``dict`` included), and
-    picklable, unlike :class:`types.MappingProxyType`.
+    A ``dict`` subclass, so it is equal to a plain dict with the same items,
+    ``json.dumps`` and ``dict(...)`` take it, and it pickles; every method
+    that would change it raises ``TypeError``.
     """
 
-    __slots__ = ("_items",)
+    __slots__ = ()
 
-    def __init__(self, items: Mapping = ()) -> None:
-        object.__setattr__(self, "_items", dict(items))
+    def _refuse(self, *args, **kwargs):
+        raise TypeError(f"{type(self).__name__} is read-only (a frozen report's mapping): copy it with dict(...)")
 
-    def __getitem__(self, key):
-        return self._items[key]
+    __setitem__ = __delitem__ = __ior__ = _refuse
+    clear = pop = popitem = setdefault = update = _refuse
 
-    def __iter__(self) -> Iterator:
-        return iter(self._items)
-
-    def __len__(self) -> int:
-        return len(self._items)
-
-    def __hash__(self) -> int:
-        return hash(frozenset(self._items.items()))
-
-    def __setattr__(self, name, value):
-        raise AttributeError(f"{type(self).__name__} is read-only")
+    def __hash__(self) -> int:  # type: ignore[override]
+        return hash(frozenset(self.items()))
 
     def __reduce__(self):
-        return (type(self), (self._items,))
+        return (type(self), (dict(self),))
+
+    def __copy__(self) -> "_ReadOnlyMapping":
+        return self
+
+    def __deepcopy__(self, memo) -> "_ReadOnlyMapping":
+        import copy
+
+        return type(self)(copy.deepcopy(dict(self), memo))
 
     def __repr__(self) -> str:
-        return repr(self._items)
+        return dict.__repr__(self)
+
+def _frozen_arrays(items: Mapping) -> "_ReadOnlyMapping":
+    """A read-only mapping of read-only copies of ``items``' arrays (the caller's stay its own)."""
+    out = {}
+    for k, v in items.items():
+        a = np.array(v, dtype=float)
+        a.setflags(write=False)
+        out[k] = a
+    return _ReadOnlyMapping(out)
 
 
 @dataclass(frozen=True)
@@ -250,6 +259,13 @@ class GlobalMap:
     graph_of: Mapping[Hashable, Hashable]
     landmark_graph: Mapping[int, Hashable] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        # a value type: writing into a map read earlier must not change it (or the manager)
+        object.__setattr__(self, "poses", _ReadOnlyMapping(self.poses))
+        object.__setattr__(self, "landmarks", _frozen_arrays(self.landmarks))
+        object.__setattr__(self, "graph_of", _ReadOnlyMapping(self.graph_of))
+        object.__setattr__(self, "landmark_graph", _ReadOnlyMapping(self.landmark_graph))
+
 
 @dataclass(frozen=True, eq=False)
 class RegionalMap:
@@ -297,6 +313,13 @@ class RegionalMap:
     total_seconds: float = 0.0
     incremental: bool = False
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "nodes", tuple(self.nodes))
+        object.__setattr__(self, "cycles", tuple(tuple(c) for c in self.cycles))
+        object.__setattr__(self, "poses", _ReadOnlyMapping(self.poses))
+        object.__setattr__(self, "landmarks", _frozen_arrays(self.landmarks))
+        object.__setattr__(self, "covariances", _frozen_arrays(self.covariances))
+
 
 @dataclass(frozen=True, eq=False)
 class ReplayResult:
@@ -321,6 +344,10 @@ class ReplayResult:
     summary: Mapping[str, Any]
     steps: tuple[StepReport, ...]
     manager: Any = field(metadata={"json": False})
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "summary", _ReadOnlyMapping(self.summary))
+        object.__setattr__(self, "steps", tuple(self.steps))
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -219,3 +219,29 @@ def test_to_jsonable_refuses_keys_that_would_collide():
     with pytest.raises(ValueError, match="keys 1 and '1' both become the JSON key '1'"):
         to_jsonable({1: "x", "1": "y"})
     assert to_jsonable({1: "x", 2: [float("nan"), -float("inf")]}) == {"1": "x", "2": ["nan", "-inf"]}
+
+
+def test_results_are_frozen_all_the_way_down():
+    # regression: ReplayResult.summary, GlobalMap's and RegionalMap's dicts and arrays could be written
+    import json
+
+    from mrslam.runner import demo_run
+
+    res = mrslam.replay(mrslam.default_config("synthetic"), max_steps=1)
+    with pytest.raises(TypeError, match="read-only"):
+        res.summary["maps"] = 0
+    assert json.loads(json.dumps(res.summary)) == to_jsonable(res.summary)  # still a dict to json and dict()
+    assert dict(res.summary) == res.summary and isinstance(res.steps, tuple)
+    manager, _ = demo_run()
+    world = manager.global_map()
+    tree = next(iter(world.landmarks))
+    with pytest.raises(ValueError, match="read-only"):
+        world.landmarks[tree][0] = 1e9
+    with pytest.raises(TypeError, match="read-only"):
+        world.poses.pop(next(iter(world.poses)))
+    assert manager.global_map().landmarks[tree].tolist() == world.landmarks[tree].tolist()
+    region = manager.regional_map("r2:2", hops=1)
+    with pytest.raises(ValueError, match="read-only"):
+        region.covariances[region.center][0, 0] = 0.0
+    with pytest.raises(TypeError, match="read-only"):
+        region.landmarks.clear()
