@@ -9,6 +9,8 @@ Examples
 (True, True, False, False)
 >>> is_integer(3), is_integer(np.int64(3)), is_integer(3.0), is_integer(False)
 (True, True, False, False)
+>>> sorted(robot_numbers([2, np.int64(1)], "MapManager"))
+[1, 2]
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_integer"]
+__all__ = ["is_finite_real", "is_integer", "robot_numbers"]
 
 
 def is_finite_real(value: object) -> bool:
@@ -34,3 +36,39 @@ def is_finite_real(value: object) -> bool:
 def is_integer(value: object) -> bool:
     """An integer: Python or numpy, not a bool (and not a float, even ``3.0``)."""
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Integral)
+
+
+def robot_numbers(robots: object, where: str) -> frozenset[int]:
+    """``robots`` as a set of robot numbers (integers >= 1; robots are 1-based).
+
+    Raises
+    ------
+    TypeError
+        ``robots`` is not an iterable (a string is not one), or holds a
+        non-integer (``1.7``, ``True``, ``"2"``); the message starts with ``where``.
+    ValueError
+        A robot number below 1.
+    """
+    if isinstance(robots, (str, bytes)):
+        items = None
+    else:
+        try:
+            items = list(robots)  # type: ignore[call-overload]
+        except TypeError:
+            items = None
+    if items is None:
+        raise TypeError(f"{where}: robots must be an iterable of robot numbers (ints >= 1), got {_shown(robots)}")
+    for r in items:
+        if not is_integer(r):
+            raise TypeError(f"{where}: robots must be ints >= 1, got {_shown(r)}")
+        if r < 1:
+            raise ValueError(f"{where}: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
+    return frozenset(int(r) for r in items)
+
+
+def _shown(value: object) -> str:
+    """A value for an error message: its repr (shortened) and its type."""
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"

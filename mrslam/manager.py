@@ -54,7 +54,7 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import is_finite_real, is_integer
+from .checks import is_finite_real, is_integer, robot_numbers
 from .config import ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
@@ -125,18 +125,6 @@ class _RegionCache:
 
 def _cfg(section: Any, name: str, default: Any) -> Any:
     return getattr(section, name, default) if section is not None else default
-
-
-def _robot_set(robots: Any) -> frozenset[int]:
-    """``robots=`` as a set of robot numbers: integers >= 1 (``int(1.7)`` made robot 1)."""
-    try:
-        items = list(robots)
-    except TypeError:
-        raise TypeError(f"MapManager: robots must be an iterable of robot numbers, got {robots!r}") from None
-    bad = [r for r in items if not is_integer(r) or r < 1]
-    if bad:
-        raise ValueError(f"MapManager: robots must be integers >= 1, got {bad[0]!r}")
-    return frozenset(int(r) for r in items)
 
 
 def _robots_from_config(config: Any) -> frozenset[int] | None:
@@ -245,7 +233,7 @@ class MapManager:
                 f"MapManager: alignment_inflation must be 'trees' or a finite number >= 1, got {alignment_inflation!r}"
             )
         self.alignment_inflation = alignment_inflation
-        self.robots = _robot_set(robots) if robots is not None else _robots_from_config(config)
+        self.robots = robot_numbers(robots, "MapManager") if robots is not None else _robots_from_config(config)
 
         self._basis = CycleBasis()
         self._maps: dict[MapKey, LocalMap] = {}

@@ -711,10 +711,10 @@ def test_numpy_settings_are_numbers():
 
 
 @pytest.mark.parametrize("robots, error, needle", [
-    ([1.7], ValueError, "robots must be integers >= 1, got 1.7"),  # was robot 1, without a word
-    ([1, True], ValueError, "got True"),
+    ([1.7], TypeError, "MapManager: robots must be ints >= 1, got 1.7 (float)"),  # was robot 1, without a word
+    ([1, True], TypeError, "got True (bool)"),
     ([0, 1], ValueError, "got 0"),
-    (5, TypeError, "robots must be an iterable of robot numbers, got 5"),  # was "'int' object is not iterable"
+    (5, TypeError, "robots must be an iterable of robot numbers (ints >= 1), got 5 (int)"),  # was "'int' object is not iterable"
 ])
 def test_robots_are_checked(robots, error, needle):
     with pytest.raises(error, match=re.escape(needle)):

@@ -22,7 +22,7 @@ import rerun as rr
 
 from . import layout as L
 from . import log as V
-from ..checks import is_integer
+from ..checks import is_integer, robot_numbers
 from ..reports import GlobalMap
 from .scene import build_region_scene, build_scene
 from .spawn import can_spawn, rerun_executable
@@ -186,7 +186,7 @@ class Viewer:
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise TypeError(f"Viewer: recording must be a rerun.RecordingStream, got {_shown(recording)}")
-        robots = _check_robots(robots)
+        robots = set(robot_numbers(robots, "Viewer"))
         if regional_hops is not None and not is_integer(regional_hops):
             raise TypeError(f"Viewer: regional_hops must be None or an int >= 0, got {_shown(regional_hops)}")
         if regional_hops is not None and regional_hops < 0:
@@ -363,20 +363,6 @@ def _shown(value) -> str:
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({type(value).__name__})"
-
-
-def _check_robots(robots) -> set[int]:
-    """``robots`` as a set of ints >= 1, or TypeError/ValueError naming the bad one."""
-    if isinstance(robots, (str, bytes)) or not isinstance(robots, Iterable):
-        raise TypeError(f"Viewer: robots must be an iterable of ints >= 1, got {_shown(robots)}")
-    out = set()
-    for r in robots:
-        if not is_integer(r):
-            raise TypeError(f"Viewer: robots must be ints >= 1, got {_shown(r)}")
-        if r < 1:
-            raise ValueError(f"Viewer: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
-        out.add(int(r))
-    return out
 
 
 def _step_name(report) -> str:
