@@ -321,6 +321,7 @@ def test_compose_and_between_agree_with_gtsam(a, b):
 @settings(max_examples=60, deadline=None)
 @given(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3.0, 3.0)))
 @example(xi=(1.6875, 1.0, 1e-10))  # gtsam's Expmap is off by 1e-6 here (cancellation below its small-angle cut)
+@example(xi=(0.0, 3.0, 1e-09))  # ours was: (1 - cos w) / w cancelled to 0 just above our own cut (x = 0, not -1.5e-9)
 def test_expmap_logmap_agree_with_gtsam(xi):
     if 0 < abs(xi[2]) < 1e-6:  # gtsam is the inaccurate one: compare with the first-order series instead
         t = xi[2]

@@ -90,7 +90,7 @@ def expmap(xi: npt.ArrayLike) -> np.ndarray:
     small = np.abs(w) < 1e-9
     ws = np.where(small, 1.0, w)
     a = np.where(small, 1.0 - w**2 / 6.0, np.sin(ws) / ws)  # sin(w)/w
-    b = np.where(small, w / 2.0, (1.0 - np.cos(ws)) / ws)  # (1-cos w)/w
+    b = np.where(small, w / 2.0, 2.0 * np.sin(ws / 2.0) ** 2 / ws)  # (1-cos w)/w, without its cancellation
     x = a * xi[..., 0] - b * xi[..., 1]
     y = b * xi[..., 0] + a * xi[..., 1]
     return np.stack([x, y, wrap_angle(w)], axis=-1)
@@ -109,7 +109,7 @@ def logmap(pose: npt.ArrayLike) -> np.ndarray:
     small = np.abs(w) < 1e-9
     ws = np.where(small, 1.0, w)
     a = np.where(small, 1.0 - w**2 / 6.0, np.sin(ws) / ws)
-    b = np.where(small, w / 2.0, (1.0 - np.cos(ws)) / ws)
+    b = np.where(small, w / 2.0, 2.0 * np.sin(ws / 2.0) ** 2 / ws)  # as in expmap
     det = a * a + b * b
     vx = (a * p[..., 0] + b * p[..., 1]) / det
     vy = (-b * p[..., 0] + a * p[..., 1]) / det
