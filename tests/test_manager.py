@@ -728,3 +728,95 @@ def test_alignment_inflation_is_checked(value):
     with pytest.raises(ValueError, match=r"alignment_inflation must be 'trees' or a finite number >= 1"):
         MapManager(SimpleNamespace(), alignment_inflation=value)
     assert MapManager(SimpleNamespace(), alignment_inflation=2).alignment_inflation == 2
+
+
+# ----------------------------------------------------- gaps a mutation run of the suite found (each test
+# fails with the mutant it names: the code it guards was changed and no test noticed)
+def _tiny(robot, index, xy, tree_id, to_next=(0.0, 0.0, 0.0)):
+    return _tiny_map(robot, index, [xy], 0.01, ids=[tree_id], to_next=to_next)
+
+
+_PAIR_COV = np.diag([0.1, 0.1, 0.01]) ** 2
+
+
+def test_a_failed_submission_takes_back_the_cross_graph_pair_it_queued(monkeypatch):
+    # mutant: the transaction saved `_pending` by reference, so a pair queued before the failure stayed
+    from mrslam.datasets import synthetic_park
+    from mrslam.localmap import build_local_maps
+
+    park = synthetic_park(robots=2, size=(60.0, 50.0), trees=60, distance=95.0)
+    maps = [m for r, run in enumerate(park.runs, 1) for m in build_local_maps(run, 30.0, robot=r, keep_remainder=False)]
+    mgr = MapManager(default_config("synthetic"))
+    for m in maps[:3]:
+        mgr.submit(m)
+    before = snapshot(mgr)
+    monkeypatch.setattr(mgr, "_consider", _raise_after(mgr._consider, RuntimeError("injected")))
+    with pytest.raises(SubmitError):
+        mgr.submit(maps[3])
+    assert mgr.pending == () and snapshot(mgr) == before
+    monkeypatch.undo()
+    mgr.submit(maps[3])  # and then the same as a manager that never failed
+    clean = MapManager(default_config("synthetic"))
+    for m in maps[:4]:
+        clean.submit(m)
+    assert snapshot(mgr) == snapshot(clean)
+
+
+def test_a_cached_region_whose_centre_was_fused_away_is_solved_afresh(vp_stream):
+    # mutant: without the anchor test the cache kept r3:0's old node, and the update raised KeyError
+    mgr = _manager_after(vp_stream, 7)
+    first = mgr.regional_map("r3:0", hops=1)
+    assert first.center == MapKey(3, 0)
+    mgr.submit(vp_stream.order[7][1])  # r2:1: r3:0 is fused into node r2:0
+    assert mgr.node_of("r3:0") == MapKey(2, 0)
+    again = mgr.regional_map("r3:0", hops=1)
+    assert again.center == MapKey(2, 0) and again.incremental is False
+
+
+def test_the_reported_chi2_of_a_graph_fusion_tests_the_pairs_against_each_other():
+    # mutant: the pairwise tests of the agreeing pairs were dropped; only the reported chi2 showed it
+    mgr = MapManager(SimpleNamespace(fusion=SimpleNamespace(min_paired_nodes=3)), robots=[1, 2])
+    mgr.submit(_tiny(1, 0, [1, 1], 1, to_next=(10.0, 0.0, 0.0)))
+    mgr.submit(_tiny(1, 1, [2, 2], 2, to_next=(10.0, 0.0, 0.0)))
+    mgr.submit(_tiny(1, 2, [4, 4], 4))
+    mgr.submit(_tiny(2, 0, [3, 3], 3))
+    cov = np.diag([0.2, 0.2, 0.02]) ** 2
+    mgr.propose_fusion("r1:0", "r2:0", np.array([5.25, 5.0, 0.0]), cov)
+    c2 = mgr.propose_fusion("r1:1", "r2:0", np.array([-5.25, 5.0, 0.0]), cov)
+    c3 = mgr.propose_fusion("r1:2", "r2:0", np.array([-15.0, 5.0, 0.0]), cov)
+    assert c3.decision == "accepted" and len(mgr.graphs()) == 1
+    assert c3.chi2 == pytest.approx(c2.chi2, rel=0.05)  # the two waiting pairs disagree by 0.5 m (mutant: 0.65)
+
+
+def test_an_absorbed_graphs_root_prior_is_dropped():
+    # mutant: the prior of the graph absorbed by a graph fusion stayed among the factors
+    from mrslam.runner import demo_run
+
+    mgr, _ = demo_run()
+    assert len(mgr.graphs()) == 1
+    assert [f.a for f in mgr.factors.values() if f.kind == "prior"] == list(mgr.graphs())
+
+
+def test_waiting_pairs_are_tested_again_after_their_graphs_fuse():
+    # mutant: the pairs left waiting were forgotten after the graph fusion (no test ran that code at all)
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])
+    mgr.submit(_tiny(1, 0, [1, 1], 1, to_next=(10.0, 0.0, 0.0)))
+    mgr.submit(_tiny(1, 1, [2, 2], 2))
+    mgr.submit(_tiny(2, 0, [3, 3], 3))
+    c1 = mgr.propose_fusion("r1:1", "r2:0", np.array([20.0, 20.0, 1.0]), _PAIR_COV)  # wrong: waits
+    c2 = mgr.propose_fusion("r1:0", "r2:0", np.array([5.0, 5.0, 0.0]), _PAIR_COV)  # right: waits
+    assert (c1.decision, c2.decision) == ("pending", "pending") and len(mgr.pending) == 2
+    mgr.propose_fusion("r1:1", "r2:0", np.array([-5.0, 5.0, 0.0]), _PAIR_COV)  # right: the graphs fuse
+    assert len(mgr.graphs()) == 1
+    assert mgr.pending == ()  # the wrong pair was taken up again, within one graph now
+
+
+def test_a_regional_map_is_anchored_by_its_centre_alone():
+    # mutant: the region also kept its nodes' root prior, a second anchor pinning the graph's root
+    from mrslam.runner import demo_run
+
+    mgr, _ = demo_run()
+    region = mgr.regional_map("r1:2", hops=1)
+    root = MapKey(1, 0)
+    assert root in region.poses and root != region.center
+    assert np.trace(region.covariances[root]) > 100 * np.trace(mgr.root_prior_covariance)
