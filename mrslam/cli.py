@@ -352,7 +352,7 @@ def _write_json(path: str, data: Any) -> None:
     from .reports import to_jsonable
 
     try:
-        Path(path).write_text(json.dumps(to_jsonable(data), indent=1))
+        Path(path).write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False))  # valid JSON, always
     except OSError as exc:
         raise MrslamError(f"cannot write --json {path}: {exc.strerror or exc}") from exc
 

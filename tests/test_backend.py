@@ -128,6 +128,46 @@ def test_solver_remove_and_batch_agree():
         s.update(remove=[6])
 
 
+def test_removing_a_loop_that_bent_the_chain_re_solves_it():
+    # mutant (a mutation run): no extra iterations after a removal; the loop of the test above agrees with
+    # the chain, so nothing showed it. This loop disagrees: the chain must spring back to odometry
+    s = IncrementalSolver()
+    fs = {0: PoseFactor("prior", 0, None, np.zeros(3), np.eye(3) * 1e-8)}
+    vals = {0: gtsam.Pose2()}
+    for i in range(1, 6):
+        fs[i] = PoseFactor("branch", i - 1, i, np.array([1.0, 0.0, np.pi / 3]), np.eye(3) * 0.01)
+        vals[i] = vals[i - 1].compose(gtsam.Pose2(1.05, 0.02, np.pi / 3 + 0.01))
+    fs[6] = PoseFactor("fusion", 5, 0, np.array([3.0, 1.0, 0.5]), np.eye(3) * 0.01)  # wrong, and strong
+    s.update(fs, vals)
+    s.update(remove=[6])
+    est, _ = batch_solve([fs[i] for i in range(6)], vals)
+    assert max(np.abs(s.estimate(k).localCoordinates(est[k])).max() for k in est) < 1e-6
+
+
+def test_a_solver_copy_is_independent_of_the_original():
+    # mutant: copy() shared the factor-slot table, so the original removed the wrong iSAM2 factor
+    def chain():
+        s = IncrementalSolver()
+        s.update({0: PoseFactor("prior", 0, None, np.zeros(3), np.eye(3) * 1e-8)}, {0: gtsam.Pose2()})
+        for i in range(1, 4):
+            s.update({i: PoseFactor("branch", i - 1, i, np.array([1.0, 0, 0.2]), np.eye(3) * 0.01)},
+                     {i: s.estimate(i - 1).compose(gtsam.Pose2(1, 0, 0.2))})
+        return s
+
+    loop = PoseFactor("loop", 3, 0, np.array([-2.0, 1.0, -0.6]), np.eye(3) * 0.01)
+    extra = PoseFactor("loop", 3, 1, np.array([-1.0, 1.0, -0.4]), np.eye(3) * 0.01)
+    s = chain()
+    c = s.copy()
+    s.update({8: loop})
+    c.update({7: extra, 8: loop})  # the copy's factor 8 sits at another iSAM2 slot
+    s.update(remove=[8])
+    twin = chain()  # never copied
+    twin.update({8: loop})
+    twin.update(remove=[8])
+    assert max(np.abs(s.estimate(k).localCoordinates(twin.estimate(k))).max() for k in twin.keys()) < 1e-9
+    assert sorted(c.factors) == [0, 1, 2, 3, 7, 8]
+
+
 def test_region_selection_uses_only_cycles_inside():
     g = nx.Graph()
     nx.add_path(g, range(10), kind="branch")

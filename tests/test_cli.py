@@ -726,3 +726,28 @@ def test_region_center_the_replay_never_submitted_names_the_option(capsys):
     assert main(["region", "--center", "r1:500", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submitted r1:0..r1:20" in err, err
+
+
+def test_a_verify_mismatch_makes_the_exit_code_1(monkeypatch, capsys):
+    # mutant (a mutation run): the exit code ignored mismatches; every test had none
+    import mrslam.runner as runner
+
+    monkeypatch.setattr(runner, "verify_basis", lambda manager, rel_tol=1e-9: (False, False))
+    assert main(["replay", "synthetic", "--viewer", "none", "--verify", "--steps", "1", "--quiet"]) == 1
+    assert "basis mismatches against the batch algorithm" in capsys.readouterr().err
+
+
+def test_the_progress_total_counts_only_the_steps_asked_for():
+    from mrslam.cli import _expected_submissions
+    from mrslam.config import default_config
+
+    assert _expected_submissions(default_config(), None) == 99
+    assert _expected_submissions(default_config(), 2) == 12  # six robots, two steps (the mutant said 99)
+    assert _expected_submissions(default_config("synthetic"), 2) is None  # [] counts: as many as the runs give
+
+
+def test_json_outputs_are_valid_json_even_with_non_finite_numbers(tmp_path):
+    from mrslam.cli import _write_json
+
+    _write_json(str(tmp_path / "x.json"), {"x": float("inf"), "y": [float("nan")]})
+    assert json.loads((tmp_path / "x.json").read_text(), parse_constant=pytest.fail) == {"x": "inf", "y": ["nan"]}

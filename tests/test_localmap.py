@@ -277,3 +277,18 @@ def test_benchmark_script_runs(tmp_path, capsys):
     vp = next(r for r in report["results"] if r["case"] == "victoria_park")
     assert (vp["maps"], vp["full_maps"], vp["trees"]) == (100, 99, 151)
     assert "victoria_park" in capsys.readouterr().out
+
+
+def test_the_odometry_scale_multiplies_the_odometry_variances_by_its_square():
+    # mutant (a mutation run): variances times the scale, not its square; only a 1e200 overflow case noticed
+    from mrslam.datasets import Dataset, make_observations
+
+    n = 41
+    run = Dataset(name="straight", source="test", pose_ids=np.arange(n), odometry=np.tile([1.0, 0.0, 0.01], (n - 1, 1)),
+                  odometry_covariances=np.tile(np.diag([1e-4, 4e-6, 4e-6]), (n - 1, 1, 1)),
+                  observations=make_observations([], [], [], [], [], []))
+    one = build_local_maps(run, 10.0, odometry_sigma_scale=1.0, keep_remainder=False)
+    ten = build_local_maps(run, 10.0, odometry_sigma_scale=10.0, keep_remainder=False)
+    assert len(one) == len(ten) >= 3
+    for a, b in zip(one, ten):
+        np.testing.assert_allclose(b.to_next_covariance, 100.0 * a.to_next_covariance, rtol=1e-4)  # (mutant: 10x)

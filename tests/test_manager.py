@@ -820,3 +820,14 @@ def test_a_regional_map_is_anchored_by_its_centre_alone():
     root = MapKey(1, 0)
     assert root in region.poses and root != region.center
     assert np.trace(region.covariances[root]) > 100 * np.trace(mgr.root_prior_covariance)
+
+
+@pytest.mark.parametrize("shared, candidates", [(3, 0), (4, 1)])
+def test_two_maps_are_a_candidate_from_min_shared_trees_on(shared, candidates):
+    # mutant: `>=` became `>`; only a fault-injection site's submission number noticed, never the threshold
+    xy = [[3.0 * i, 2.0 + i * i] for i in range(shared)]
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])  # min_shared_trees = 4 (the default)
+    mgr.submit(_tiny_map(1, 0, xy, 0.01, ids=list(range(shared))))
+    report = mgr.submit(_tiny_map(2, 0, xy, 0.01, ids=list(range(shared))))
+    assert len(report.candidates) == candidates
+    assert all(c.shared_trees == shared for c in report.candidates)

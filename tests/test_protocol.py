@@ -99,6 +99,14 @@ def test_deal_errors(small_maps):
         deal(small_maps, counts=(3,), remainder="keep")
 
 
+def test_schedule_orders_robots_by_number_whatever_the_dict_order():
+    # mutant: robots in dict order; deal and load_stream always build the dict sorted, so nothing showed it
+    from types import SimpleNamespace as M
+
+    order = schedule({2: [M(key="r2:0")], 1: [M(key="r1:0")]})
+    assert [(step, m.key) for step, m in order] == [(0, "r1:0"), (0, "r2:0")]
+
+
 def test_schedule_skips_exhausted_robots(small_maps):
     dealt = deal(small_maps, counts=(1, 3, 2))
     assert [(s, m.robot) for s, m in schedule(dealt)] == [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 2)]

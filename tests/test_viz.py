@@ -568,3 +568,11 @@ def test_log_regional_map_takes_a_regional_map_or_a_region_scene(tmp_path):
     rec.disconnect()
     poses = rrd_column(path, f"{L.REGIONAL}/poses", "Points2D:positions")
     assert [s for s, _ in poses] == [0, 1] and poses[0][1] == poses[1][1] and len(poses[0][1]) == len(region.poses)
+
+
+def test_side_by_side_puts_every_component_beside_the_last():
+    # mutant (a mutation run): the third component was placed from the second's unshifted box, on top of it
+    pos = {"a": np.array([0.0, 0.0]), "b": np.array([10.0, 0.0]), "c": np.array([0.0, 0.0]),
+           "d": np.array([10.0, 0.0]), "e": np.array([0.0, 0.0])}
+    out = side_by_side([["a", "b"], ["c", "d"], ["e"]], pos, gap=5.0)
+    assert [out[k][0] for k in "abcde"] == [0.0, 10.0, 15.0, 25.0, 30.0]

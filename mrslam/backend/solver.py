@@ -185,7 +185,8 @@ class IncrementalSolver:
         """Add factors (and initial values of their new keys), remove factors by id, re-solve.
 
         ``iterate`` forces (True) or skips (False) the extra iterations; by
-        default they run when a new factor joins two keys already in the graph.
+        default they run when a new factor joins two keys already in the graph,
+        or when factors are removed (the rest of the graph springs back).
         """
         remove = list(remove)
         for fid in factors:
