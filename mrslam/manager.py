@@ -365,7 +365,9 @@ class MapManager:
         for root, solver in self._solvers.items():
             poses.update(solver.estimates())
         landmarks, landmark_graph = self._landmarks(self._maps, poses, self._graph_of.__getitem__)
-        return GlobalMap(poses=poses, landmarks=landmarks, graph_of=dict(self._graph_of), landmark_graph=landmark_graph)
+        # copies of the solver's Pose2 objects (gtsam's are not immutable: deserialize writes into one)
+        poses = {k: gtsam.Pose2(p) for k, p in poses.items()}
+        return GlobalMap(poses=poses, landmarks=landmarks, graph_of=self._graph_of, landmark_graph=landmark_graph)
 
     # --------------------------------------------------------------- validation
     @staticmethod

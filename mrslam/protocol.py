@@ -226,7 +226,8 @@ def load_stream(
     config : mrslam.config.Config
     progress : callable(done, total), optional
         Called after each local map is built; ``total`` is the number of maps
-        built over all runs, which is the number the stream keeps.
+        built over all runs: the number the stream keeps, except with
+        ``max_steps`` on Victoria Park (below), where more are built.
     max_steps : int, optional
         Keep only the first ``max_steps`` protocol steps: every robot's first
         ``max_steps`` maps. A synthetic robot's later maps are not built;

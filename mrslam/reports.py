@@ -29,10 +29,23 @@ class _ReadOnlyMapping(dict):
 
     A ``dict`` subclass, so it is equal to a plain dict with the same items,
     ``json.dumps`` and ``dict(...)`` take it, and it pickles; every method
-    that would change it raises ``TypeError``.
+    that would change it raises ``TypeError`` (``dict``'s own methods called
+    on it through the class still can: Python has no sealed dict). Array
+    values are made read-only, in a copy made by pickle or ``deepcopy`` too.
     """
 
     __slots__ = ()
+
+    def __new__(cls, items: Mapping = ()) -> "_ReadOnlyMapping":
+        self = super().__new__(cls)
+        dict.__init__(self, items)
+        for v in dict.values(self):
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+        return self
+
+    def __init__(self, *args, **kwargs) -> None:  # filled by __new__: calling it again changes nothing
+        pass
 
     def _refuse(self, *args, **kwargs):
         raise TypeError(f"{type(self).__name__} is read-only (a frozen report's mapping): copy it with dict(...)")
@@ -59,6 +72,8 @@ class _ReadOnlyMapping(dict):
 
 def _frozen_arrays(items: Mapping) -> "_ReadOnlyMapping":
     """A read-only mapping of read-only copies of ``items``' arrays (the caller's stay its own)."""
+    if isinstance(items, _ReadOnlyMapping):
+        return items  # frozen already (its arrays are read-only copies): the viewer's cheap path
     out = {}
     for k, v in items.items():
         a = np.array(v, dtype=float)
@@ -394,5 +409,5 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, (list, tuple, set, frozenset)):
         return [to_jsonable(v) for v in obj]
     if hasattr(obj, "x") and hasattr(obj, "theta"):  # gtsam.Pose2
-        return [float(obj.x()), float(obj.y()), float(obj.theta())]
+        return [to_jsonable(float(v)) for v in (obj.x(), obj.y(), obj.theta())]
     return str(obj)

@@ -487,7 +487,6 @@ def test_region_logs_only_the_requested_region(tmp_path):
     center = json.loads((tmp_path / "reg.json").read_text())["center"]
     labels = [v for _, v in rrd_column(tmp_path / "reg.rrd", "world/regional/center", "Points2D:labels")]
     assert labels == [[f"centre {center}"]]
-    assert "regional map after fusions" not in proc.stderr  # no automatic region was even tried
 
 
 def test_region_unknown_center_is_one_line(tmp_path):

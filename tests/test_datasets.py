@@ -128,9 +128,9 @@ def test_small_file_round_trip(tmp_path):
         ("ODOMETRY 1 3 1.0 0.0 0.1 1e300 0 0 1e300 0 1e300", 3, "outside [1e-12, 1e+12]"),
         ("ODOMETRY 1 3 1.0 0.0 0.1 1e308 0 0 1e308 0 1e308", 3, "outside [1e-12, 1e+12]"),
         ("ODOMETRY 1 3 1.0 0.0 0.1 1 0.9999999999 0 1 0 1", 3, "ill-conditioned"),
-        ("LANDMARK 1 2 3.0 4.0 1e300 0 1e300", 3, "outside [1e-12, 1e+12]"),
-        ("LANDMARK 1 2 3.0 4.0 1e-300 0 1e-300", 3, "outside [1e-12, 1e+12]"),
-        ("LANDMARK 1 2 3.0 4.0 1e308 1e308 1e308", 3, "too large"),
+        ("LANDMARK 1 2 3.0 4.0 1e300 0 1e300", 3, "vxx = 1e+300 (the sightings' sigmas come from it) is outside"),
+        ("LANDMARK 1 2 3.0 4.0 1e-300 0 1e-300", 3, "vxx = 1e-300"),
+        ("LANDMARK 1 2 3.0 4.0 1e308 1e308 1e308", 3, "positive definite"),
         ("LANDMARK 1 2 3.0 4.0 1 2 1", 3, "positive definite"),
     ],
 )
@@ -142,6 +142,16 @@ def test_malformed_line_names_file_and_line(tmp_path, bad_line, line_no, words):
     msg = str(info.value)
     assert msg.startswith(f"{path}:{line_no}:"), msg
     assert words in msg
+
+
+@pytest.mark.parametrize("line", [
+    "LANDMARK 1 2 3.0 4.0 1 0 1e-11",  # |vxx - vyy| >= 1e-4: gtsam (and we) use unit sigmas, the matrix is unused
+    "LANDMARK 1 2 3.0 4.0 1 0.999999999999 1",  # nearly singular: only vxx = 1 is used (sigmas 0.32 rad, 1 m)
+])
+def test_landmark_covariances_gtsam_reads_are_read(tmp_path, line):
+    # regression (review): the eigenvalue checks refused files whose LANDMARK matrix no solver ever sees
+    d = read_dataset(_write(tmp_path, [*_GOOD[:2], line.replace("LANDMARK 1 2", "LANDMARK 1 5")]))
+    assert len(d.observations) == 2
 
 
 def test_a_byte_order_mark_is_skipped(tmp_path):

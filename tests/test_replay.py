@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gtsam
 import numpy as np
 import pytest
 
@@ -245,3 +246,29 @@ def test_results_are_frozen_all_the_way_down():
         region.covariances[region.center][0, 0] = 0.0
     with pytest.raises(TypeError, match="read-only"):
         region.landmarks.clear()
+
+
+def test_frozen_results_stay_frozen_through_copies_and_share_nothing_with_the_manager():
+    # review: GlobalMap.poses were the solver's own Pose2 objects (deserialize wrote through them),
+    # pickled or deep-copied reports had writable arrays, and __init__ could refill a frozen mapping
+    import copy
+    import pickle
+
+    from mrslam.runner import demo_run
+
+    manager, steps = demo_run()
+    world = manager.global_map()
+    key = sorted(world.poses, key=str)[1]
+    before = manager.estimate(key).x()
+    world.poses[key].deserialize(gtsam.Pose2(99.0, 99.0, 0.0).serialize())
+    assert manager.estimate(key).x() == before and manager.global_map().poses[key].x() == before
+    tree = next(iter(world.landmarks))
+    for twin in (pickle.loads(pickle.dumps(world)), copy.deepcopy(world)):
+        assert not twin.landmarks[tree].flags.writeable
+    region = manager.regional_map("r2:2", hops=1)
+    assert not copy.deepcopy(region).covariances[region.center].flags.writeable
+    report = steps[-1]
+    h, timings = hash(report), dict(report.timings)
+    report.timings.__init__(total=-1.0)
+    assert dict(report.timings) == timings and hash(report) == h
+    assert to_jsonable(gtsam.Pose2(float("nan"), 0.0, 0.0)) == ["nan", 0.0, 0.0]  # valid JSON with allow_nan=False

@@ -83,7 +83,7 @@ def expmap(delta: np.ndarray) -> np.ndarray:
     vx, vy, w = (float(v) for v in delta)
     if abs(w) < 1e-10:
         return np.array([vx, vy, w])
-    s, c = np.sin(w), np.cos(w)
-    V = np.array([[s, -(1.0 - c)], [1.0 - c, s]]) / w
+    s, omc = np.sin(w), 2.0 * np.sin(w / 2.0) ** 2  # 1 - cos w, without its cancellation near 0
+    V = np.array([[s, -omc], [omc, s]]) / w
     t = V @ np.array([vx, vy])
     return np.array([t[0], t[1], wrap_angle(w)])

@@ -21,10 +21,12 @@ gtsam (and this reader) fall back to unit sigmas. For Victoria Park
 (``vxx = vyy = 0.4``) that is 0.2 rad and 0.632 m.
 
 Ids are integers in ``[0, 2**56)`` (gtsam's ``Symbol`` index, which the local
-maps use for trees), and every covariance must be positive definite with
-eigenvalues in :data:`COVARIANCE_RANGE` and a condition number of at most
-:data:`MAX_CONDITION` (Victoria Park's: 4e-6 to 0.4, conditions up to 25), so a
-file that could only fail later, in a solver, fails here with its line.
+maps use for trees). An ODOMETRY covariance, which the solver uses as it is,
+must be positive definite with eigenvalues in :data:`COVARIANCE_RANGE` and a
+condition number of at most :data:`MAX_CONDITION` (Victoria Park's: 4e-6 to
+1e-4, conditions up to 25); a LANDMARK covariance must be positive definite,
+and its ``vxx``, when the sigmas are derived from it, in :data:`COVARIANCE_RANGE`.
+So a file that could only fail later, in a solver, fails here with its line.
 
 Nothing here imports gtsam except :func:`victoria_park_path`, which asks the
 installed wheel where its copy of the file is.
@@ -130,8 +132,8 @@ def _covariance_problem(eigenvalues: np.ndarray) -> str | None:
         return f"has eigenvalues {eigenvalues[0]:.3g}..{eigenvalues[-1]:.3g}, outside [{lo:g}, {hi:g}]"
     if eigenvalues[-1] > MAX_CONDITION * eigenvalues[0]:
         return (
-            f"is too ill-conditioned (condition number {eigenvalues[-1] / eigenvalues[0]:.3g} > {MAX_CONDITION:g}: "
-            "a variable almost perfectly correlated with another)"
+            f"is too ill-conditioned to solve with (condition number "
+            f"{eigenvalues[-1] / eigenvalues[0]:.3g} > {MAX_CONDITION:g})"
         )
     return None
 
@@ -230,11 +232,17 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
                 raise DataError(f"{where}: LANDMARK refers to pose {pose}, which no ODOMETRY line has introduced")
             if tree in index_of:
                 raise DataError(f"{where}: LANDMARK tree id {tree} is also a pose id (they share one counter)")
-            # eigenvalues in closed form, without the products that overflow or underflow
+            # positive definite (eigenvalues in closed form: no product to overflow or underflow);
+            # only vxx is used (as gtsam.load2D does, below), so only it must be a usable variance
             mid, half = vxx / 2.0 + vyy / 2.0, math.hypot(vxx / 2.0 - vyy / 2.0, vxy)
-            problem = _covariance_problem(np.array([mid - half, mid + half]))
-            if problem:
-                raise DataError(f"{where}: LANDMARK covariance {problem}")
+            if not mid - half > 0.0:
+                raise DataError(f"{where}: LANDMARK covariance is not positive definite")
+            lo, hi = COVARIANCE_RANGE
+            if abs(vxx - vyy) < 1e-4 and not lo <= vxx <= hi:
+                raise DataError(
+                    f"{where}: LANDMARK variance vxx = {vxx:.3g} (the sightings' sigmas come from it) "
+                    f"is outside [{lo:g}, {hi:g}]"
+                )
             rng = math.hypot(x, y)
             if rng == 0.0:
                 raise DataError(f"{where}: LANDMARK at the robot's own position (range 0)")
