@@ -253,3 +253,13 @@ def test_region_nodes_refuses_bad_hops_and_radius(kwargs, name):
     with pytest.raises(ValueError, match=f"{name} must"):
         region_nodes(nx.path_graph(4), 1, distance=lambda u, v: abs(u - v), **kwargs)
     assert region_nodes(nx.path_graph(4), 1, hops=np.int64(1), radius=np.float64(0.5), distance=lambda u, v: abs(u - v)) == {1}
+
+
+@pytest.mark.parametrize("w", [1e-9, 1e-7, 1e-4, 0.3])
+def test_backend_expmap_has_no_cancellation_near_zero_rotation(w):
+    # review: (1 - cos w) / w cancelled to 0 just above the 1e-10 cut (x = 0 for (0, 3, 1e-9), not -1.5e-9)
+    from mrslam.datasets import se2 as data_se2
+
+    got = se2.expmap(np.array([0.0, 3.0, w]))
+    np.testing.assert_allclose(got, data_se2.expmap([0.0, 3.0, w]), rtol=1e-12, atol=0)
+    assert got[0] == pytest.approx(-3.0 * w / 2.0, rel=1e-6 if w < 1e-3 else 1e-1)
