@@ -263,3 +263,12 @@ def test_backend_expmap_has_no_cancellation_near_zero_rotation(w):
     got = se2.expmap(np.array([0.0, 3.0, w]))
     np.testing.assert_allclose(got, data_se2.expmap([0.0, 3.0, w]), rtol=1e-12, atol=0)
     assert got[0] == pytest.approx(-3.0 * w / 2.0, rel=1e-6 if w < 1e-3 else 1e-1)
+
+
+def test_region_radius_includes_the_nodes_exactly_at_it():
+    # mutant (a mutation run): `<=` became `<`; only a CLI test of radius 0 noticed
+    g = nx.path_graph(6)
+    dist = lambda u, v: float(abs(u - v))  # noqa: E731
+    assert region_nodes(g, 2, radius=1.0, distance=dist) == {1, 2, 3}
+    assert region_nodes(g, 2, radius=0.999, distance=dist) == {2}
+    assert region_nodes(g, 2, hops=2, radius=1.0, distance=dist) == {1, 2, 3}
