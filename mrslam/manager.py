@@ -1041,9 +1041,8 @@ class MapManager:
             A submitted map (its basis node is the centre).
         radius : float, optional
             Keep nodes whose reference is within this many metres of the centre's
-            (a finite real >= 0). It is the second positional argument (the
-            signature the issue fixed): ``regional_map(c, 2)`` is 2 m, so give
-            ``hops=`` by name.
+            (a finite real >= 0). It is the second positional argument:
+            ``regional_map(c, 2)`` is 2 m, so give ``hops=`` by name.
         hops : int, optional
             Keep nodes within this many graph hops (default ``config.regional.hops``
             when ``radius`` is not given either). A non-negative ``int`` (not a
