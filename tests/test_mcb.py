@@ -512,3 +512,31 @@ def test_a_new_chords_cycle_is_a_shortest_path_between_its_ends_plus_the_chord(k
             H.add_edge(*b._ends[f])
         assert e in edges and len(set(edges)) == len(edges)
         assert nx.is_connected(H) and all(d == 2 for _, d in H.degree), "not a simple cycle"
+
+
+def test_regression_cross_graph_fusion_that_lightens_an_edge_off_the_basis_cycle():
+    # mutation run (M24): a cross-graph fusion that makes an edge lighter must repair; the triangle
+    # y-t-q (6.3) must replace y-p-q (7.0) although it is not the basis cycle through the lighter edge.
+    # Only a tie-weight state machine caught the mutant, after ~340 s
+    b = CycleBasis()
+    b.add_node("a", priority=0)
+    b.add_node("y", priority=1)
+    b.add_node("p", parent="y", weight=1.0)
+    b.add_node("q", parent="p", weight=1.0)
+    b.add_node("t", parent="y", weight=1.0)
+    b.add_edge("t", "q", 1.2)
+    b.add_edge("y", "q", 5.0)
+    b.fuse("a", "y", weights={"t": 0.1})
+    b.check()
+    assert math.isclose(b.weight(), 9.6)  # the mutant kept 10.3
+    assert math.isclose(b.weight(), sum(c.weight for c in depina(b.graph())))
+
+
+def test_the_exact_total_keeps_the_small_terms_a_float_sum_loses():
+    # mutation run (M17): without its partials the running total is a plain float sum; the drift tests missed it
+    from mrslam.mcb.basis import _ExactSum
+
+    s = _ExactSum()
+    for x in (1e16, 1.0, -1e16):
+        s.add(x)
+    assert s.value() == 1.0
