@@ -20,7 +20,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_integer", "robot_numbers"]
+__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown"]
 
 
 def is_finite_real(value: object) -> bool:
@@ -31,6 +31,11 @@ def is_finite_real(value: object) -> bool:
         return math.isfinite(value)
     except OverflowError:  # an int beyond float range
         return False
+
+
+def is_positive_real(value: object) -> bool:
+    """A finite real number > 0 (a length, a scale, a sigma): :func:`is_finite_real` and positive."""
+    return is_finite_real(value) and value > 0  # type: ignore[operator]
 
 
 def is_integer(value: object) -> bool:
@@ -57,17 +62,17 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
         except TypeError:
             items = None
     if items is None:
-        raise TypeError(f"{where}: robots must be an iterable of robot numbers (ints >= 1), got {_shown(robots)}")
+        raise TypeError(f"{where}: robots must be an iterable of robot numbers (ints >= 1), got {shown(robots)}")
     for r in items:
         if not is_integer(r):
-            raise TypeError(f"{where}: robots must be ints >= 1, got {_shown(r)}")
+            raise TypeError(f"{where}: robots must be ints >= 1, got {shown(r)}")
         if r < 1:
             raise ValueError(f"{where}: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
     return frozenset(int(r) for r in items)
 
 
-def _shown(value: object) -> str:
-    """A value for an error message: its repr (shortened) and its type."""
+def shown(value: object) -> str:
+    """A value for an error message: its repr (shortened to 60 characters) and its type."""
     text = repr(value)
     if len(text) > 60:
         text = text[:57] + "..."

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checks import is_finite_real, is_integer
+from .checks import is_integer, is_positive_real
 from .errors import DataError, first_paragraph
 from .keys import MapKey
 
@@ -33,11 +33,6 @@ __all__ = ["LocalMap", "Segment", "segment_run", "build_local_maps", "REFERENCE_
 #: Standard deviation (m, m, rad) of the prior that pins a segment's first pose
 #: to the origin: tight, so the map's covariances are relative to its reference.
 REFERENCE_PRIOR_SIGMA = 1e-6
-
-
-def _positive_real(value: object) -> bool:
-    """True for a finite real number > 0 (not a bool: ``True`` is no length)."""
-    return is_finite_real(value) and value > 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,7 +146,7 @@ def segment_run(data: "Dataset", segment_length: float = 40.0) -> list[Segment]:
     >>> [(s.start, s.end, s.full) for s in segment_run(d, 2.0)]
     [(0, 2, True), (2, 4, True), (4, 5, False)]
     """
-    if not _positive_real(segment_length):
+    if not is_positive_real(segment_length):
         raise ValueError(f"segment_length must be a positive number of metres, got {segment_length!r}")
     segment_length = float(segment_length)
     cum = data.cumulative_distance()
@@ -376,7 +371,7 @@ def build_local_maps(
     import gtsam
 
     scale = odometry_sigma_scale
-    if not _positive_real(scale):
+    if not is_positive_real(scale):
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
     if not is_integer(robot) or robot < 1:
         raise ValueError(f"robot must be an integer >= 1, got {robot!r}")

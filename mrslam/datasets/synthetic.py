@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import is_finite_real, is_integer
+from ..checks import is_integer, is_positive_real
 from . import se2
 from .dataset import Dataset, make_observations
 
@@ -79,7 +79,7 @@ class SyntheticPark:
 
 
 def _positive(name: str, v: object) -> float:
-    if not (is_finite_real(v) and v > 0):
+    if not is_positive_real(v):
         raise ValueError(f"synthetic_park: {name} must be a finite number > 0, got {v!r}")
     return float(v)
 
@@ -89,7 +89,7 @@ def _positive_tuple(name: str, v: object, n: int, what: str) -> tuple[float, ...
         items = tuple(v) if not isinstance(v, (str, bytes)) else None
     except TypeError:  # not iterable
         items = None
-    if items is None or len(items) != n or not all(is_finite_real(x) and x > 0 for x in items):
+    if items is None or len(items) != n or not all(is_positive_real(x) for x in items):
         raise ValueError(f"synthetic_park: {name} must be {n} finite numbers > 0 ({what}), got {v!r}")
     return tuple(float(x) for x in items)
 
@@ -123,6 +123,7 @@ def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn
 
 #: (observing pose, tree) pairs tested at once by :func:`synthetic_park` (memory: ~40 bytes each).
 _PAIRS_PER_CHUNK = 1 << 18
+
 
 def synthetic_park(
     robots: int = 4,

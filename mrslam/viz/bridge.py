@@ -22,7 +22,7 @@ import rerun as rr
 
 from . import layout as L
 from . import log as V
-from ..checks import is_integer, robot_numbers
+from ..checks import is_integer, robot_numbers, shown
 from ..reports import GlobalMap
 from .scene import build_region_scene, build_scene
 from .spawn import can_spawn, rerun_executable
@@ -185,14 +185,14 @@ class Viewer:
         warn: Callable[[str], None] | None = None,
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
-            raise TypeError(f"Viewer: recording must be a rerun.RecordingStream, got {_shown(recording)}")
+            raise TypeError(f"Viewer: recording must be a rerun.RecordingStream, got {shown(recording)}")
         robots = set(robot_numbers(robots, "Viewer"))
         if regional_hops is not None and not is_integer(regional_hops):
-            raise TypeError(f"Viewer: regional_hops must be None or an int >= 0, got {_shown(regional_hops)}")
+            raise TypeError(f"Viewer: regional_hops must be None or an int >= 0, got {shown(regional_hops)}")
         if regional_hops is not None and regional_hops < 0:
             raise ValueError(f"Viewer: regional_hops must be None or an int >= 0, got {regional_hops!r}")
         if warn is not None and not callable(warn):
-            raise TypeError(f"Viewer: warn must be None or a callable taking one str, got {_shown(warn)}")
+            raise TypeError(f"Viewer: warn must be None or a callable taking one str, got {shown(warn)}")
         self.recording = recording
         self.regional_hops = None if regional_hops is None else int(regional_hops)
         self.errors = 0
@@ -357,17 +357,9 @@ class Viewer:
             V.log_regional_map(rec, build_region_scene(region))
 
 
-def _shown(value) -> str:
-    """A value for an error message: its repr (shortened) and its type."""
-    text = repr(value)
-    if len(text) > 60:
-        text = text[:57] + "..."
-    return f"{text} ({type(value).__name__})"
-
-
 def _step_name(report) -> str:
     """How a failure message names the step being logged, whatever ``report`` is."""
     try:
         return f"step {int(report.step)}"
     except Exception:
-        return f"a step report {_shown(report)}"
+        return f"a step report {shown(report)}"
