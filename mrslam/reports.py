@@ -70,16 +70,13 @@ class _ReadOnlyMapping(dict):
     def __repr__(self) -> str:
         return dict.__repr__(self)
 
+
 def _frozen_arrays(items: Mapping) -> "_ReadOnlyMapping":
-    """A read-only mapping of read-only copies of ``items``' arrays (the caller's stay its own)."""
+    """A read-only mapping of copies of ``items``' arrays (the caller's stay its own; the
+    mapping makes the copies read-only)."""
     if isinstance(items, _ReadOnlyMapping):
         return items  # frozen already (its arrays are read-only copies): the viewer's cheap path
-    out = {}
-    for k, v in items.items():
-        a = np.array(v, dtype=float)
-        a.setflags(write=False)
-        out[k] = a
-    return _ReadOnlyMapping(out)
+    return _ReadOnlyMapping({k: np.array(v, dtype=float) for k, v in items.items()})
 
 
 @dataclass(frozen=True)
