@@ -205,6 +205,12 @@ def _pose_index(pose_ids: np.ndarray, pose_id: int) -> int:
     return i
 
 
+def _no_local_map(segment_length: float, keep_remainder: bool, runs: str) -> ConfigError:
+    """The error for data that give no local map at all; ``runs`` says how long they are."""
+    dropped = "" if keep_remainder else " (keep_remainder = false drops a shorter last piece)"
+    return ConfigError(f"[local_maps] segment_length: {segment_length:g} m gives no local map: {runs}{dropped}")
+
+
 def load_stream(
     config: "Config", progress: Callable[[int, int], None] | None = None, max_steps: int | None = None
 ) -> Stream:
@@ -277,10 +283,7 @@ def load_stream(
         )
         seconds = time.perf_counter() - t0
         if not maps:
-            raise ConfigError(
-                f"[local_maps] segment_length: {seg_len:g} m gives no local map: the run is {data.distance:.1f} m"
-                f"{' (keep_remainder = false drops a shorter last piece)' if not keep else ''}"
-            )
+            raise _no_local_map(seg_len, keep, f"the run is {data.distance:.1f} m")
         by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
         if max_steps is not None:
             by_robot = {r: ms[:max_steps] for r, ms in by_robot.items()}
@@ -296,11 +299,7 @@ def load_stream(
         )
     totals = [sum(1 for s in segment_run(run, seg_len) if keep or s.full) for run in park.runs]
     if not any(totals):
-        longest = max(run.distance for run in park.runs)
-        raise ConfigError(
-            f"[local_maps] segment_length: {seg_len:g} m gives no local map: the longest synthetic run is "
-            f"{longest:.1f} m{' (keep_remainder = false drops a shorter last piece)' if not keep else ''}"
-        )
+        raise _no_local_map(seg_len, keep, f"the longest synthetic run is {max(r.distance for r in park.runs):.1f} m")
     if counts:
         for r, (c, have) in enumerate(zip(counts, totals), start=1):
             if c > have:
