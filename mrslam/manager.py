@@ -1128,30 +1128,29 @@ class MapManager:
         variables = {k for n in region.nodes for k in self._members[n]}
 
         cache_key = (ckey, radius, hops, cycle_basis)
-        use_cache = bool(cache)
-        cache = self._regions.pop(cache_key, None) if use_cache else None  # re-inserted last once solved
-        if cache is not None and (set(cache.solver.keys()) - variables or cache.anchor != node):
-            cache = None  # a variable would lose all its factors, or the centre moved: start afresh
+        entry = self._regions.pop(cache_key, None) if cache else None  # re-inserted last once solved
+        if entry is not None and (set(entry.solver.keys()) - variables or entry.anchor != node):
+            entry = None  # a variable would lose all its factors, or the centre moved: start afresh
         prior_id = -1
         t_solve = time.perf_counter()
-        incremental = cache is not None
-        if cache is None:
+        incremental = entry is not None
+        if entry is None:
             solver = self._solver()
             values = {k: gsolver.estimate(k) for k in variables}
             prior = PoseFactor("prior", node, None, as_xyt(gsolver.estimate(node)), self.root_prior_covariance)
             solver.update({prior_id: prior, **{i: self._factors[i] for i in fids}}, values, iterate=True)
-            cache = _RegionCache(solver=solver, factor_ids=set(fids), anchor=node)
+            entry = _RegionCache(solver=solver, factor_ids=set(fids), anchor=node)
         else:
-            solver = cache.solver
-            add = fids - cache.factor_ids
-            remove = cache.factor_ids - fids
+            solver = entry.solver
+            add = fids - entry.factor_ids
+            remove = entry.factor_ids - fids
             if add or remove:
                 corr = solver.estimate(node).compose(gsolver.estimate(node).inverse())
                 values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
-                cache.factor_ids = set(fids)
-        if use_cache:
-            self._regions[cache_key] = cache
+                entry.factor_ids = set(fids)
+        if cache:
+            self._regions[cache_key] = entry
             while len(self._regions) > REGION_CACHE_SIZE:
                 self._regions.popitem(last=False)
         t_solve = time.perf_counter() - t_solve

@@ -47,7 +47,7 @@ __all__ = ["read_dataset", "victoria_park", "victoria_park_path", "COVARIANCE_RA
 
 _ODOMETRY_FIELDS = 12
 _LANDMARK_FIELDS = 8
-#: Accepted eigenvalues of an ODOMETRY or LANDMARK covariance (units squared).
+#: Accepted eigenvalues of an ODOMETRY covariance, and LANDMARK ``vxx`` when the sigmas come from it (units squared).
 COVARIANCE_RANGE = (1e-12, 1e12)
 #: Largest accepted ratio of a covariance's largest to smallest eigenvalue.
 MAX_CONDITION = 1e10
