@@ -11,9 +11,16 @@ Layers (each depends only on those before it):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 __version__ = "0.1.0"
 
 __all__ = ["__version__", "replay", "MapManager", "load_config", "default_config"]
+
+if TYPE_CHECKING:  # the lazy names, for type checkers (at run time: __getattr__ below)
+    from .config import default_config, load_config
+    from .manager import MapManager
+    from .runner import replay
 
 
 def __getattr__(name: str):
@@ -31,3 +38,8 @@ def __getattr__(name: str):
 
         return getattr(config, name)
     raise AttributeError(f"module 'mrslam' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    # the lazy names too, so tab completion and dir() show the public API
+    return sorted(set(globals()) | set(__all__))

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import TypeGuard
 
 import numpy as np
 
 __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown"]
 
 
-def is_finite_real(value: object) -> bool:
+def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
     """A finite real number: Python or numpy ints and floats (Fractions too), not a bool, not text."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return False
@@ -33,12 +34,12 @@ def is_finite_real(value: object) -> bool:
         return False
 
 
-def is_positive_real(value: object) -> bool:
+def is_positive_real(value: object) -> TypeGuard[float]:
     """A finite real number > 0 (a length, a scale, a sigma): :func:`is_finite_real` and positive."""
-    return is_finite_real(value) and value > 0  # type: ignore[operator]
+    return is_finite_real(value) and value > 0
 
 
-def is_integer(value: object) -> bool:
+def is_integer(value: object) -> TypeGuard[int]:  # numpy integers too
     """An integer: Python or numpy, not a bool (and not a float, even ``3.0``)."""
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Integral)
 

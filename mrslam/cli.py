@@ -115,7 +115,7 @@ def _path(text: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``mrslam`` argument parser (subcommands ``replay`` and ``region``)."""
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks instead of one-line errors")
     common.add_argument("--quiet", "-q", action="store_true", help="no progress bar, no tables")
@@ -228,7 +228,7 @@ def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
 def _check_distinct_outputs(args, config=None) -> None:
     """Refuse ``--json`` and ``--save`` naming one file, or an output that is an input
     (the config file, the data file it names)."""
-    outputs = [(opt, getattr(args, opt, None)) for opt in ("json", "save")]
+    outputs: list[tuple[str, Any]] = [(opt, getattr(args, opt, None)) for opt in ("json", "save")]
     outputs = [(opt, path) for opt, path in outputs if path]
     if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
         raise MrslamError(f"--json {outputs[0][1]} and --save {outputs[1][1]} are the same file; give two names")
@@ -302,7 +302,7 @@ class _StagedSave:
         return self
 
     def commit(self) -> None:
-        if self.tmp is not None:
+        if self.tmp is not None and self.target is not None:
             tmp, self.tmp = self.tmp, None
             try:
                 os.replace(tmp, self.target)
@@ -423,7 +423,7 @@ def _config_robots(config) -> list[int]:
     count = dealt_robots(getattr(config, "protocol", None))
     if count:
         return list(range(1, count + 1))
-    data = getattr(config, "data", None)
+    data: Any = getattr(config, "data", None)
     if getattr(data, "source", None) == "synthetic":
         return list(range(1, data.synthetic.robots + 1))
     return []

@@ -198,8 +198,9 @@ def _require_within(values: float | tuple[float, ...], bounds: tuple[float, floa
     """Every value in ``bounds`` (inclusive); ``what`` says what the values are."""
     lo, hi = bounds
     many = isinstance(values, tuple)
-    if not all(lo <= v <= hi for v in (values if many else (values,))):
-        got = list(values) if many else values
+    seq: tuple[float, ...] = values if isinstance(values, tuple) else (values,)
+    if not all(lo <= v <= hi for v in seq):
+        got = list(seq) if many else values
         raise _Invalid(key, f"must be {what} in [{lo:g}, {hi:g}], got {got!r}")
 
 
@@ -458,6 +459,7 @@ def read_setting(section: Any, name: str, key: str) -> int | float:
     rule = _SETTING_RULES[name][key]
     default = _SECTION_DEFAULTS[name][key]
     value = getattr(section, key, default) if section is not None else default
+    v: int | float | None
     if rule.kind is int:
         ok_type = is_integer(value)
         v = int(value) if ok_type else None
@@ -581,7 +583,7 @@ def _build(cls: type, table: Mapping[str, Any], source: str, section: str = "") 
         if name not in table:
             continue
         tp = hints[name]
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             values[name] = _build(tp, table[name], source, f"{section}.{name}" if section else name)
             continue
         try:

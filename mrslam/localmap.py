@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -177,7 +177,7 @@ def _symmetric(c: np.ndarray) -> np.ndarray:
 class _NoiseCache:
     """Share noise models between factors with the same sigmas (most of them)."""
 
-    def __init__(self, gtsam):
+    def __init__(self, gtsam: Any) -> None:
         self._gtsam = gtsam
         self._models: dict = {}
 

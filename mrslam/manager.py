@@ -43,7 +43,7 @@ import math
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Literal, Mapping, cast
 
 import gtsam
 import networkx as nx
@@ -103,6 +103,9 @@ class _Pair:
         return _Pair(self.b, self.a, as_xyt(pose2(self.measured).inverse()), covariance, self.shared, self.ratio)
 
 
+_Kind = Literal["same-graph", "cross-graph"]
+
+
 @dataclass(eq=False)
 class _Step:
     """What one submission (or proposal) did so far; filled by the decision helpers."""
@@ -113,7 +116,7 @@ class _Step:
     loops: list = field(default_factory=list)
     chords: int = 0
     stats: Counter = field(default_factory=Counter)
-    timings: Counter = field(default_factory=lambda: Counter({"match": 0.0, "basis": 0.0, "solve": 0.0}))
+    timings: dict[str, float] = field(default_factory=lambda: {"match": 0.0, "basis": 0.0, "solve": 0.0})
 
 
 @dataclass(eq=False)
@@ -134,7 +137,7 @@ def _robots_from_config(config: Any) -> frozenset[int] | None:
         if isinstance(value, int) and not isinstance(value, bool):
             return frozenset(range(1, value + 1))
         if isinstance(value, (list, tuple)) and value:
-            count = len(value) if name == "robots" else dealt_robots(protocol)
+            count = len(value) if name == "robots" else (dealt_robots(protocol) or 0)
             return frozenset(range(1, count + 1))
     return None
 
@@ -410,7 +413,7 @@ class MapManager:
             kind = "repeated" if m.index < expected else "out-of-order"
             raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")
         try:
-            t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], float)
+            t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], dtype=np.float64)  # type: ignore[attr-defined]
         except (AttributeError, TypeError, ValueError):
             raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
         if not np.isfinite(t).all():
@@ -419,7 +422,7 @@ class MapManager:
             raise SubmitError(
                 f"{where}: to_next translation {math.hypot(t[0], t[1]):.3g} m exceeds {MAX_COORDINATE:.0e} m"
             )
-        fields = {}
+        fields: dict[str, Any] = {}
         for name in ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory"):
             try:
                 a = np.array(getattr(m, name))  # a copy: the caller keeps its own arrays
@@ -457,7 +460,7 @@ class MapManager:
             raise SubmitError(f"{where}: tree_covariances must be (k, 2, 2) with k={k}, got {covs.shape}")
         try:
             suspects = np.flatnonzero(~well_conditioned(covs)) if k else ()
-            for i in suspects:  # the vectorised test flagged them; check_conditioning says why
+            for i in map(int, suspects):  # the vectorised test flagged them; check_conditioning says why
                 check_conditioning(covs[i].astype(float), (2, 2), f"tree_covariances[{i}] (tree {ids[i]})")
         except (TypeError, ValueError) as e:
             raise SubmitError(f"{where}: {e}") from None
@@ -664,7 +667,7 @@ class MapManager:
         return self._fid_counter - 1
 
     def _solver(self) -> IncrementalSolver:
-        return IncrementalSolver(self.relinearize_threshold, self.relinearize_skip)
+        return IncrementalSolver(self.relinearize_threshold, int(self.relinearize_skip))
 
     def _add_node(self, m: LocalMap, stats: Counter) -> None:
         key = m.key
@@ -686,13 +689,14 @@ class MapManager:
             root = self._graph_of[prev]
             solver = self._writable(root)
             wTp = solver.estimate(prev)
-            wTk = wTp.compose(pm.to_next)
+            to_next = cast(gtsam.Pose2, pm.to_next)  # a Pose2 once _validated
+            wTk = wTp.compose(to_next)
             parent = self._node_of[prev]
-            weight = max(MIN_EDGE_WEIGHT, math.hypot(pm.to_next.x(), pm.to_next.y()))  # finite: _validate
+            weight = max(MIN_EDGE_WEIGHT, math.hypot(to_next.x(), to_next.y()))  # finite: _validate
             self._basis.add_node(key, parent=parent, weight=weight)
             stats.update(self._basis.stats)
             fid = self._new_fid()
-            branch = PoseFactor("branch", prev, key, as_xyt(pm.to_next), np.asarray(pm.to_next_covariance, float))
+            branch = PoseFactor("branch", prev, key, as_xyt(to_next), np.asarray(pm.to_next_covariance, float))
             solver.update({fid: branch}, {key: wTk})
             self._factors[fid] = branch
             self._graph_of[key] = root
@@ -751,7 +755,7 @@ class MapManager:
         try:
             z, cov = self._align(a, b)
         except (ValueError, np.linalg.LinAlgError) as e:
-            kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
+            kind: _Kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
             self.counters["fusions_rejected"] += 1
             return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
         return self._decide(a, b, z, cov, shared, ratio, st)
@@ -759,7 +763,7 @@ class MapManager:
     def _decide(self, a, b, z, cov, shared, ratio, st: _Step) -> FusionCandidate:
         """χ² test of a candidate; apply it as a fusion or a loop closure, or wait (cross-graph)."""
         same = self._graph_of[a] == self._graph_of[b]
-        kind = "same-graph" if same else "cross-graph"
+        kind: _Kind = "same-graph" if same else "cross-graph"
         if self._node_of[a] == self._node_of[b]:
             self.counters["fusions_redundant"] += 1
             return FusionCandidate(a, b, kind, shared, ratio, None, None, "redundant", "already the same node")
@@ -853,11 +857,11 @@ class MapManager:
             tests = [self._pair_chi2(q, g) for g in group[1:]]
             if all(t is not None and t <= self.threshold for t in tests):
                 group.append(q)
-                worst = max([worst, chi2, *tests])
+                worst = max([worst, chi2, *cast(list[float], tests)])  # none is None (just checked)
         return group, worst
 
     # ---------------------------------------------------------------- fusing
-    def _add_pair_factor(self, kind: str, a, b, z, cov, st: _Step) -> int:
+    def _add_pair_factor(self, kind: Literal["fusion", "loop"], a, b, z, cov, st: _Step) -> int:
         """A ``kind`` ("fusion" or "loop") BetweenFactorPose2 ``z`` between maps a and b, into
         their graph's iSAM2; returns its factor id."""
         ts = time.perf_counter()
@@ -908,7 +912,7 @@ class MapManager:
                     neighbours.setdefault(x, set()).update(fids)
         weights = {x: self._edge_weight(fids) for x, fids in neighbours.items()}
         tb = time.perf_counter()
-        survivor = self._basis.fuse(na, nb, weights=weights)
+        survivor = cast(MapKey, self._basis.fuse(na, nb, weights=weights))
         st.timings["basis"] += time.perf_counter() - tb
         st.stats.update(self._basis.stats)
         gone = nb if survivor == na else na
@@ -932,14 +936,14 @@ class MapManager:
         best = math.inf
         for i in fids:
             f = self._factors[i]
-            solver = self._solvers[self._graph_of[f.a]]
+            solver = self._solvers[self._graph_of[cast(MapKey, f.a)]]
             d = solver.estimate(f.a).between(solver.estimate(f.b))
             best = min(best, math.hypot(d.x(), d.y()))
         if not math.isfinite(best):
             raise ValueError(f"basis edge weight is not finite ({best}): the estimate has diverged")
         return max(MIN_EDGE_WEIGHT, best)
 
-    def _fuse_graphs(self, group: list[_Pair], worst: float, st: _Step) -> tuple[_Pair, dict[int, str]]:
+    def _fuse_graphs(self, group: list[_Pair], worst: float, st: _Step) -> tuple[_Pair, dict[int, Literal["fusion", "loop closure"]]]:
         """Section IV-A: merge two graphs through the agreeing pairs in ``group``.
 
         The pair whose nodes overlap most fuses its two nodes, which joins the
@@ -956,7 +960,7 @@ class MapManager:
         overlaps = [self.node_overlap(p.a, p.b) for p in group]
         order = sorted(range(len(group)), key=lambda i: (-overlaps[i], -group[i].ratio, i))
         # decide every pair's kind up front, following the node fusions the earlier pairs make
-        trees = {}
+        trees: dict[MapKey, frozenset[int]] = {}
         node = dict(self._node_of)
         plan = []  # (pair in the group, pair oriented kept -> absorbed, fuse?)
         for j, i in enumerate(order):
@@ -983,7 +987,7 @@ class MapManager:
                 s.discard(fid)
         new = {}
         for _, q, fuse in plan:
-            kind = "fusion" if fuse else "loop"
+            kind: Literal["fusion", "loop"] = "fusion" if fuse else "loop"
             new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
         sk.update({**moved, **new}, values, iterate=True)
         self._factors.update(new)
@@ -993,7 +997,7 @@ class MapManager:
         del self._solvers[absorbed]
         self._pending = [q for q in self._pending if q not in group]
         st.timings["solve"] += time.perf_counter() - ts
-        actions: dict[int, str] = {}
+        actions: dict[int, Literal["fusion", "loop closure"]] = {}
         for (fid, f), (p, q, fuse) in zip(new.items(), plan):
             actions[id(p)] = "fusion" if fuse else "loop closure"
             if self._node_of[q.a] == self._node_of[q.b]:
@@ -1098,7 +1102,7 @@ class MapManager:
         except ValueError as e:
             raise ValueError(f"regional_map: {e}") from None
         if hops is None and radius is None:
-            hops = self.regional_hops
+            hops = int(self.regional_hops)
         hops = None if hops is None else int(hops)
         radius = None if radius is None else float(radius)
         node = self._node_of[ckey]
@@ -1121,11 +1125,12 @@ class MapManager:
         else:
             region = select_region(graph, cycles, node, nodes)
         fids: set[int] = set()
-        for u, v in region.edges:
+        for u, v in cast("tuple[tuple[MapKey, MapKey], ...]", region.edges):  # basis nodes are map keys
             fids |= self._adjacent[u][v]
-        for n in region.nodes:
+        chosen = cast("tuple[MapKey, ...]", region.nodes)
+        for n in chosen:
             fids |= {i for i in self._internal[n] if self._factors[i].kind != "prior"}
-        variables = {k for n in region.nodes for k in self._members[n]}
+        variables = {k for n in chosen for k in self._members[n]}
 
         cache_key = (ckey, radius, hops, cycle_basis)
         entry = self._regions.pop(cache_key, None) if cache else None  # re-inserted last once solved

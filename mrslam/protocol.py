@@ -284,10 +284,10 @@ def load_stream(
         seconds = time.perf_counter() - t0
         if not maps:
             raise _no_local_map(seg_len, keep, f"the run is {data.distance:.1f} m")
-        by_robot = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
+        dealt = deal(maps, counts, config.protocol.remainder) if counts else {1: maps}
         if max_steps is not None:
-            by_robot = {r: ms[:max_steps] for r, ms in by_robot.items()}
-        return Stream(by_robot, schedule(by_robot), "victoria_park", seconds)
+            dealt = {r: ms[:max_steps] for r, ms in dealt.items()}
+        return Stream(dealt, schedule(dealt), "victoria_park", seconds)
 
     if config.data.source != "synthetic":  # Config validates this; a hand-built one may not
         raise ConfigError(f"[data] source: unknown data source {config.data.source!r}; valid: victoria_park, synthetic")

@@ -9,9 +9,12 @@ submitted map) and the CLI (which prints and serialises them with
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any, Hashable, Literal, Mapping
+from typing import TYPE_CHECKING, Any, Hashable, Iterable, Literal, Mapping
 
 import numpy as np
+
+if TYPE_CHECKING:  # for annotations only: reports must not import the manager (and gtsam)
+    from .manager import MapManager
 
 __all__ = [
     "FusionCandidate",
@@ -36,7 +39,7 @@ class _ReadOnlyMapping(dict):
 
     __slots__ = ()
 
-    def __new__(cls, items: Mapping = ()) -> "_ReadOnlyMapping":
+    def __new__(cls, items: Mapping | Iterable[tuple[Any, Any]] = ()) -> "_ReadOnlyMapping":
         self = super().__new__(cls)
         dict.__init__(self, items)
         for v in dict.values(self):
@@ -266,10 +269,10 @@ class GlobalMap:
     [0.0, 0.0, 0.0]
     """
 
-    poses: Mapping[Hashable, Any]
+    poses: Mapping[Any, Any]
     landmarks: Mapping[int, np.ndarray]
-    graph_of: Mapping[Hashable, Hashable]
-    landmark_graph: Mapping[int, Hashable] = field(default_factory=dict)
+    graph_of: Mapping[Any, Any]
+    landmark_graph: Mapping[int, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         # a value type: writing into a map read earlier must not change it (or the manager)
@@ -317,10 +320,10 @@ class RegionalMap:
 
     center: Hashable
     nodes: tuple[Hashable, ...]
-    poses: Mapping[Hashable, Any]
+    poses: Mapping[Any, Any]
     landmarks: Mapping[int, np.ndarray]
     cycles: tuple[tuple[Hashable, ...], ...]
-    covariances: Mapping[Hashable, np.ndarray]
+    covariances: Mapping[Any, np.ndarray]
     seconds: float
     total_seconds: float = 0.0
     incremental: bool = False
@@ -355,7 +358,7 @@ class ReplayResult:
 
     summary: Mapping[str, Any]
     steps: tuple[StepReport, ...]
-    manager: Any = field(metadata={"json": False})
+    manager: MapManager = field(metadata={"json": False})
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "summary", _ReadOnlyMapping(self.summary))

@@ -96,7 +96,7 @@ def region_nodes(
         nodes = set(nx.single_source_shortest_path_length(graph, center, cutoff=int(hops)))
     else:
         nodes = nx.node_connected_component(graph, center)
-    if radius is not None:
+    if radius is not None and distance is not None:  # (checked above: a radius has one)
         nodes = {n for n in nodes if distance(center, n) <= radius}
     return nodes
 

@@ -12,7 +12,7 @@ removed (``removeFactorIndices``) by id.
 from __future__ import annotations
 
 import time
-from typing import Hashable, Iterable, Mapping, Sequence
+from typing import Any, Hashable, Iterable, Mapping, Sequence
 
 import gtsam
 import numpy as np
@@ -29,7 +29,7 @@ __all__ = [
 ]
 
 
-def pose2(xyt: Sequence[float]) -> gtsam.Pose2:
+def pose2(xyt: Sequence[float] | np.ndarray) -> gtsam.Pose2:
     """``gtsam.Pose2`` from ``(x, y, theta)``.
 
     Examples
@@ -69,7 +69,7 @@ def relative_covariance(wTa: gtsam.Pose2, wTb: gtsam.Pose2, joint: np.ndarray) -
     return 0.5 * (c + c.T)
 
 
-def gtsam_factor(f: PoseFactor, index: Mapping[Hashable, int]) -> gtsam.NonlinearFactor:
+def gtsam_factor(f: PoseFactor, index: Mapping[Any, int]) -> gtsam.NonlinearFactor:
     """The gtsam factor of a :class:`PoseFactor`, with keys numbered by ``index``.
 
     Examples
@@ -133,7 +133,7 @@ class IncrementalSolver:
     def estimate(self, key: Hashable) -> gtsam.Pose2:
         return self._estimate[key]
 
-    def estimates(self) -> dict[Hashable, gtsam.Pose2]:
+    def estimates(self) -> dict[Any, gtsam.Pose2]:
         return dict(self._estimate)
 
     def marginal_covariance(self, key: Hashable) -> np.ndarray:
@@ -177,7 +177,7 @@ class IncrementalSolver:
     def update(
         self,
         factors: Mapping[int, PoseFactor] = {},
-        initial: Mapping[Hashable, gtsam.Pose2] = {},
+        initial: Mapping[Any, gtsam.Pose2] = {},
         remove: Iterable[int] = (),
         *,
         iterate: bool | None = None,
@@ -230,8 +230,8 @@ class IncrementalSolver:
 
 
 def batch_solve(
-    factors: Iterable[PoseFactor], initial: Mapping[Hashable, gtsam.Pose2]
-) -> tuple[dict[Hashable, gtsam.Pose2], float]:
+    factors: Iterable[PoseFactor], initial: Mapping[Any, gtsam.Pose2]
+) -> tuple[dict[Any, gtsam.Pose2], float]:
     """Solve a pose graph from scratch with Levenberg–Marquardt: (estimates, seconds).
 
     The reference point for timings: a full batch solve of everything.

@@ -63,7 +63,7 @@ def make_observations(
     if any(len(c) != n for c in cols):
         raise ValueError(f"observation columns differ in length: {[len(c) for c in cols]}")
     out = np.empty(n, dtype=OBSERVATION_DTYPE)
-    for name, col in zip(OBSERVATION_DTYPE.names, cols):
+    for name, col in zip(OBSERVATION_DTYPE.names, cols):  # type: ignore[arg-type]  # a structured dtype: names is set
         out[name] = col
     return out
 

@@ -85,8 +85,9 @@ def _positive(name: str, v: object) -> float:
 
 
 def _positive_tuple(name: str, v: object, n: int, what: str) -> tuple[float, ...]:
+    items: tuple | None
     try:
-        items = tuple(v) if not isinstance(v, (str, bytes)) else None
+        items = tuple(v) if not isinstance(v, (str, bytes)) else None  # type: ignore[arg-type]
     except TypeError:  # not iterable
         items = None
     if items is None or len(items) != n or not all(is_positive_real(x) for x in items):
@@ -195,8 +196,8 @@ def synthetic_park(
     seed = _integer("seed", seed, 0)
     trees = _integer("trees", trees, 1)
     observe_every = _integer("observe_every", observe_every, 1)
-    size = _positive_tuple("size", size, 2, "width and height, metres")
-    odometry_sigmas = _positive_tuple("odometry_sigmas", odometry_sigmas, 3, "x m, y m, theta rad")
+    width, height = _positive_tuple("size", size, 2, "width and height, metres")
+    odometry_sigmas = _positive_tuple("odometry_sigmas", odometry_sigmas, 3, "x m, y m, theta rad")  # type: ignore[assignment]
     distance, step_length, sensor_range, field_of_view, bearing_sigma, range_sigma, detection_probability = (
         _positive(name, value)
         for name, value in (
@@ -207,7 +208,6 @@ def synthetic_park(
     )
     if detection_probability > 1:
         raise ValueError(f"synthetic_park: detection_probability must be in (0, 1], got {detection_probability!r}")
-    width, height = (float(size[0]), float(size[1]))
     margin = min(15.0, width / 5.0, height / 5.0)
     seeds = np.random.SeedSequence(int(seed)).spawn(int(robots) + 1)
 
@@ -238,15 +238,15 @@ def synthetic_park(
         # by chunk: the same numbers as one draw of the whole matrix, so the same park
         chunk = max(1, _PAIRS_PER_CHUNK // max(1, len(tree_xy)))
         parts = []
-        for start in range(0, len(observing), chunk):
-            rows = observing[start : start + chunk]
+        for first in range(0, len(observing), chunk):
+            rows = observing[first : first + chunk]
             local = se2.between(true[rows, None, :], trees_se2)
             rng_c = np.hypot(local[..., 0], local[..., 1])
             bearing_c = np.arctan2(local[..., 1], local[..., 0])
             visible = (rng_c < sensor_range) & (np.abs(bearing_c) <= field_of_view / 2.0) & (rng_c > 0.5)
             visible &= rng.uniform(size=visible.shape) < detection_probability
             pc, tc = np.nonzero(visible)  # row-major: sorted by pose
-            parts.append((pc + start, tc, rng_c[pc, tc], bearing_c[pc, tc]))
+            parts.append((pc + first, tc, rng_c[pc, tc], bearing_c[pc, tc]))
         pi, ti, range_seen, bearing_seen = (np.concatenate(col) for col in zip(*parts))
         k = len(pi)
         bearing = se2.wrap_angle(bearing_seen + rng.normal(0.0, bearing_sigma, size=k))

@@ -259,10 +259,10 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
 
     if len(pose_ids) < 2:
         raise DataError(f"{path}: no ODOMETRY lines: a run needs at least 2 poses")
-    covariances = np.array(covariances, dtype=float)
+    cov = np.array(covariances, dtype=float)
     lo, hi = COVARIANCE_RANGE
     with np.errstate(all="ignore"):  # entries near float's range: refused below, without a warning
-        eig = np.linalg.eigvalsh(covariances)  # in bulk: fast; then the first refused line
+        eig = np.linalg.eigvalsh(cov)  # in bulk: fast; then the first refused line
         bad = np.flatnonzero(
             ~np.isfinite(eig).all(axis=1) | (eig[:, 0] < lo) | (eig[:, -1] > hi) | (eig[:, -1] > MAX_CONDITION * eig[:, 0])
         )
@@ -274,6 +274,6 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
         source=str(path),
         pose_ids=np.array(pose_ids, dtype=np.int64),
         odometry=np.array(odometry, dtype=float),
-        odometry_covariances=covariances,
+        odometry_covariances=cov,
         observations=make_observations(*obs_cols),
     )

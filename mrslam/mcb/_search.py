@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import heapq
 import math
-from typing import Hashable, Iterable, Mapping, MutableMapping, Sequence
+from typing import Any, Hashable, Iterable, Mapping, MutableMapping, Sequence
 
 __all__: list[str] = []  # private module
 
-Adjacency = Mapping[Hashable, Mapping[Hashable, int]]
+Adjacency = Mapping[Any, Mapping[Any, int]]  # node -> neighbour -> edge id (any hashable nodes)
 
 
 #: Largest edge weight CycleBasis and depina take: sums over cycles and the basis
@@ -201,7 +201,7 @@ def min_odd_cycle(
     heappop, heappush = heapq.heappop, heapq.heappush
     inf = math.inf
     for s in sources:
-        tent = ({s: 0.0}, {})  # tentative distances per parity
+        tent: tuple[dict, dict] = ({s: 0.0}, {})  # tentative distances per parity
         done: tuple[dict, dict] = ({}, {})  # final distances per parity
         pred: tuple[dict, dict] = ({}, {})
         heap: list = [(0.0, 0, s, 0)]

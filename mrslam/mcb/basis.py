@@ -453,7 +453,7 @@ class CycleBasis:
         self._repair(u, new_cycles=True)
         self._end()
 
-    def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Hashable, float] | None = None) -> Hashable:
+    def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Any, float] | None = None) -> Hashable:
         """Fuse local maps ``u`` and ``v`` into one node and return the survivor.
 
         Same graph: the paper's steps III-A..F (chord, edge swap with the branch
@@ -1144,6 +1144,7 @@ class CycleBasis:
         by the odd non-tree edges of witness k. Meet in the middle as there.
         """
         ball = self._ball
+        assert ball is not None, "_ball_search runs on the ball _cycleset just built"
         dist, pot, nontree = ball["dist"], ball["pot"], ball["nontree"]
         wgt, adj, S = self._w, self._adj, self._S[k]
         # S_k as a sum of the witnesses the potentials were computed for
@@ -1275,7 +1276,8 @@ class CycleBasis:
             if len(decompose(es, self._ends)) == 1:
                 continue  # a simple cycle
             best = lightest_odd_loop(es, self._ends, self._w, self._S[c])
-            _require(best is not None, "a cycle odd for its witness has an odd loop")
+            if best is None:
+                raise AssertionError("a cycle odd for its witness has an odd loop")
             self._replace(c, mask_of(best[1]), best[0])
 
     def _repair(self, center: Hashable, new_cycles: bool) -> None:

@@ -128,5 +128,6 @@ def depina(G: nx.Graph, weight: str = "weight") -> list[Cycle]:
             if (cmask & S[j]).bit_count() & 1:
                 S[j] ^= sk_mask
         c = cycle_from_edges(cyc, ends, wts)
-        out.append(Cycle(tuple(nodes[i] for i in c.nodes), tuple((nodes[a], nodes[b]) for a, b in c.edges), c.weight))
+        # c is over node indices (ints): give it the graph's nodes back
+        out.append(Cycle(tuple(nodes[i] for i in c.nodes), tuple((nodes[a], nodes[b]) for a, b in c.edges), c.weight))  # type: ignore[call-overload]
     return out

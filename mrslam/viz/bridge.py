@@ -15,7 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 import rerun as rr
@@ -85,7 +85,7 @@ def open_recording(
     """
     rec = rr.RecordingStream(application_id)
     out = Sinks(rec)
-    sinks = []
+    sinks: list[Any] = []  # rr.FileSink, rr.GrpcSink, rr.GrpcServerSink
     if save is not None:
         sinks.append(rr.FileSink(str(save)))
     if connect:

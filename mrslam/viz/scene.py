@@ -64,7 +64,7 @@ def xy(pose: Any) -> np.ndarray:
     return np.asarray(pose, dtype=float)[:2]
 
 
-def positions(poses: Mapping[Hashable, Any]) -> dict[Hashable, np.ndarray]:
+def positions(poses: Mapping[Any, Any]) -> dict[Any, np.ndarray]:
     """Key -> position (2,) for every pose.
 
     Examples
@@ -76,7 +76,7 @@ def positions(poses: Mapping[Hashable, Any]) -> dict[Hashable, np.ndarray]:
     return {k: xy(p) for k, p in poses.items()}
 
 
-def trajectories(pos: Mapping[Hashable, np.ndarray]) -> dict[int, tuple[list, np.ndarray]]:
+def trajectories(pos: Mapping[Any, np.ndarray]) -> dict[int, tuple[list, np.ndarray]]:
     """Robot -> (keys in map order, positions (n, 2)) of that robot's map references.
 
     Examples
@@ -110,7 +110,8 @@ def split_edges(graph) -> tuple[list[tuple], list[tuple]]:
     >>> split_edges(basis.graph())
     ([('a', 'b'), ('b', 'c'), ('c', 'd')], [('a', 'd')])
     """
-    branches, chords = [], []
+    branches: list[tuple[Hashable, Hashable]] = []
+    chords: list[tuple[Hashable, Hashable]] = []
     for u, v, kind in graph.edges(data="kind", default="branch"):
         (chords if kind == "chord" else branches).append((u, v))
     return branches, chords
@@ -169,7 +170,7 @@ def orient_branches(graph, root_of: Callable[[Hashable], Hashable] | None = None
     return out
 
 
-def closed_strip(nodes: Sequence[Hashable], pos: Mapping[Hashable, np.ndarray]) -> np.ndarray:
+def closed_strip(nodes: Sequence[Hashable], pos: Mapping[Any, np.ndarray]) -> np.ndarray:
     """Positions (k + 1, 2) of a cyclic node sequence, first node repeated at the end.
 
     Examples
@@ -185,8 +186,8 @@ def closed_strip(nodes: Sequence[Hashable], pos: Mapping[Hashable, np.ndarray]) 
 
 
 def side_by_side(
-    components: Iterable[Iterable[Hashable]], pos: Mapping[Hashable, np.ndarray], gap: float = 20.0
-) -> dict[Hashable, np.ndarray]:
+    components: Iterable[Iterable[Hashable]], pos: Mapping[Any, np.ndarray], gap: float = 20.0
+) -> dict[Any, np.ndarray]:
     """Shift each component so their bounding boxes sit in a row, ``gap`` apart.
 
     Before they fuse, every robot's graph starts at the origin of its own frame;
@@ -253,7 +254,7 @@ def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
 
 
 def build_scene(
-    global_map, basis, members: Mapping[Hashable, frozenset] | None = None, graph=None
+    global_map, basis, members: Mapping[Any, frozenset] | None = None, graph=None
 ) -> Scene:
     """Read the global map and the cycle basis into a :class:`Scene`.
 

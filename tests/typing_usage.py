@@ -1,0 +1,60 @@
+"""How users call the public API, checked by mypy (tests/test_package.py), never run.
+
+Each line is something a user of a typed codebase writes; a signature that
+refuses it (e.g. ``Mapping[Hashable, float]``, which a ``dict[int, float]`` is not:
+mappings are invariant in their keys) is a bug of the public API.
+"""
+
+from __future__ import annotations
+
+import gtsam
+import networkx as nx
+import numpy as np
+
+import mrslam
+from mrslam.backend.solver import IncrementalSolver, batch_solve, pose2
+from mrslam.config import Config
+from mrslam.keys import MapKey
+from mrslam.manager import MapManager
+from mrslam.mcb import Cycle, CycleBasis, depina
+from mrslam.reports import GlobalMap, RegionalMap, ReplayResult, StepReport
+
+
+def engine() -> float:
+    basis = CycleBasis()
+    basis.add_node(0)
+    basis.add_node(1, parent=0, weight=1.0)
+    basis.add_node(2, parent=1, weight=np.float64(1.5))
+    basis.add_edge(0, 2, 2.0)
+    new_weights: dict[int, float] = {0: 1.0}
+    survivor = basis.fuse(1, 2, weights=new_weights)
+    cycles: list[Cycle] = basis.cycles()
+    graph: nx.Graph = basis.graph()
+    batch: list[Cycle] = depina(graph)
+    return basis.weight() + len(cycles) + len(batch) + hash(survivor)
+
+
+def back_end(config: Config) -> None:
+    result: ReplayResult = mrslam.replay(config, max_steps=3)
+    manager: MapManager = result.manager
+    last: StepReport = result.steps[-1]
+    world: GlobalMap = manager.global_map()
+    pose: gtsam.Pose2 = world.poses[last.key]
+    region: RegionalMap = manager.regional_map(manager.node_of(MapKey(1, 0)), hops=2)
+    by_key: dict[MapKey, np.ndarray] = {k: c for k, c in region.covariances.items()}
+    also: RegionalMap = manager.regional_map("r1:0", radius=30.0, cache=False)
+    print(pose.x(), len(by_key), also.seconds, result.summary["cycles"])
+
+
+def solver() -> None:
+    s = IncrementalSolver()
+    initial: dict[MapKey, gtsam.Pose2] = {MapKey(1, 0): pose2(np.zeros(3))}
+    s.update({}, initial)
+    estimates, seconds = batch_solve([], initial)
+    print(len(estimates), seconds, s.keys())
+
+
+def configs() -> None:
+    cfg: Config = mrslam.default_config("synthetic")
+    back_end(mrslam.load_config("configs/synthetic.toml"))
+    back_end(cfg)
