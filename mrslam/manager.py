@@ -633,7 +633,7 @@ class MapManager:
         if self._undo_solvers is not None:  # nested: the outer transaction undoes everything
             yield
             return
-        saved = {name: dict(getattr(self, name)) for name in _SHALLOW_TABLES}
+        saved: dict[str, Any] = {name: dict(getattr(self, name)) for name in _SHALLOW_TABLES}
         saved["_internal"] = {n: set(f) for n, f in self._internal.items()}
         saved["_adjacent"] = {n: {x: set(f) for x, f in d.items()} for n, d in self._adjacent.items()}
         saved["_pending"] = list(self._pending)
@@ -641,12 +641,12 @@ class MapManager:
         saved["counters"] = Counter(self.counters)
         for name in ("_tree_cache", "_submissions", "_fid_counter"):
             saved[name] = getattr(self, name)
-        self._undo_solvers = {}
+        undo: dict[MapKey, IncrementalSolver] = {}
+        self._undo_solvers = undo
         try:
             yield
         except BaseException:
             solvers = saved.pop("_solvers")
-            undo = self._undo_solvers
             for name, value in saved.items():
                 setattr(self, name, value)
             self._solvers = {root: undo.get(root, solver) for root, solver in solvers.items()}

@@ -200,9 +200,9 @@ class Viewer:
         self._warn = warn or (lambda msg: print(msg, file=sys.stderr))
         self._robots: set[int] = robots
         self._last: dict[str, int] = {}
-        self._trees = None  # the last GlobalMap read in full (its trees are reused between refreshes)
+        self._trees: GlobalMap | None = None  # the last GlobalMap read in full (its trees are reused between refreshes)
         self._tree_step: int | None = None
-        self._stale = None  # (report, manager) whose trees were not refreshed yet
+        self._stale: tuple[Any, Any] | None = None  # (report, manager) whose trees were not refreshed yet
         self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
 
     # -- the hook -------------------------------------------------------------
@@ -295,15 +295,16 @@ class Viewer:
             or bool(report.fusions)
             or bool(report.graph_fusions)
         )
-        if refresh:
+        if refresh or self._trees is None:  # (refresh is True when there are none yet)
             self._trees = manager.global_map()
             self._tree_step = report.step
             self._stale = None
             return self._trees
         self._stale = (report, manager)
         poses = {k: manager.estimate(k) for k in manager.maps}
-        return GlobalMap(poses=poses, landmarks=self._trees.landmarks, graph_of=self._trees.graph_of,
-                         landmark_graph=self._trees.landmark_graph)
+        trees = self._trees
+        return GlobalMap(poses=poses, landmarks=trees.landmarks, graph_of=trees.graph_of,
+                         landmark_graph=trees.landmark_graph)
 
     def _log_trees(self, report, manager) -> None:
         """Refresh the trees alone (after the last step), at that step's time."""
