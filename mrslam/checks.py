@@ -25,7 +25,13 @@ __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", 
 
 
 def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
-    """A finite real number: Python or numpy ints and floats (Fractions too), not a bool, not text."""
+    """A finite real number: Python or numpy ints and floats (Fractions too), not a bool, not text.
+
+    Examples
+    --------
+    >>> [is_finite_real(v) for v in (2, 2.5, np.float32(1), float("nan"), 10**400, True, "3")]
+    [True, True, True, False, False, False, False]
+    """
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return False
     try:
@@ -35,12 +41,24 @@ def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction val
 
 
 def is_positive_real(value: object) -> TypeGuard[float]:
-    """A finite real number > 0 (a length, a scale, a sigma): :func:`is_finite_real` and positive."""
+    """A finite real number > 0 (a length, a scale, a sigma): :func:`is_finite_real` and positive.
+
+    Examples
+    --------
+    >>> [is_positive_real(v) for v in (0.1, 0, -1.0, float("inf"))]
+    [True, False, False, False]
+    """
     return is_finite_real(value) and value > 0
 
 
 def is_integer(value: object) -> TypeGuard[int]:  # numpy integers too
-    """An integer: Python or numpy, not a bool (and not a float, even ``3.0``)."""
+    """An integer: Python or numpy, not a bool (and not a float, even ``3.0``).
+
+    Examples
+    --------
+    >>> [is_integer(v) for v in (3, np.int64(3), 3.0, True)]
+    [True, True, False, False]
+    """
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Integral)
 
 
@@ -54,6 +72,15 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
         non-integer (``1.7``, ``True``, ``"2"``); the message starts with ``where``.
     ValueError
         A robot number below 1.
+
+    Examples
+    --------
+    >>> sorted(robot_numbers([2, 1, 2], "MapManager"))
+    [1, 2]
+    >>> robot_numbers([1.7], "MapManager")
+    Traceback (most recent call last):
+    ...
+    TypeError: MapManager: robots must be ints >= 1, got 1.7 (float)
     """
     if isinstance(robots, (str, bytes)):
         items = None
@@ -73,7 +100,15 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
 
 
 def shown(value: object) -> str:
-    """A value for an error message: its repr (shortened to 60 characters) and its type."""
+    """A value for an error message: its repr (shortened to 60 characters) and its type.
+
+    Examples
+    --------
+    >>> shown("3")
+    "'3' (str)"
+    >>> len(shown(list(range(100))))
+    67
+    """
     text = repr(value)
     if len(text) > 60:
         text = text[:57] + "..."

@@ -114,7 +114,14 @@ def _path(text: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``mrslam`` argument parser (subcommands ``replay`` and ``region``)."""
+    """The ``mrslam`` argument parser (subcommands ``replay`` and ``region``).
+
+    Examples
+    --------
+    >>> args = build_parser().parse_args(["region", "synthetic", "--center", "r1:5", "--hops", "2"])
+    >>> args.command, args.config, str(args.center), args.hops
+    ('region', 'synthetic', 'r1:5', 2)
+    """
     common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks instead of one-line errors")
@@ -619,7 +626,17 @@ def _extent_text(radius: float | None, hops: int | None, default_hops: int) -> s
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    0 on success, 1 when ``--verify`` found a mismatch, 2 for a usage, config or
+    data error (one line on stderr; ``--debug`` shows the traceback), 130 after
+    Ctrl-C.
+
+    Examples
+    --------
+    >>> main(["replay", "synthetic", "--steps", "0"])
+    2
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     args = None
