@@ -6,6 +6,7 @@ import math
 import random
 
 import networkx as nx
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -420,6 +421,11 @@ BAD_CALLS = [
     ("add_node", ("q",), {"priority": "2"}, ValueError, "priority '2' is not a number"),
     ("add_node", (None,), {}, ValueError, "None cannot be a node key"),
     ("add_node", (None,), {"parent": "a", "weight": 1.0}, ValueError, "None cannot be a node key"),
+    # a NaN key passed every lookup (dicts match it by identity) but failed the basis' == tests:
+    # check() broke and fuse(b, nan) looped forever in _shift_depth
+    ("add_node", (float("nan"),), {}, ValueError, "not equal to itself"),
+    ("add_node", (np.float64("nan"),), {"parent": "a", "weight": 1.0}, ValueError, "not equal to itself"),
+    ("add_node", (["x"],), {}, ValueError, r"must be hashable, got \['x'\] \(list\)"),
     ("add_edge", ("a", "a", 1.0), {}, ValueError, "self-loop"),
     ("add_edge", ("a", "z", 1.0), {}, ValueError, "different graphs"),
     ("add_edge", ("a", "ghost", 1.0), {}, KeyError, "ghost"),

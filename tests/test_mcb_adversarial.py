@@ -731,13 +731,17 @@ def test_regression_mixed_magnitudes_figure_eight_stays():
 
 @pytest.mark.parametrize("method", ["add_edge", "fuse"])
 def test_regression_nan_key_self_loop_not_rejected(method):
+    # a NaN node once passed the self-loop check (nan != nan); with a NaN node check()
+    # also failed and fuse(b, nan) looped forever, so NaN keys are refused at add_node
     b = CycleBasis()
     n = float("nan")
     b.add_node("a")
-    b.add_node(n, parent="a", weight=1.0)
-    b.add_node("c", parent=n, weight=1.0)
-    b.add_edge("a", "c", 1.0)
+    b.add_node("c", parent="a", weight=1.0)
+    b.add_node("d", parent="c", weight=1.0)
+    b.add_edge("a", "d", 1.0)
     before = snapshot(b)
+    with pytest.raises(MrslamError, match="not equal to itself"):
+        b.add_node(n, parent="a", weight=1.0)
     with pytest.raises(MrslamError):
         getattr(b, method)(n, n, *([1.0] if method == "add_edge" else []))
     assert snapshot(b) == before
@@ -771,3 +775,21 @@ def test_regression_huge_int_weight_raises_overflow_error(method):
             call()
     finally:
         assert snapshot(b) == before
+
+
+@pytest.mark.parametrize("W", [1e6, 1e10])
+def test_regression_weights_apart_by_more_than_the_tolerance_are_not_ties(W):
+    # three A-B routes of W+2, W+1 and W (halves): the basis must keep the two lightest
+    # cycles (2W+1, 2W+2), 4W+3 in all; with a relative tolerance of 1e-9 the update
+    # took 1e-10-close weights for ties and kept 4W+4, depina the true 4W+3
+    b = CycleBasis()
+    b.add_node("A")
+    b.add_node("x3", parent="A", weight=(W + 2) / 2)
+    b.add_node("B", parent="x3", weight=(W + 2) / 2)
+    b.add_node("x2", parent="A", weight=(W + 1) / 2)
+    b.add_edge("x2", "B", (W + 1) / 2)
+    b.add_node("x1", parent="A", weight=W / 2)
+    b.add_edge("x1", "B", W / 2)
+    b.check()
+    assert b.weight() == 4 * W + 3 == sum(c.weight for c in depina(b.graph()))
+    assert sorted(c.weight for c in b.cycles()) == [2 * W + 1, 2 * W + 2]

@@ -36,6 +36,13 @@ Adjacency = Mapping[Any, Mapping[Any, int]]  # node -> neighbour -> edge id (any
 #: half done).
 MAX_WEIGHT = 1e300
 
+#: Relative tolerance of every weight comparison of CycleBasis and depina: a cycle
+#: must be lighter than another by more than ``REL_TOL`` times its weight to count
+#: as lighter (closer weights are ties). Float sums of up to about 9,000 edges
+#: round by less than this, so equal cycles summed in different orders stay ties;
+#: the bases are minimum up to it (see CycleBasis's docstring).
+REL_TOL = 1e-12
+
 
 def bits(mask: int) -> list[int]:
     """Positions of the set bits of ``mask`` (edge ids of a GF(2) vector).
@@ -190,7 +197,7 @@ def min_odd_cycle(
     True
     """
     best = bound
-    rel = 1e-9  # ties within a relative 1e-9 are not improvements
+    rel = REL_TOL  # ties within it are not improvements
 
     def limit(b: float) -> float:
         return b - rel * b if math.isfinite(b) else b

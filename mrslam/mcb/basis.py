@@ -85,7 +85,7 @@ import networkx as nx
 import numpy as np
 
 from ..errors import GraphError, UnknownKeyError
-from ._search import MAX_WEIGHT, bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
+from ._search import MAX_WEIGHT, REL_TOL, bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
 __all__ = ["CycleBasis"]
@@ -185,7 +185,11 @@ class CycleBasis:
     Notes
     -----
     After every call the basis is a minimum cycle basis of every graph (see the
-    module docstring for the certificate and how it differs from the paper).
+    module docstring for the certificate and how it differs from the paper), up
+    to float ties: every weight comparison (here and in ``depina``) allows a
+    relative ``REL_TOL`` = 1e-12, so two cycles whose weights differ by less
+    than that are equal for the basis (float sums of the same edges in another
+    order differ by less; with 1e-9 weights 1e-10 apart were taken for ties).
     ``add_node`` is O(1). ``add_edge`` and ``fuse`` cost a bounded Dijkstra
     around the changed node plus one bounded odd-cycle search per witness that
     can change; on SLAM graphs whose basis cycles are short that work is local
@@ -372,16 +376,25 @@ class CycleBasis:
         Raises
         ------
         ValueError
-            Duplicate key, a parent without a weight (or a weight without a
-            parent), a weight that is not finite and positive (or above
-            ``MAX_WEIGHT``), a priority given
+            Duplicate key, an unhashable key or one that is not equal to itself (a NaN), a parent
+            without a weight (or a weight without a parent), a weight that is
+            not finite and positive (or above ``MAX_WEIGHT``), a priority given
             with a parent.
         KeyError
             Unknown parent.
         """
-        hash(key)
+        try:
+            hash(key)
+        except TypeError:
+            raise GraphError(f"add_node: a node key must be hashable, got {key!r} ({type(key).__name__})") from None
         if key is None:
             raise GraphError("add_node: None cannot be a node key (parent=None means no parent)")
+        try:
+            unequal = bool(key != key)
+        except Exception:  # an __eq__/__ne__ that does not give a truth value
+            unequal = True
+        if unequal:  # a NaN: the basis compares keys with ==, which it would always fail
+            raise GraphError(f"add_node: {key!r} is not equal to itself (a NaN?), so it cannot be a node key")
         if key in self._adj:
             raise GraphError(f"add_node: node {key!r} already exists")
         if parent is None:
@@ -1062,7 +1075,7 @@ class CycleBasis:
         returned; the exact search decides for them, reusing the tree
         (``self._ball``) as its even-parity layer.
         """
-        rel = 1e-9
+        rel = REL_TOL
         wm = self._edge_wmask
         cw = self._cw
         adj = self._adj
@@ -1149,7 +1162,7 @@ class CycleBasis:
         wgt, adj, S = self._w, self._adj, self._S[k]
         # S_k as a sum of the witnesses the potentials were computed for
         M = ball["combo"].get(k, 1 << k)
-        rel = 1e-9
+        rel = REL_TOL
         best = bound
         lim = best - rel * best
         meet = None
@@ -1282,7 +1295,7 @@ class CycleBasis:
 
     def _repair(self, center: Hashable, new_cycles: bool) -> None:
         """Restore the certificate: each C_k a lightest cycle odd for S_k (section III-F)."""
-        tol = 1e-9
+        tol = REL_TOL
         self._ball = None
         self._split_non_simple()
         local = {c for c in self._s_changed if c in self._C}
