@@ -302,6 +302,16 @@ def test_depina_on_slam_graph_and_errors():
     nx.set_edge_attributes(huge, 1e307, "weight")  # the cycle's weight would be inf
     with pytest.raises(ValueError, match=r"at most 1e\+300"):
         depina(huge)
+    # the weights CycleBasis refuses (a bool, text, bytes) are refused here too: float() took them
+    for bad in (True, np.bool_(True), "2.5", b"3", None, 10**400):
+        odd = nx.cycle_graph(3)
+        nx.set_edge_attributes(odd, 1.0, "weight")
+        odd.edges[0, 1]["weight"] = bad
+        with pytest.raises(ValueError, match=r"edge \(0, 1\) has"):
+            depina(odd)
+    ok = nx.cycle_graph(3)
+    nx.set_edge_attributes(ok, np.float32(1.5), "weight")
+    assert [c.weight for c in depina(ok)] == [4.5]
 
 
 def strip_basis(length: int, seed: int = 0) -> CycleBasis:

@@ -7,8 +7,10 @@ incremental :class:`~mrslam.mcb.CycleBasis` is checked against.
 from __future__ import annotations
 
 import math
+import numbers
 
 import networkx as nx
+import numpy as np
 
 from ._search import MAX_WEIGHT, bits, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
@@ -17,10 +19,13 @@ __all__ = ["depina"]
 
 
 def _check_weight(w, u, v) -> float:
+    # the rule CycleBasis applies: a real number, not a bool, not text ("2.5", b"3")
+    if isinstance(w, (bool, np.bool_)) or not isinstance(w, numbers.Real):
+        raise ValueError(f"edge ({u!r}, {v!r}) has a non-numeric weight {w!r}")
     try:
         x = float(w)
-    except (TypeError, ValueError):
-        raise ValueError(f"edge ({u!r}, {v!r}) has a non-numeric weight {w!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"edge ({u!r}, {v!r}) has weight {w!r}, not a finite number") from None
     if not math.isfinite(x) or x <= 0.0 or x > MAX_WEIGHT:
         raise ValueError(
             f"edge ({u!r}, {v!r}) has weight {w!r}; weights must be finite, > 0 and at most {MAX_WEIGHT:g}"
