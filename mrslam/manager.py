@@ -75,7 +75,7 @@ REGION_CACHE_SIZE = 32
 # manager tables whose values a submission replaces but never changes in place:
 # a shallow copy is their undo (see MapManager._transaction)
 _SHALLOW_TABLES = (
-    "_maps", "_next_index", "_node_of", "_members", "_graph_of", "_solvers", "_factors",
+    "_maps", "_to_next", "_next_index", "_node_of", "_members", "_graph_of", "_solvers", "_factors",
     "_trees", "_tree_sets", "_node_trees",
 )
 
@@ -106,6 +106,15 @@ class _Pair:
 _Kind = Literal["same-graph", "cross-graph"]
 
 
+class _Unsolvable(Exception):
+    """gtsam could not apply candidate ``pair`` (e.g. an indeterminate system): submit redoes
+    the submission without it, as a rejected candidate."""
+
+    def __init__(self, pair: tuple[MapKey, MapKey], reason: str):
+        super().__init__(f"the solver could not apply {pair[0]}–{pair[1]}: {reason}")
+        self.pair, self.reason = pair, reason
+
+
 @dataclass(eq=False)
 class _Step:
     """What one submission (or proposal) did so far; filled by the decision helpers."""
@@ -117,6 +126,7 @@ class _Step:
     chords: int = 0
     stats: Counter = field(default_factory=Counter)
     timings: dict[str, float] = field(default_factory=lambda: {"match": 0.0, "basis": 0.0, "solve": 0.0})
+    unsolvable: dict[tuple[MapKey, MapKey], str] = field(default_factory=dict)  # candidates to reject, why
 
 
 @dataclass(eq=False)
@@ -240,6 +250,7 @@ class MapManager:
 
         self._basis = CycleBasis()
         self._maps: dict[MapKey, LocalMap] = {}
+        self._to_next: dict[MapKey, gtsam.Pose2] = {}  # each map's to_next, never handed out
         self._next_index: dict[int, int] = {}
         self._node_of: dict[MapKey, MapKey] = {}
         self._members: dict[MapKey, list[MapKey]] = {}
@@ -346,9 +357,9 @@ class MapManager:
         return tuple(sorted(self._solvers, key=lambda r: (r.robot, r.index)))
 
     def estimate(self, key: MapKey) -> gtsam.Pose2:
-        """Current iSAM2 estimate of a map's reference, in its graph's frame."""
+        """Current iSAM2 estimate of a map's reference, in its graph's frame (a copy)."""
         key = self._known(key)
-        return self._solvers[self._graph_of[key]].estimate(key)
+        return gtsam.Pose2(self._solvers[self._graph_of[key]].estimate(key))
 
     def factors_of_edge(self, u: MapKey, v: MapKey) -> tuple[PoseFactor, ...]:
         """The gtsam factors a basis edge stands for."""
@@ -404,8 +415,10 @@ class MapManager:
             raise SubmitError(f"{where}: robots are numbered from 1, got robot {m.robot}")
         if self.robots is not None and m.robot not in self.robots:
             raise SubmitError(f"{where}: unknown robot {m.robot} (known: {sorted(self.robots)})")
-        if m.key != MapKey(int(m.robot), int(m.index)):
-            raise SubmitError(f"{where}: key {m.key} does not match robot/index")
+        if not isinstance(m.key, MapKey) or m.key != MapKey(int(m.robot), int(m.index)):
+            raise SubmitError(f"{where}: key {m.key!r} does not match robot/index")
+        if not (is_integer(m.key.robot) and is_integer(m.key.index)):  # MapKey(True, 0.0) == MapKey(1, 0)
+            raise SubmitError(f"{where}: key fields must be integers, got {m.key!r}")
         expected = self._next_index.get(int(m.robot), 0)
         if m.index < 0:
             raise SubmitError(f"{where}: map indices are numbered from 0, got index {m.index}")
@@ -470,6 +483,8 @@ class MapManager:
         if not np.isfinite(traj).all():
             i = int(np.flatnonzero(~np.isfinite(traj).all(axis=1))[0])
             raise SubmitError(f"{where}: trajectory is not finite (first row {i}: {traj[i].tolist()})")
+        if float(np.abs(traj[:, :2]).max()) > MAX_COORDINATE:
+            raise SubmitError(f"{where}: a trajectory pose lies more than {MAX_COORDINATE:.0e} m from the map's reference")
         d = m.distance
         try:
             ok = not isinstance(d, (bool, np.bool_)) and isinstance(d, (int, float, np.integer, np.floating)) \
@@ -481,7 +496,8 @@ class MapManager:
             raise SubmitError(f"{where}: distance must be a finite number of metres >= 0, got {shown}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
         to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
-        return dataclasses.replace(m, to_next=to_next, **fields)
+        key = MapKey(int(m.robot), int(m.index))  # the stored copy's key and numbers are plain ints
+        return dataclasses.replace(m, robot=key.robot, index=key.index, key=key, to_next=to_next, **fields)
 
     # ------------------------------------------------------------------ submit
     def submit(self, local_map: LocalMap, *, step: int = -1) -> StepReport:
@@ -508,9 +524,12 @@ class MapManager:
             implausible (beyond ``MAX_COORDINATE``) transform or trees,
             negative tree ids, covariance not symmetric positive definite or
             ill-conditioned (:func:`mrslam.backend.factors.check_conditioning`);
-            or any failure while the map is being added (e.g. gtsam's
-            "Indeterminate linear system"), named in the message. The manager
-            is then exactly as before the call.
+            or any failure while the map is being added, named in the
+            message. The manager is then exactly as before the call (also
+            for a caller holding ``basis`` or ``counters``). A fusion or loop
+            closure that gtsam cannot solve (e.g. "Indeterminate linear
+            system") does not refuse the map: the submission is redone with
+            that candidate rejected ("the solver could not apply it: ...").
 
         Notes
         -----
@@ -526,17 +545,21 @@ class MapManager:
             raise SubmitError(f"submit: step must be an integer >= -1 (the protocol step; -1 outside one), got {step!r}")
         m = self._validate(local_map)
         where = f"local map {m.key}"
-        try:
-            with self._transaction():
-                return self._submit(m, step)
-        except SubmitError:
-            raise
-        except Exception as e:
-            raise SubmitError(f"{where} refused, the manager is unchanged: {_cause(e)}") from e
+        unsolvable: dict[tuple[MapKey, MapKey], str] = {}
+        while True:  # ends: each round rejects one more candidate, never tried again
+            try:
+                with self._transaction():
+                    return self._submit(m, step, unsolvable)
+            except _Unsolvable as e:  # undone; redo the submission with that candidate rejected
+                unsolvable[e.pair] = e.reason
+            except SubmitError:
+                raise
+            except Exception as e:
+                raise SubmitError(f"{where} refused, the manager is unchanged: {_cause(e)}") from e
 
-    def _submit(self, m: LocalMap, step: int) -> StepReport:
+    def _submit(self, m: LocalMap, step: int, unsolvable: Mapping[tuple[MapKey, MapKey], str] = {}) -> StepReport:
         t0 = time.perf_counter()
-        st = _Step()
+        st = _Step(unsolvable=dict(unsolvable))
         timings = st.timings
         key = m.key
         cycles_before = self._cycle_set()
@@ -637,8 +660,8 @@ class MapManager:
         saved["_internal"] = {n: set(f) for n, f in self._internal.items()}
         saved["_adjacent"] = {n: {x: set(f) for x, f in d.items()} for n, d in self._adjacent.items()}
         saved["_pending"] = list(self._pending)
-        saved["_basis"] = self._basis.copy()
-        saved["counters"] = Counter(self.counters)
+        basis, basis_copy = self._basis, self._basis.copy()
+        counters, counters_copy = self.counters, Counter(self.counters)
         for name in ("_tree_cache", "_submissions", "_fid_counter"):
             saved[name] = getattr(self, name)
         undo: dict[MapKey, IncrementalSolver] = {}
@@ -649,6 +672,13 @@ class MapManager:
             solvers = saved.pop("_solvers")
             for name, value in saved.items():
                 setattr(self, name, value)
+            # restored in place: a caller holding manager.basis or manager.counters sees the undo too
+            vars(basis).clear()
+            vars(basis).update(vars(basis_copy))
+            self._basis = basis
+            counters.clear()
+            counters.update(counters_copy)
+            self.counters = counters
             self._solvers = {root: undo.get(root, solver) for root, solver in solvers.items()}
             raise
         finally:
@@ -689,7 +719,7 @@ class MapManager:
             root = self._graph_of[prev]
             solver = self._writable(root)
             wTp = solver.estimate(prev)
-            to_next = cast(gtsam.Pose2, pm.to_next)  # a Pose2 once _validated
+            to_next = self._to_next[prev]  # the manager's own copy: maps[prev].to_next is the caller's to change
             wTk = wTp.compose(to_next)
             parent = self._node_of[prev]
             weight = max(MIN_EDGE_WEIGHT, math.hypot(to_next.x(), to_next.y()))  # finite: _validate
@@ -707,6 +737,7 @@ class MapManager:
         self._node_of[key] = key
         self._members[key] = [key]
         self._maps[key] = m
+        self._to_next[key] = gtsam.Pose2(cast(gtsam.Pose2, m.to_next))
         self._next_index[robot] = int(m.index) + 1
         rows = {int(t): i for i, t in enumerate(np.asarray(m.tree_ids).tolist())}
         self._tree_sets[key] = rows
@@ -752,13 +783,20 @@ class MapManager:
 
     # ------------------------------------------------------------- decisions
     def _consider(self, a, b, shared, ratio, st: _Step) -> FusionCandidate:
+        kind: _Kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
+        if (a, b) in st.unsolvable:  # gtsam failed on it in an earlier round of this submission
+            self.counters["fusions_rejected"] += 1
+            why = f"the solver could not apply it: {st.unsolvable[(a, b)]}"
+            return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", why)
         try:
             z, cov = self._align(a, b)
         except (ValueError, np.linalg.LinAlgError) as e:
-            kind: _Kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
             self.counters["fusions_rejected"] += 1
             return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
-        return self._decide(a, b, z, cov, shared, ratio, st)
+        try:
+            return self._decide(a, b, z, cov, shared, ratio, st)
+        except RuntimeError as e:  # gtsam's (indeterminate system, ...): submit rejects this candidate
+            raise _Unsolvable((a, b), _cause(e)) from e
 
     def _decide(self, a, b, z, cov, shared, ratio, st: _Step) -> FusionCandidate:
         """χ² test of a candidate; apply it as a fusion or a loop closure, or wait (cross-graph)."""

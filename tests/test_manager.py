@@ -127,6 +127,10 @@ def _bad_inputs(stream, mgr):
         # regression: "could not convert string to float", naming no field
         "text covariance": (dataclasses.replace(nxt, to_next_covariance="abc"), "to_next_covariance must be"),
         "bool covariance": (dataclasses.replace(nxt, to_next_covariance=np.eye(3, dtype=bool)), "to_next_covariance must be"),
+        # regression: MapKey(True, 0.0) == MapKey(1, 0), so it passed and was stored as 'rTrue:0.0'
+        "bool key": (dataclasses.replace(nxt, key=MapKey(bool(nxt.robot == 1) or nxt.robot, float(nxt.index))),
+                     "key fields must be integers"),
+        "far trajectory": (dataclasses.replace(nxt, trajectory=np.full((2, 3), 1e300)), r"trajectory pose lies more than 1e\+06 m"),
     }
 
 
@@ -137,7 +141,7 @@ def _bad_inputs(stream, mgr):
      "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
      "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance",
      "huge distance", "complex trajectory", "complex trees", "complex covariance", "complex tree covariances",
-     "text covariance", "bool covariance"],
+     "text covariance", "bool covariance", "bool key", "far trajectory"],
 )
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
@@ -495,6 +499,10 @@ _FAULT_SITES = {
 }
 
 
+class _Injected(Exception):
+    """A failure no code handles (gtsam's RuntimeError in a candidate rejects just that candidate)."""
+
+
 @pytest.mark.parametrize("site", sorted(_FAULT_SITES))
 def test_a_failure_inside_submit_leaves_the_manager_exactly_as_before(vp_stream, site, monkeypatch):
     n = _FAULT_SITES[site]
@@ -504,9 +512,9 @@ def test_a_failure_inside_submit_leaves_the_manager_exactly_as_before(vp_stream,
     called = []
     original = getattr(mgr, site)
     monkeypatch.setattr(mgr, site, _raise_after(lambda *a, **k: called.append(original(*a, **k)),
-                                                RuntimeError("\ninjected\nfailure\n\nadvice that is cut")))
+                                                _Injected("\ninjected\nfailure\n\nadvice that is cut")))
     key = vp_stream.order[n][1].key
-    with pytest.raises(SubmitError, match=f"local map {key} refused, the manager is unchanged: RuntimeError: injected failure$"):
+    with pytest.raises(SubmitError, match=f"local map {key} refused, the manager is unchanged: _Injected: injected failure$"):
         mgr.submit(vp_stream.order[n][1])
     assert called, f"{site} was not reached at submission {n}"
     assert snapshot(mgr) == before and len(mgr._regions) == regions
@@ -518,8 +526,9 @@ def test_a_failure_inside_submit_leaves_the_manager_exactly_as_before(vp_stream,
         assert snapshot(mgr) == snapshot(_manager_after(vp_stream, i + 1))
 
 
-def test_a_gtsam_failure_in_a_later_isam2_update_is_undone(vp_stream, monkeypatch):
-    # submission 8: the branch update succeeds, the fusion's update changes iSAM2 and then throws
+def test_a_gtsam_failure_in_a_later_isam2_update_rejects_that_candidate(vp_stream, monkeypatch):
+    # submission 8: the branch update succeeds, the fusion's update changes iSAM2 and then throws;
+    # the submission is undone and redone with that candidate rejected (it used to refuse the map)
     from mrslam.backend.solver import IncrementalSolver
 
     n = 8
@@ -535,13 +544,18 @@ def test_a_gtsam_failure_in_a_later_isam2_update_is_undone(vp_stream, monkeypatc
             raise RuntimeError("\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).")
 
     monkeypatch.setattr(IncrementalSolver, "update", update)
-    with pytest.raises(SubmitError, match=r"RuntimeError: Indeterminate linear system .* near variable 1 \(Symbol: 1\)\.$"):
-        mgr.submit(vp_stream.order[n][1])
+    report = mgr.submit(vp_stream.order[n][1])
     monkeypatch.undo()
-    assert len(calls) == 2 and snapshot(mgr) == before
-    for i in (n, n + 1, n + 2):
+    assert len(calls) > 2  # the failed round's two updates, then the redo's
+    rejected = [c for c in report.candidates if c.reason.startswith("the solver could not apply it")]
+    assert len(rejected) == 1 and rejected[0].decision == "rejected"
+    assert rejected[0].reason.endswith("RuntimeError: Indeterminate linear system detected while working near variable 1 (Symbol: 1).")
+    assert mgr.submissions == before["submissions"] + 1
+    assert mgr.counters["fusions_rejected"] == before["counters"].get("fusions_rejected", 0) + 1
+    mgr.basis.check()
+    assert verify_basis(mgr) == (True, True)
+    for i in (n + 1, n + 2):
         mgr.submit(vp_stream.order[i][1])
-    assert snapshot(mgr) == snapshot(_manager_after(vp_stream, n + 3))
 
 
 def test_a_failing_proposal_leaves_the_manager_unchanged(vp_stream, monkeypatch):
@@ -831,3 +845,56 @@ def test_two_maps_are_a_candidate_from_min_shared_trees_on(shared, candidates):
     report = mgr.submit(_tiny_map(2, 0, xy, 0.01, ids=list(range(shared))))
     assert len(report.candidates) == candidates
     assert all(c.shared_trees == shared for c in report.candidates)
+
+
+def test_a_refused_submission_undoes_the_basis_and_counters_the_caller_holds(vp_stream):
+    # the undo used to put saved copies in place: a held manager.basis kept the refused map
+    mgr = _manager_after(vp_stream, 40)
+    basis, counters = mgr.basis, mgr.counters
+    nodes, weight, counted = sorted(map(str, basis.nodes())), basis.weight(), dict(counters)
+    nxt = vp_stream.order[40][1]
+
+    def fail(*args, **kwargs):
+        raise RuntimeError("injected failure after the node was added")
+
+    mgr._overlaps = fail  # runs after the node and its branch are in
+    with pytest.raises(SubmitError, match="injected failure"):
+        mgr.submit(nxt)
+    del mgr._overlaps
+    assert mgr.basis is basis and mgr.counters is counters
+    assert sorted(map(str, basis.nodes())) == nodes and basis.weight() == weight and dict(counters) == counted
+    basis.check()
+    mgr.submit(nxt)
+    assert mgr.basis is basis and mgr.node_of(nxt.key) in basis
+    assert snapshot(mgr, counters=False) == snapshot(_manager_after(vp_stream, 41), counters=False)
+
+
+def test_the_poses_a_manager_hands_out_are_copies(vp_stream):
+    # writing into maps[k].to_next or estimate(k) (Pose2.deserialize) changed the manager
+    mgr = _manager_after(vp_stream, 6)
+    ref = _manager_after(vp_stream, 7)
+    k = MapKey(1, 0)
+    far = gtsam.Pose2(-5e5, 0, 0).serialize()
+    mgr.maps[k].to_next.deserialize(far)
+    mgr.estimate(k).deserialize(far)
+    mgr.submit(vp_stream.order[6][1])
+    assert snapshot(mgr) == snapshot(ref)
+
+
+def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
+    # a to_next covariance at the edge of what check_conditioning accepts (sigma_theta 1e-6)
+    # made the graph fusion of r2's next map indeterminate in iSAM2: that map was refused at
+    # every try (so robot 2 could never go on), blamed on 'variable 0'
+    stream = load_stream(default_config("synthetic"), max_steps=4)
+    mgr = MapManager(default_config("synthetic"))
+    unsolvable = []
+    for step, m in stream.order:
+        if m.key == MapKey(2, 0):
+            m = dataclasses.replace(m, to_next_covariance=np.diag([1e-2, 1e-2, 1e-12]))
+        report = mgr.submit(m, step=step)
+        unsolvable += [c for c in report.candidates if "the solver could not apply it" in c.reason]
+    assert len(mgr.maps) == len(stream.order)  # every map accepted
+    assert unsolvable and all(c.decision == "rejected" for c in unsolvable)
+    assert "Indeterminate linear system" in unsolvable[0].reason
+    mgr.basis.check()
+    assert verify_basis(mgr) == (True, True)
