@@ -15,7 +15,9 @@ import os
 import time
 from typing import Any, Callable
 
-from .checks import is_integer
+import numpy as np
+
+from .checks import is_integer, shown
 from .reports import ReplayResult, StepReport
 
 __all__ = ["demo_run", "replay", "verify_basis"]
@@ -120,6 +122,33 @@ def _check_config(config: Any, need_sections: bool) -> None:
         raise TypeError(f"replay: config must be a Config, got {type(config).__name__}{lacks}; use {how}")
 
 
+#: What :func:`replay` reads of a stream it is given.
+_STREAM_FIELDS = ("maps_by_robot", "order", "source")
+
+
+def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any) -> None:
+    """Raise TypeError unless replay's ``verify``, ``on_step``, ``progress`` and ``stream`` are usable.
+
+    Run before any work: a bad hook used to fail only when first called, after
+    maps were built and submitted, and a non-bool ``verify`` was taken as true.
+    """
+    from .protocol import Stream
+
+    if not isinstance(verify, (bool, np.bool_)):
+        raise TypeError(f"replay: verify must be True or False, got {shown(verify)}")
+    hooks = (("on_step", on_step, "(StepReport, MapManager)"), ("progress", progress, "(done, total)"))
+    for name, hook, signature in hooks:
+        if hook is not None and not callable(hook):
+            raise TypeError(f"replay: {name} must be None or a callable{signature}, got {shown(hook)}")
+    if stream is not None and not isinstance(stream, Stream):
+        missing = [f for f in _STREAM_FIELDS if not hasattr(stream, f)]
+        if missing:
+            raise TypeError(
+                f"replay: stream must be None or a mrslam.protocol.Stream (from mrslam.protocol.load_stream), "
+                f"got {shown(stream)} (it has no {', '.join(missing)})"
+            )
+
+
 def replay(
     config: Any,
     verify: bool = False,
@@ -185,8 +214,16 @@ def replay(
     TypeError
         ``config`` is not a configuration (e.g. the string ``"victoria_park"``,
         or ``None`` without a ``stream``); the message says which function makes one.
+        Or ``verify`` is not a bool (``"no"`` would be true), ``on_step`` or
+        ``progress`` is neither None nor callable, or ``stream`` is neither
+        None nor a :class:`~mrslam.protocol.Stream` (an object with its
+        ``maps_by_robot``, ``order`` and ``source`` will do); the message names
+        the argument and shows the value.
     ValueError
         ``max_steps`` is not a positive integer.
+
+    Every argument is checked before any work starts: on a bad one no local
+    map is built, no manager made and ``on_step`` never called.
 
     Examples
     --------
@@ -199,6 +236,7 @@ def replay(
     from .protocol import load_stream
 
     _check_config(config, need_sections=stream is None)
+    _check_arguments(verify, on_step, progress, stream)
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()

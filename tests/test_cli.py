@@ -714,6 +714,26 @@ def test_region_center_of_a_robot_the_config_lacks_is_refused_before_the_replay(
     assert "no robot 9" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "center, name, digits",
+    [("r1:" + "9" * 5000, "index", 5000), ("9" * 19 + ":0", "robot", 19)],
+    ids=["5000-digit-index", "19-digit-robot"],
+)
+def test_region_center_with_a_huge_number_is_a_short_usage_error(center, name, digits, capsys, monkeypatch):
+    # regression: "argument --center: Exceeds the limit (4300 digits) for integer string conversion: ...;
+    # use sys.set_int_max_str_digits() to increase the limit", and 19 digits went on to the replay
+    import mrslam.cli as cli
+
+    def no_replay(*args, **kwargs):
+        raise AssertionError("replayed")
+
+    monkeypatch.setattr(cli, "_replay_with_progress", no_replay)
+    assert main(["region", "--center", center, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and len(err) < 300, err
+    assert err.startswith("mrslam region: error: argument --center: not a map key: "), err
+    assert f"(its {name} has {digits} digits; a robot or index number has at most 18" in err, err
+
 def test_region_center_beyond_steps_says_so(capsys):
     assert main(["region", "--center", "r1:5", "--steps", "2", "--quiet"]) == 2
     err = capsys.readouterr().err

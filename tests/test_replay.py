@@ -272,3 +272,102 @@ def test_frozen_results_stay_frozen_through_copies_and_share_nothing_with_the_ma
     report.timings.__init__(total=-1.0)
     assert dict(report.timings) == timings and hash(report) == h
     assert to_jsonable(gtsam.Pose2(float("nan"), 0.0, 0.0)) == ["nan", 0.0, 0.0]  # valid JSON with allow_nan=False
+
+
+@pytest.fixture(scope="module")
+def one_step_stream():
+    from mrslam.protocol import load_stream
+
+    return load_stream(mrslam.default_config("synthetic"), max_steps=1)
+
+
+_STREAM = object()  # stands for the one_step_stream fixture in the parameters below
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"verify": "no", "stream": _STREAM}, r"verify must be True or False, got 'no' \(str\)"),
+    ({"verify": 1, "stream": _STREAM}, r"verify must be True or False, got 1 \(int\)"),
+    ({"verify": None, "stream": _STREAM}, r"verify must be True or False, got None"),
+    ({"on_step": 5, "stream": _STREAM}, r"on_step must be None or a callable\(StepReport, MapManager\), got 5 \(int\)"),
+    ({"on_step": "viewer", "stream": _STREAM}, r"on_step must be None or a callable.*'viewer' \(str\)"),
+    ({"progress": 5, "max_steps": 1}, r"progress must be None or a callable\(done, total\), got 5 \(int\)"),
+    ({"progress": 5, "stream": _STREAM}, r"progress must be None or a callable"),
+    ({"stream": object()}, r"stream must be None or a mrslam\.protocol\.Stream .*\(object\) "
+                           r"\(it has no maps_by_robot, order, source\)"),
+    ({"stream": {"order": []}}, r"stream must be .*\(dict\) \(it has no maps_by_robot, order, source\)"),
+])
+def test_replay_checks_its_arguments_before_any_work(kwargs, message, one_step_stream, monkeypatch):
+    # regression: verify="no" ran the verification; on_step=5 / progress=5 raised a bare
+    # "'int' object is not callable" after work was done; stream=object() an AttributeError
+    import mrslam.manager
+    import mrslam.protocol
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("replay started work before checking its arguments")
+
+    kwargs = {k: one_step_stream if v is _STREAM else v for k, v in kwargs.items()}
+    monkeypatch.setattr(mrslam.protocol, "load_stream", no_work)
+    monkeypatch.setattr(mrslam.manager, "MapManager", no_work)
+    calls = []
+    kwargs.setdefault("on_step", lambda r, m: calls.append(r))
+    with pytest.raises(TypeError, match=r"^replay: " + message):
+        mrslam.replay(mrslam.default_config("synthetic"), **kwargs)
+    assert calls == []
+
+
+def test_replay_takes_numpy_bools_hooks_and_a_stream_like_object(one_step_stream):
+    from types import SimpleNamespace
+
+    config = mrslam.default_config("synthetic")
+    calls, done = [], []
+    res = mrslam.replay(config, verify=np.bool_(True), on_step=lambda r, m: calls.append(r), stream=one_step_stream)
+    assert res.summary["verify_checks"] == len(calls) == res.summary["maps"] > 0
+    like = SimpleNamespace(**{f: getattr(one_step_stream, f) for f in ("maps_by_robot", "order", "source")})
+    again = mrslam.replay(config, verify=np.bool_(False), stream=like)
+    assert [r.key for r in again.steps] == [r.key for r in res.steps] and again.summary["verify_checks"] == 0
+    mrslam.replay(config, max_steps=1, progress=lambda d, t: done.append((d, t)))
+    assert done
+
+
+def test_a_key_with_a_huge_number_is_not_a_map_key():
+    # regression: MapKey.parse("r1:" + "9" * 5000) raised Python's "Exceeds the limit (4300 digits) for
+    # integer string conversion ...; use sys.set_int_max_str_digits()", and regional_map the same
+    from mrslam.runner import demo_run
+
+    why = r"a robot or index number has at most 18, so that it fits a 64-bit integer\)$"
+    with pytest.raises(ValueError, match=r"^not a map key: 'r1:9{53}\.\.\. \(its index has 5000 digits; " + why):
+        MapKey.parse("r1:" + "9" * 5000)
+    with pytest.raises(ValueError, match=r"^not a map key: '9{56}\.\.\. \(its robot has 5000 digits; " + why):
+        MapKey.parse("9" * 5000 + ":1")
+    with pytest.raises(ValueError, match=r"^not a map key: 'r1:9{19}' \(its index has 19 digits; " + why):
+        MapKey.parse("r1:" + "9" * 19)
+    assert MapKey.parse("r1:" + "9" * 18) == MapKey(1, 10**18 - 1)
+    assert MapKey.parse("r1:" + "0" * 5000 + "7") == MapKey(1, 7)  # leading zeros are no digits of the number
+    with pytest.raises(ValueError, match=r"^not a map key: 'x{56}\.\.\. \(expected ROBOT:INDEX"):  # shortened too
+        MapKey.parse("x" * 5000)
+    manager, _ = demo_run()
+    regions = list(manager._regions)
+    with pytest.raises(ValueError, match=r"^not a map key: 'r1:9{53}\.\.\. \(its index has 5000 digits; " + why):
+        manager.regional_map("r1:" + "9" * 5000)
+    assert list(manager._regions) == regions
+
+
+def test_a_key_of_anything_but_ints_does_not_print_as_the_key_it_is_not():
+    # MapKey("1", "2") != MapKey(1, 2) but printed as r1:2 too (so "map r1:2 has not been submitted"
+    # for a submitted r1:2); a key of a huge int could not be printed at all
+    from mrslam.errors import UnknownKeyError
+    from mrslam.runner import demo_run
+
+    assert str(MapKey(np.int64(1), np.int32(2))) == "r1:2" == str(MapKey.parse(str(MapKey(np.int64(1), 2))))
+    for key, text in [
+        (MapKey("1", "2"), "MapKey(robot='1', index='2')"),
+        (MapKey(True, 0), "MapKey(robot=True, index=0)"),
+        (MapKey(1.0, 2), "MapKey(robot=1.0, index=2)"),
+        (MapKey(10**5000, 0), "MapKey(robot=<int of 16610 bits>, index=0)"),
+    ]:
+        assert str(key) == text
+        with pytest.raises(ValueError, match="^not a map key: .*expected ROBOT:INDEX"):
+            MapKey.parse(str(key))
+    manager, _ = demo_run()
+    with pytest.raises(UnknownKeyError, match=r"map MapKey\(robot='1', index='2'\) has not been submitted"):
+        manager.regional_map(MapKey("1", "2"))
