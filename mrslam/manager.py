@@ -106,6 +106,11 @@ class _Pair:
 _Kind = Literal["same-graph", "cross-graph"]
 
 
+def _gtsam_failure(e: BaseException) -> bool:
+    """gtsam's C++ exceptions arrive as plain RuntimeError; a subclass (RecursionError, ...) is a bug."""
+    return type(e) is RuntimeError
+
+
 class _Unsolvable(Exception):
     """gtsam could not apply candidate ``pair`` (e.g. an indeterminate system): submit redoes
     the submission without it, as a rejected candidate."""
@@ -795,7 +800,13 @@ class MapManager:
             return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
         try:
             return self._decide(a, b, z, cov, shared, ratio, st)
-        except RuntimeError as e:  # gtsam's (indeterminate system, ...): submit rejects this candidate
+        except RuntimeError as e:
+            if not _gtsam_failure(e):
+                raise
+            # gtsam's (indeterminate system, ...): submit rejects this candidate. A graph
+            # fusion's group update is blamed on the pair that completed the group (which of
+            # its pairs made the system indeterminate is not known); a waiting pair re-tested
+            # after the fusion is blamed itself (_fuse_graphs)
             raise _Unsolvable((a, b), _cause(e)) from e
 
     def _decide(self, a, b, z, cov, shared, ratio, st: _Step) -> FusionCandidate:
@@ -1052,7 +1063,17 @@ class MapManager:
         leftovers = [q for q in self._pending if self._graph_of[q.a] == self._graph_of[q.b]]
         self._pending = [q for q in self._pending if q not in leftovers]
         for q in leftovers:
-            cand = self._decide(q.a, q.b, q.measured, q.covariance, q.shared, q.ratio, st)
+            if (q.a, q.b) in st.unsolvable:  # gtsam failed on it in an earlier round
+                self.counters["fusions_rejected"] += 1
+                why = f"the solver could not apply it: {st.unsolvable[(q.a, q.b)]}"
+                cand = FusionCandidate(q.a, q.b, "same-graph", q.shared, q.ratio, None, self.threshold, "rejected", why)
+            else:
+                try:
+                    cand = self._decide(q.a, q.b, q.measured, q.covariance, q.shared, q.ratio, st)
+                except RuntimeError as e:
+                    if not _gtsam_failure(e):
+                        raise
+                    raise _Unsolvable((q.a, q.b), _cause(e)) from e
             note = "waiting pair re-tested after graph fusion"
             st.candidates.append(dataclasses.replace(cand, reason=f"{note}: {cand.reason}" if cand.reason else note))
         return plan[0][0], actions

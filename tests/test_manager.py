@@ -898,3 +898,43 @@ def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
     assert "Indeterminate linear system" in unsolvable[0].reason
     mgr.basis.check()
     assert verify_basis(mgr) == (True, True)
+
+
+def test_a_waiting_pair_gtsam_cannot_solve_is_rejected_itself(vp_stream, monkeypatch):
+    # a waiting pair re-tested after its graphs fused was blamed on the submission's own
+    # candidate: the fusion was undone, the pair stayed waiting, and 42 innocent candidates
+    # were rejected over the next 48 submissions, the two graphs never fusing
+    mgr = _manager_after(vp_stream, 12)
+    q = (MapKey(1, 1), MapKey(6, 0))
+    assert mgr.root_of(q[0]) != mgr.root_of(q[1])
+    assert mgr.propose_fusion(*q, np.array([50.0, 0, 0]), np.eye(3) * 0.01).decision == "pending"
+    original = mgr._decide
+
+    def decide(a, b, *args):
+        if (a, b) == q:  # stands for gtsam failing on that pair
+            raise RuntimeError("\nIndeterminate linear system detected while working near variable\n7 (Symbol: 7).")
+        return original(a, b, *args)
+
+    monkeypatch.setattr(mgr, "_decide", decide)
+    unsolvable = []
+    for _, m in vp_stream.order[12:60]:
+        unsolvable += [c for c in mgr.submit(m).candidates if "could not apply" in c.reason]
+    assert [(c.a, c.b) for c in unsolvable] == [q]
+    assert unsolvable[0].reason.startswith("waiting pair re-tested after graph fusion: the solver could not apply it")
+    assert mgr.pending == () and len(mgr.graphs()) == len(_manager_after(vp_stream, 60).graphs()) == 1
+
+
+def test_a_bug_inside_a_candidate_refuses_the_map_rather_than_the_candidate(vp_stream, monkeypatch):
+    # only gtsam's plain RuntimeError rejects a candidate: a RecursionError (a RuntimeError
+    # subclass) from our own code was taken for one, and the map was accepted without an error
+    mgr = _manager_after(vp_stream, 12)
+    before = snapshot(mgr)
+
+    def add_edge(*args, **kwargs):
+        raise RecursionError("maximum recursion depth exceeded")
+
+    monkeypatch.setattr(mgr.basis, "add_edge", add_edge)
+    with pytest.raises(SubmitError, match="refused, the manager is unchanged: RecursionError"):
+        mgr.submit(vp_stream.order[12][1])
+    monkeypatch.undo()
+    assert snapshot(mgr) == before

@@ -793,3 +793,23 @@ def test_regression_weights_apart_by_more_than_the_tolerance_are_not_ties(W):
     b.check()
     assert b.weight() == 4 * W + 3 == sum(c.weight for c in depina(b.graph()))
     assert sorted(c.weight for c in b.cycles()) == [2 * W + 1, 2 * W + 2]
+
+
+def test_regression_min_odd_cycle_returns_nothing_not_lighter_than_its_bound():
+    # a 40,002-edge ring: the search's running sums (adding 1.1e-16 to 1.0 rounds it away)
+    # put the ring below the bound, its exact (fsum) weight is the bound: it was returned
+    from mrslam.mcb._search import min_odd_cycle
+
+    n, tiny = 20000, 1.1e-16
+    ring = ["s", "a"] + [("m", i) for i in range(2 * n - 1)] + ["b"]
+    ws = [1.0] + [tiny] * (len(ring) - 2) + [1.0]
+    ends, w, adj = {}, {}, {}
+    for e in range(len(ring)):
+        u, v = ring[e], ring[(e + 1) % len(ring)]
+        ends[e], w[e] = (u, v), ws[e]
+        adj.setdefault(u, {})[v] = e
+        adj.setdefault(v, {})[u] = e
+    bound = math.fsum(ws)
+    assert min_odd_cycle(adj, w, ends, ["s"], {0}, bound) is None
+    found = min_odd_cycle(adj, w, ends, ["s"], {0}, bound * (1 + 1e-9))
+    assert found is not None and found[0] == bound and len(found[1]) == len(ring)

@@ -256,4 +256,7 @@ def min_odd_cycle(
         counters["settled"] = counters.get("settled", 0) + settled_total
     if found is None:
         return None
-    return math.fsum(weight[e] for e in found), found
+    w = math.fsum(weight[e] for e in found)
+    if w >= limit(bound):  # the running sums rounded below the bound, the exact weight does not
+        return None
+    return w, found
