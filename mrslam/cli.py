@@ -265,23 +265,25 @@ def _check_writable(args, config=None) -> None:
 
 
 class _StagedSave:
-    """``--save`` goes to a hidden file beside the target, moved over it by ``commit()``.
+    """An output (``--save``, ``--json``) goes to a hidden file beside the target, moved over it by ``commit()``.
 
-    A command that fails before committing leaves an existing recording exactly
-    as it was and no new file behind (the hidden file is removed on exit). The
+    A command that fails before committing leaves an existing file exactly
+    as it was and no new file behind (the hidden file is removed on exit); a
+    command commits its outputs only once all of them are written. The
     target is resolved first, so a symlink is written through; a target that is
     not a regular file (a device, a FIFO), or a folder where no hidden file can
     be made, is written directly, as before.
     """
 
-    def __init__(self, save: str | None) -> None:
+    def __init__(self, save: str | None, option: str = "--save", suffix: str = ".rrd") -> None:
         self.final = save
+        self.option, self.suffix = option, suffix
         self.target: Path | None = None
         self.tmp: str | None = None
 
     @property
     def path(self) -> str | None:
-        """Where the recording is written until ``commit()``."""
+        """Where the output is written until ``commit()``."""
         return self.tmp if self.tmp is not None else self.final
 
     def __enter__(self) -> "_StagedSave":
@@ -291,7 +293,7 @@ class _StagedSave:
         if target.exists() and not target.is_file():
             return self  # not a regular file: nothing to keep, nothing to replace
         try:
-            fd, tmp = tempfile.mkstemp(prefix=".mrslam-", suffix=".rrd.partial", dir=target.parent)
+            fd, tmp = tempfile.mkstemp(prefix=".mrslam-", suffix=f"{self.suffix}.partial", dir=target.parent)
         except OSError:
             return self  # e.g. a folder we may not create files in, but the file itself is writable
         os.close(fd)
@@ -315,7 +317,7 @@ class _StagedSave:
                 os.replace(tmp, self.target)
             except OSError as exc:
                 Path(tmp).unlink(missing_ok=True)
-                raise MrslamError(f"cannot write --save {self.final}: {exc.strerror or exc}") from None
+                raise MrslamError(f"cannot write {self.option} {self.final}: {exc.strerror or exc}") from None
 
     def __exit__(self, *exc) -> None:
         if self.tmp is not None:
@@ -355,13 +357,14 @@ def _check_viewer(args) -> None:
             raise MrslamError(f"--connect {url}: {why}")
 
 
-def _write_json(path: str, data: Any) -> None:
+def _write_json(path: str, data: Any, shown: str | None = None) -> None:
+    """Write ``data`` as JSON to ``path`` (a staged file: errors name ``shown``, the user's path)."""
     from .reports import to_jsonable
 
     try:
         Path(path).write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False))  # valid JSON, always
     except OSError as exc:
-        raise MrslamError(f"cannot write --json {path}: {exc.strerror or exc}") from exc
+        raise MrslamError(f"cannot write --json {shown or path}: {exc.strerror or exc}") from exc
 
 
 # --- shared steps -------------------------------------------------------------------
@@ -514,7 +517,7 @@ def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config)
     _check_writable(args, config)
     _check_viewer(args)
-    with _StagedSave(args.save) as staged:
+    with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
         viewer, sinks = _open_viewer(args, out, config, save_to=staged.path)
         result = _replay_config(
             _config_origin(args.config),
@@ -522,10 +525,11 @@ def _cmd_replay(args, out: _Out) -> int:
         )
         if viewer is not None:  # finish the .rrd (its footer) before it is moved into place; keep serving
             viewer.close(disconnect=not sinks.serving)
-        staged.commit()
-    summary = _summary(result, viewer)
-    if args.json:
-        _write_json(args.json, {"summary": summary, "steps": list(result.steps)})
+        summary = _summary(result, viewer)
+        if args.json:
+            _write_json(staged_json.path or args.json, {"summary": summary, "steps": list(result.steps)}, shown=args.json)
+        staged.commit()  # both written: only now replace what was there
+        staged_json.commit()
     if not out.quiet:
         out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
     if args.save:
@@ -583,21 +587,23 @@ def _cmd_region(args, out: _Out) -> int:
         raise MrslamError(f"--center {args.center}: not submitted {where}; {has}")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
-    if args.json:  # the region, and what was asked for (the key given, the extent taken)
-        from .reports import to_jsonable
+    with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
+        if args.json:  # the region, and what was asked for (the key given, the extent taken)
+            from .reports import to_jsonable
 
-        hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
-        _write_json(args.json, {"asked": str(args.center), "hops": hops, "radius": args.radius,
-                                **to_jsonable(region)})
-    if args.save:
-        args.viewer = "none"  # region writes a file; it opens no live viewer
-        with _StagedSave(args.save) as staged:
+            hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
+            _write_json(staged_json.path or args.json, {"asked": str(args.center), "hops": hops, "radius": args.radius,
+                                                    **to_jsonable(region)}, shown=args.json)
+        if args.save:
+            args.viewer = "none"  # region writes a file; it opens no live viewer
             viewer, _ = _open_viewer(args, out, config, save_to=staged.path, regional=False)
             if result.steps:
                 viewer.on_step(result.steps[-1], manager)
             viewer.log_regional_map(region)
             viewer.close(disconnect=True)
-            staged.commit()
+        staged.commit()  # both written: only now replace what was there
+        staged_json.commit()
+    if args.save:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
         out.console.print(regional_table(region, asked=args.center))

@@ -770,3 +770,43 @@ def test_json_outputs_are_valid_json_even_with_non_finite_numbers(tmp_path):
 
     _write_json(str(tmp_path / "x.json"), {"x": float("inf"), "y": [float("nan")]})
     assert json.loads((tmp_path / "x.json").read_text(), parse_constant=pytest.fail) == {"x": "inf", "y": ["nan"]}
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (writes fail: no space left)")
+def test_a_failed_json_write_leaves_an_earlier_recording_as_it_was(tmp_path):
+    # the recording was moved into place before --json was written: exit 2, earlier file gone
+    keep = tmp_path / "keep.rrd"
+    keep.write_text("earlier recording")
+    proc = mrslam("replay", "synthetic", "--steps", "1", "--viewer", "none", "--quiet",
+                  "--save", keep, "--json", "/dev/full", cwd=tmp_path)
+    assert proc.returncode == 2 and "cannot write --json /dev/full" in proc.stderr, proc.stderr
+    assert keep.read_text() == "earlier recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.rrd"]  # no staged file left
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (writes fail: no space left)")
+def test_region_writes_no_json_when_its_recording_fails(tmp_path):
+    proc = mrslam("region", "synthetic", "--steps", "2", "--center", "r1:1", "--quiet",
+                  "--json", "region.json", "--save", "/dev/full", cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert not (tmp_path / "region.json").exists() and not list(tmp_path.iterdir())
+
+
+def test_a_json_write_that_fails_halfway_leaves_the_earlier_json(tmp_path, monkeypatch):
+    # --json was written straight over the target: a failure mid-write left it truncated
+    from mrslam import cli
+
+    out = tmp_path / "out.json"
+    out.write_text('{"earlier": "result"}')
+    original = Path.write_text
+
+    def half_then_fail(self, text, *args, **kwargs):
+        original(self, text[: len(text) // 2], *args, **kwargs)
+        raise OSError(27, "File too large")
+
+    monkeypatch.setattr(Path, "write_text", half_then_fail)
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["replay", "synthetic", "--steps", "1", "--viewer", "none", "--quiet", "--json", str(out)]) == 2
+    monkeypatch.undo()
+    assert out.read_text() == '{"earlier": "result"}'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
