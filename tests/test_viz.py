@@ -576,3 +576,54 @@ def test_side_by_side_puts_every_component_beside_the_last():
            "d": np.array([10.0, 0.0]), "e": np.array([0.0, 0.0])}
     out = side_by_side([["a", "b"], ["c", "d"], ["e"]], pos, gap=5.0)
     assert [out[k][0] for k in "abcde"] == [0.0, 10.0, 15.0, 25.0, 30.0]
+
+
+def test_close_redraws_every_robot_where_the_final_map_has_it(tmp_path):
+    # between tree refreshes only the submitting robot was redrawn, and close() refreshed the
+    # trees alone: the recording's last frame had other robots up to 0.52 m from the final map
+    import mrslam
+    from mrslam.viz import open_recording
+
+    path = tmp_path / "vp.rrd"
+    cfg = mrslam.default_config("victoria_park")
+    viewer = Viewer(open_recording(save=path).recording, robots=range(1, 7))
+    result = mrslam.replay(cfg, on_step=viewer.on_step)
+    viewer.close(disconnect=True)
+    assert viewer.errors == 0
+    final = result.manager.global_map().poses
+    worst = 0.0
+    for r in range(1, 7):
+        entity = f"{L.robot_path(r)}/references"
+        positions = rrd_column(path, entity, "Points2D:positions")[-1][1]
+        labels = rrd_column(path, entity, "Points2D:labels")[-1][1]
+        for label, (x, y) in zip(labels, positions):
+            p = final[MapKey.parse(label)]
+            worst = max(worst, math.hypot(x - p.x(), y - p.y()))
+    assert worst < 1e-3, worst  # float32 positions
+
+
+def test_a_closed_viewer_counts_what_it_drops_and_close_takes_a_bool(tmp_path):
+    from mrslam.runner import demo_run
+    from mrslam.viz import open_recording
+
+    manager, steps = demo_run()
+    warnings = []
+    viewer = Viewer(open_recording(save=tmp_path / "d.rrd").recording, robots=[1, 2], warn=warnings.append)
+    viewer.on_step(steps[0], manager)
+    with pytest.raises(TypeError, match="disconnect must be True or False, got 'no'"):
+        viewer.close(disconnect="no")  # was taken as True
+    viewer.close(disconnect=True)
+    assert viewer.errors == 0
+    viewer.on_step(steps[1], manager)  # dropped silently before: errors 0, no warning
+    viewer.log_regional_map(manager.regional_map("r2:2", hops=1))
+    assert viewer.errors == 2 and len(warnings) == 1 and "closed" in warnings[0]
+    viewer.close(disconnect=True)  # a second close changes nothing
+    assert viewer.errors == 2
+
+
+@pytest.mark.parametrize("save", [b"/tmp/x.rrd", 123])
+def test_open_recording_takes_a_path_only(save):
+    from mrslam.viz import open_recording
+
+    with pytest.raises(TypeError, match="save must be a path"):
+        open_recording(save=save)  # str() made b"/x" a file named "b'/x'"

@@ -83,11 +83,14 @@ def open_recording(
     >>> sinks = open_recording()  # no sink: logging goes nowhere (and costs next to nothing)
     >>> sinks.recording.log("world/x", rr.Points2D([[0, 0]]))
     """
+    if save is not None and not isinstance(save, (str, os.PathLike)):
+        # str() made b"/x" a file named "b'/x'" and 123 one named "123"
+        raise TypeError(f"open_recording: save must be a path (str or os.PathLike), got {shown(save)}")
     rec = rr.RecordingStream(application_id)
     out = Sinks(rec)
     sinks: list[Any] = []  # rr.FileSink, rr.GrpcSink, rr.GrpcServerSink
     if save is not None:
-        sinks.append(rr.FileSink(str(save)))
+        sinks.append(rr.FileSink(os.fspath(save)))
     if connect:
         sinks.append(rr.GrpcSink(connect))
     if serve:
@@ -162,8 +165,9 @@ class Viewer:
     map after a fusion is solved with ``manager.regional_map(center,
     hops=regional_hops, covariances=False, cache=False)``, outside the
     manager's regional-map cache (a cached solve would make a later
-    ``regional_map`` call of the user incremental, and its poses differ by up
-    to millimetres).
+    ``regional_map`` call of the user incremental, and its poses differ from a
+    fresh solve's by up to about a centimetre: 11.7 mm over the Victoria Park
+    replay).
 
     Examples
     --------
@@ -203,6 +207,7 @@ class Viewer:
         self._trees: GlobalMap | None = None  # the last GlobalMap read in full (its trees are reused between refreshes)
         self._tree_step: int | None = None
         self._stale: tuple[Any, Any] | None = None  # (report, manager) whose trees were not refreshed yet
+        self._closed = False  # close(disconnect=True) was called: nothing reaches the sinks any more
         self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
 
     # -- the hook -------------------------------------------------------------
@@ -221,7 +226,12 @@ class Viewer:
         self._guard(lambda: V.log_regional_map(self.recording, region), "regional map")
 
     def close(self, *, disconnect: bool = False) -> None:
-        """Bring the trees up to date with the last step, then flush. Never raises.
+        """Bring the map up to date with the last step (every robot, the trees), then flush.
+
+        Never raises for a logging failure (a ``disconnect`` that is not a bool
+        is a TypeError). After ``close(disconnect=True)`` nothing more reaches
+        the sinks: a later ``on_step`` or ``log_regional_map`` is dropped and
+        counted in ``errors`` (the first is reported through ``warn``).
 
         Parameters
         ----------
@@ -240,17 +250,24 @@ class Viewer:
         ``RrdReader(path).store()`` refuses the file ("Legacy RRD without
         footer"; ``RrdReader(path).stream()`` and ``rerun rrd print`` read it).
         """
+        if not isinstance(disconnect, (bool, np.bool_)):
+            raise TypeError(f"Viewer.close: disconnect must be True or False, got {shown(disconnect)}")
+        if self._closed:
+            return
         if self._stale is not None:
             report, manager = self._stale
-            self._guard(lambda: self._log_trees(report, manager), "the last step's trees")
+            self._guard(lambda: self._log_final(report, manager), "the last step's map")
         self._guard(self.recording.flush, "flush")
         if disconnect:
             self._guard(self.recording.disconnect, "disconnect")
+            self._closed = True
 
     # -- internals ------------------------------------------------------------
     def _guard(self, fn: Callable[[], None], what: str | Callable[[], str]) -> None:
         t0 = time.perf_counter()
         try:
+            if self._closed:
+                raise RuntimeError("the viewer was closed with close(disconnect=True): dropped")
             fn()
         except Exception as exc:  # the viewer must never stop the solver
             self.errors += 1
@@ -306,14 +323,39 @@ class Viewer:
         return GlobalMap(poses=poses, landmarks=trees.landmarks, graph_of=trees.graph_of,
                          landmark_graph=trees.landmark_graph)
 
-    def _log_trees(self, report, manager) -> None:
-        """Refresh the trees alone (after the last step), at that step's time."""
+    def _log_final(self, report, manager) -> None:
+        """Redraw what moved since the last full read (after the last step), at that step's time.
+
+        Between tree refreshes only the submitting robot was redrawn; the last
+        submissions also moved the other robots' references (by up to half a
+        metre on Victoria Park) and the trees.
+        """
         V.set_step(self.recording, report.step, report.submission)
         self._trees = manager.global_map()
-        scene = build_scene(self._trees, manager.basis, {})
-        if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
-            V.log_landmarks(self.recording, scene)
+        basis = manager.basis
+        graph = basis.graph()
+        scene = build_scene(self._trees, basis, self._members(manager, graph), graph=graph)
         self._stale = None
+        self._log_geometry(scene, None)
+
+    def _log_geometry(self, scene, robot: int | None) -> None:
+        """Log the map's parts that changed: every robot's references (only ``robot``'s
+        unless None or the trees were just read), trees, the world graph, the cycles."""
+        rec = self.recording
+        everyone = robot is None or self._stale is None
+        changed_robots = {
+            r
+            for r, (keys, pts) in scene.trajectories.items()
+            if (everyone or r == robot) and self._changed(f"robot/{r}", pts)
+        }
+        if changed_robots:
+            V.log_robots(rec, scene, changed_robots)
+        if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
+            V.log_landmarks(rec, scene)
+        if self._changed("world_graph", scene.branch_segments, scene.chord_segments, scene.fused_xy):
+            V.log_world_graph(rec, scene)
+        if self._changed("cycles", *scene.cycle_strips):
+            V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
 
     def _automatic_region(self, manager, center):
         """The regional map around ``center``, solved outside the manager's cache: a
@@ -332,21 +374,8 @@ class Viewer:
         graph = basis.graph()
         scene = build_scene(self._global_map(report, manager), basis, self._members(manager, graph), graph=graph)
         # every robot's poses drift a little with each iSAM2 update: the submitting
-        # robot is redrawn every step, all of them when the trees are refreshed
-        everyone = self._stale is None
-        changed_robots = {
-            r
-            for r, (keys, pts) in scene.trajectories.items()
-            if (everyone or r == report.robot) and self._changed(f"robot/{r}", pts)
-        }
-        if changed_robots:
-            V.log_robots(rec, scene, changed_robots)
-        if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
-            V.log_landmarks(rec, scene)
-        if self._changed("world_graph", scene.branch_segments, scene.chord_segments, scene.fused_xy):
-            V.log_world_graph(rec, scene)
-        if self._changed("cycles", *scene.cycle_strips):
-            V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
+        # robot is redrawn every step, all of them when the trees are refreshed (and at close)
+        self._log_geometry(scene, int(report.robot))
         # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
         if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)
