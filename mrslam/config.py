@@ -65,6 +65,13 @@ ill-conditioned to factor) is refused when the file is read:
 - ``[local_maps] odometry_sigma_scale``: :data:`SIGMA_SCALE_RANGE`, 0.01 .. 1e3
   (at 1e-3 iSAM2 finds Victoria Park's system indeterminate).
 
+Sizes are bounded too, so a park that could only fail (or fill the memory)
+while it is generated is refused when the file is read: ``[data.synthetic]
+robots`` at most 1,000, ``trees`` at most 1,000,000, and ``distance`` and
+``step_length`` must give at most 2,000,000 poses per robot
+(``round(distance / step_length) + 1``; the constants are in
+:mod:`mrslam.datasets.synthetic`).
+
 A synthetic park's ``[protocol] maps_per_robot``, when not empty, needs one
 count per ``[data.synthetic] robots``.
 """
@@ -82,6 +89,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .checks import is_finite_real, is_integer
+from .datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES, poses_problem
 from .errors import ConfigError
 
 __all__ = [
@@ -209,6 +217,9 @@ class SyntheticConfig:
     """Parameters of :func:`mrslam.datasets.synthetic_park` (``[data.synthetic]``).
 
     Distances in metres, angles in radians; see ``synthetic_park`` for each.
+    Its size limits hold here too: ``robots`` at most 1,000, ``trees`` at most
+    1,000,000, and at most 2,000,000 poses per robot (``round(distance /
+    step_length) + 1``); see :data:`mrslam.datasets.synthetic.MAX_POSES`.
 
     Examples
     --------
@@ -238,6 +249,8 @@ class SyntheticConfig:
     def _validate(self) -> None:
         for k in ("robots", "trees", "observe_every"):
             _require(getattr(self, k) >= 1, k, f"must be >= 1, got {getattr(self, k)!r}")
+        for k, most in (("robots", MAX_ROBOTS), ("trees", MAX_TREES)):
+            _require(getattr(self, k) <= most, k, f"must be in [1, {most}], got {getattr(self, k)!r}")
         _require(self.seed >= 0, "seed", f"must be >= 0, got {self.seed!r}")
         _require(len(self.size) == 2 and min(self.size) > 0, "size", f"must be two positive numbers, got {list(self.size)}")
         _require(
@@ -247,6 +260,10 @@ class SyntheticConfig:
         )
         for k in ("distance", "step_length", "sensor_range", "field_of_view", "bearing_sigma", "range_sigma"):
             _require(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)!r}")
+        too_long = poses_problem(self.distance, self.step_length)
+        if too_long:  # named by the one of the two further from its default, the way that lengthens runs
+            longer = self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
+            raise _Invalid("distance" if longer else "step_length", too_long)
         _require_within(self.odometry_sigmas, SIGMA_RANGE, "odometry_sigmas", "standard deviations")
         for k in ("bearing_sigma", "range_sigma"):
             _require_within(getattr(self, k), SIGMA_RANGE, k, "a standard deviation")
@@ -284,6 +301,7 @@ class DataConfig:
 
     def _validate(self) -> None:
         _require(self.source in DATA_SOURCES, "source", f"must be one of {list(DATA_SOURCES)}, got {self.source!r}")
+        _require("\0" not in self.path, "path", f"must not contain a NUL character, got {self.path!r}")
 
 
 @dataclass(frozen=True)

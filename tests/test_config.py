@@ -149,6 +149,21 @@ def _write(tmp_path, text: str) -> Path:
         ("[data.synthetic]\nodometry_sigmas = [1e-9, 0.01, 0.004]\n", ["[data.synthetic]", "odometry_sigmas", "[0.0001, 1000]"]),
         ("[data.synthetic]\nbearing_sigma = 1e-200\n", ["[data.synthetic]", "bearing_sigma", "[0.0001, 1000]"]),
         ("[data.synthetic]\nrange_sigma = 1e200\n", ["[data.synthetic]", "range_sigma", "[0.0001, 1000]"]),
+        # sizes a park cannot be built with: were numpy's "array is too big", a 218 TiB allocation,
+        # "Maximum allowed dimension exceeded" (tracebacks), or a hang
+        ("[data.synthetic]\ntrees = 9223372036854775807\n",
+         ["[data.synthetic]", "trees", "[1, 1000000]", "9223372036854775807"]),
+        ("[data.synthetic]\ntrees = 1000001\n", ["[data.synthetic]", "trees", "[1, 1000000]", "1000001"]),
+        ("[data.synthetic]\nrobots = 1001\n", ["[data.synthetic]", "robots", "[1, 1000]", "1001"]),
+        ("[data.synthetic]\ndistance = 1e13\n",
+         ["[data.synthetic]: distance:", "distance = 1e+13 m at step_length = 1 m", "10,000,000,000,001 poses per robot",
+          "2,000,000", "a shorter distance or a longer step_length"]),
+        ("[data.synthetic]\nstep_length = 1e-300\n",
+         ["[data.synthetic]: step_length:", "step_length = 1e-300 m", "6.2e+302 poses", "2,000,000"]),
+        ("[data.synthetic]\ndistance = 2000000.0\n", ["[data.synthetic]: distance:", "2,000,001 poses"]),
+        ("[data.synthetic]\ndistance = 1e300\nstep_length = 1e-300\n", ["[data.synthetic]", "over 1e+308 poses"]),
+        # was "ValueError: embedded null byte" from the reader
+        ('[data]\npath = "a\\u0000b"\n', ["[data]", "path", "NUL", "'a\\x00b'"]),
         # a cross-section check, reported under the section whose key is wrong
         ("[data]\nsource = 'synthetic'\n", ["[protocol]", "maps_per_robot", "6 counts for 4 synthetic robots"]),
         ("[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\n[protocol]\nmaps_per_robot = [3]\n",
@@ -181,6 +196,72 @@ def test_range_bounds_are_accepted(tmp_path):
     cfg = load_config(_write(tmp_path, "[local_maps]\nodometry_sigma_scale = 1000\n"
                                        "[data.synthetic]\nodometry_sigmas = [1e-4, 1e3, 1e3]\nrange_sigma = 1e-4\n"))
     assert cfg.local_maps.odometry_sigma_scale == 1000.0 and cfg.data.synthetic.range_sigma == 1e-4
+
+
+def test_synthetic_size_limits_are_accepted_up_to_the_bound(tmp_path):
+    from mrslam.datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES
+
+    cfg = load_config(_write(tmp_path, f"[data.synthetic]\nrobots = {MAX_ROBOTS}\ntrees = {MAX_TREES}\n"
+                                       f"distance = {MAX_POSES - 1}.0\nstep_length = 1.0\n"
+                                       "observe_every = 9223372036854775807\n"))
+    assert (cfg.data.synthetic.robots, cfg.data.synthetic.trees) == (MAX_ROBOTS, MAX_TREES)
+    cfg = load_config(_write(tmp_path, "[data.synthetic]\ndistance = 1e300\nstep_length = 1e297\n"))
+    assert cfg.data.synthetic.distance == 1e300  # 1,001 poses: only the ratio counts
+
+
+def test_synthetic_size_limits_are_far_above_every_built_in_config():
+    from mrslam.datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES
+
+    for name in DEFAULT_CONFIG_NAMES:
+        syn = default_config(name).data.synthetic
+        assert 100 * syn.robots <= MAX_ROBOTS and 1000 * syn.trees <= MAX_TREES, name
+        assert 500 * (round(syn.distance / syn.step_length) + 1) <= MAX_POSES, name
+
+
+def test_the_docstrings_state_the_synthetic_size_limits():
+    from mrslam import config as config_module
+    from mrslam.datasets import synthetic as synthetic_module
+
+    for doc in (config_module.__doc__, config_module.SyntheticConfig.__doc__, synthetic_module.synthetic_park.__doc__):
+        for limit in (synthetic_module.MAX_ROBOTS, synthetic_module.MAX_TREES, synthetic_module.MAX_POSES):
+            assert f"{limit:,}" in " ".join(doc.split()), (limit, doc[:60])
+
+
+def test_a_data_path_with_a_nul_is_refused_in_python_too():
+    with pytest.raises(ConfigError, match=r"^<dict> \[data\]: path: must not contain a NUL character, got 'a\\x00b'$"):
+        config_from_dict({"data": {"path": "a\0b"}})
+
+
+_UNBUILDABLE = [  # the reviewer's reproductions: each was a traceback (exit 1), or ran out of memory
+    ('[data]\nsource = "synthetic"\n[data.synthetic]\nrobots = 2\ntrees = 9223372036854775807\n'
+     "[protocol]\nmaps_per_robot = []\n", "[data.synthetic]: trees: must be in [1, 1000000]"),
+    ('[data]\nsource = "synthetic"\n[data.synthetic]\nrobots = 2\ndistance = 1e13\n'
+     "[protocol]\nmaps_per_robot = []\n", "[data.synthetic]: distance: distance = 1e+13 m"),
+    ('[data]\nsource = "synthetic"\n[data.synthetic]\nrobots = 2\nstep_length = 1e-300\n'
+     "[protocol]\nmaps_per_robot = []\n", "[data.synthetic]: step_length: distance = 620 m at step_length = 1e-300 m"),
+    ('[data]\nsource = "victoria_park"\npath = "a\\u0000b"\n', "[data]: path: must not contain a NUL character"),
+    ('[data]\nsource = "victoria_park"\npath = "/dev/zero"\n', "/dev/zero: cannot read data file: it is a character device"),
+]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero") or sys.platform == "win32", reason="needs /dev/zero and rlimits")
+@pytest.mark.parametrize("text, needle", _UNBUILDABLE, ids=["trees", "distance", "step_length", "nul_path", "dev_zero"])
+def test_the_cli_refuses_unbuildable_data_settings_in_one_line(tmp_path, text, needle):
+    import resource
+
+    def _cap_memory():  # so that a regression fails with a MemoryError instead of filling the machine
+        resource.setrlimit(resource.RLIMIT_AS, (8 << 30, 8 << 30))
+
+    path = _write(tmp_path, text)
+    env = {**os.environ, "PYTHONPATH": str(Path(mrslam.__file__).resolve().parent.parent)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mrslam", "replay", str(path), "--viewer", "none", "-q", "--steps", "1"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL,
+        preexec_fn=_cap_memory,
+    )
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, (proc.returncode, proc.stderr)
+    assert needle in lines[0], (needle, lines[0])
 
 
 def test_a_synthetic_protocol_with_one_count_per_robot_validates(tmp_path):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import re
 import warnings
 
 import gtsam
@@ -186,6 +188,75 @@ def test_a_file_that_is_not_utf8_is_a_data_error_naming_it(tmp_path):
         assert msg.startswith(str(binary)) and "UTF-8" in msg and "0xff" in msg, msg
 
 
+def test_a_file_with_a_bom_reports_the_bad_byte_at_its_offset_in_the_file(tmp_path):
+    path = tmp_path / "bom.txt"
+    path.write_bytes(b"\xef\xbb\xbfODOMETRY \xff\n")
+    with pytest.raises(DataError, match=r"byte 0xff at offset 12$"):  # was 9: counted after the BOM
+        read_dataset(path)
+
+
+def test_a_path_with_a_nul_is_a_data_error_naming_it():
+    # regression: "ValueError: embedded null byte" (only OSError was caught)
+    for read in (read_dataset, victoria_park):
+        with pytest.raises(DataError, match=r"^'a\\x00b': not a data file path: it contains a NUL character$"):
+            read("a\0b")
+
+
+def test_a_device_is_refused_before_it_is_read():
+    # regression: /dev/zero was read until the memory ran out (MemoryError; tested through the CLI, in
+    # tests/test_config.py, under a memory cap); /dev/null, the same kind of file, was "no ODOMETRY lines"
+    if not os.path.exists("/dev/null"):
+        pytest.skip("no /dev/null")
+    for read in (read_dataset, victoria_park):
+        with pytest.raises(DataError, match="^/dev/null: cannot read data file: it is a character device, not a regular file$"):
+            read("/dev/null")
+
+
+def test_a_directory_is_refused_as_not_a_regular_file(tmp_path):
+    with pytest.raises(DataError, match=r": cannot read data file: it is a directory, not a regular file$") as info:
+        read_dataset(tmp_path)
+    assert str(info.value).startswith(str(tmp_path))
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no named pipes")
+def test_a_pipe_is_refused_without_waiting_for_a_writer(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(DataError, match=r"it is a pipe, not a regular file$"):
+        read_dataset(fifo)
+
+
+def test_a_file_larger_than_the_cap_is_refused_naming_its_size(tmp_path, monkeypatch):
+    from mrslam.datasets import victoria
+
+    path = _write(tmp_path, _GOOD)
+    size = path.stat().st_size
+    monkeypatch.setattr(victoria, "MAX_FILE_BYTES", size)
+    assert read_dataset(path).num_poses == 3  # at the cap: read
+    monkeypatch.setattr(victoria, "MAX_FILE_BYTES", size - 1)
+    with pytest.raises(DataError, match=rf"^{re.escape(str(path))}: data file is {size:,} bytes, larger than the "
+                                        rf"{size - 1:,} read_dataset reads \(MAX_FILE_BYTES\)$"):
+        read_dataset(path)
+
+
+def test_a_file_that_says_it_is_empty_is_read_no_further_than_the_cap(monkeypatch):
+    # a /proc file says 0 bytes and has more: the reader stops at the cap, it does not trust st_size
+    from mrslam.datasets import victoria
+
+    path = "/proc/self/status"
+    if not os.path.exists(path) or os.stat(path).st_size != 0:
+        pytest.skip("needs a Linux /proc file that reports size 0")
+    monkeypatch.setattr(victoria, "MAX_FILE_BYTES", 100)
+    with pytest.raises(DataError, match=r"^/proc/self/status: data file is larger than the 100 bytes read_dataset reads"):
+        read_dataset(path)
+
+
+def test_the_file_cap_is_far_above_victoria_parks_size():
+    from mrslam.datasets import victoria
+
+    assert 1000 * victoria_park_path().stat().st_size < victoria.MAX_FILE_BYTES
+
+
 def test_dataset_checks_its_shapes():
     none = make_observations([], [], [], [], [], [])
     with pytest.raises(DataError, match="odometry"):
@@ -289,6 +360,58 @@ def test_synthetic_rejects_bad_arguments():
 def test_synthetic_names_the_argument_it_refuses(kwargs, name):
     with pytest.raises(ValueError, match=f"^synthetic_park: {name} must be"):
         synthetic_park(**{"distance": 20.0, **kwargs})
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    # were numpy's "array is too big" (tracebacks) ...
+    ({"trees": 2**63 - 1}, r"^synthetic_park: trees must be an integer in \[1, 1000000\], got 9223372036854775807$"),
+    ({"trees": 1_000_001}, r"^synthetic_park: trees must be an integer in \[1, 1000000\], got 1000001$"),
+    ({"robots": 1_001}, r"^synthetic_park: robots must be an integer in \[1, 1000\], got 1001$"),  # 10**12 hung
+    # ... "Unable to allocate 218. TiB", "Maximum allowed dimension exceeded", an OverflowError
+    ({"distance": 1e13}, r"^synthetic_park: distance = 1e\+13 m at step_length = 1 m gives 10,000,000,000,001 poses "
+                         r"per robot, more than the 2,000,000 allowed \(MAX_POSES\); give a shorter distance or a "
+                         r"longer step_length$"),
+    ({"step_length": 1e-300}, r"^synthetic_park: distance = 20 m at step_length = 1e-300 m gives about 2e\+301 poses"),
+    ({"distance": 1e308, "step_length": 1e-308}, r"^synthetic_park: .* gives over 1e\+308 poses per robot"),
+], ids=["trees_int64", "trees_limit", "robots_limit", "distance", "step_length", "overflow"])
+def test_synthetic_refuses_sizes_it_cannot_build(kwargs, message):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=message):
+            synthetic_park(**{"distance": 20.0, **kwargs})
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1e6, f"refused after allocating {peak / 1e6:.0f} MB"
+
+
+def test_synthetic_size_limits_and_their_boundaries():
+    from mrslam.datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES, poses_problem
+
+    assert (MAX_ROBOTS, MAX_TREES, MAX_POSES) == (1_000, 1_000_000, 2_000_000)
+    assert poses_problem(MAX_POSES - 1, 1.0) is None  # 1,999,999 steps: 2,000,000 poses
+    assert "2,000,001 poses" in poses_problem(MAX_POSES - 0.5, 1.0)  # round() as synthetic_park rounds
+    assert poses_problem(1e300, 1e297) is None and poses_problem(1e-300, 1.0) is None  # only the ratio counts
+
+
+def test_synthetic_park_refuses_one_pose_beyond_the_limit(monkeypatch):
+    from mrslam.datasets import synthetic as synthetic_module
+
+    monkeypatch.setattr(synthetic_module, "MAX_POSES", 100)  # the real one takes a minute to reach
+    assert synthetic_park(robots=1, distance=99.0).runs[0].num_poses == 100
+    with pytest.raises(ValueError, match=r"^synthetic_park: distance = 100 m at step_length = 1 m gives 101 poses per "
+                                         r"robot, more than the 100 allowed \(MAX_POSES\)"):
+        synthetic_park(robots=1, distance=100.0)
+
+
+def test_synthetic_observe_every_beyond_the_run_means_only_the_first_pose():
+    # regression: observe_every beyond int64 was numpy's IndexError ("arrays used as indices must be of integer")
+    huge = synthetic_park(robots=1, distance=20.0, observe_every=10**30)
+    long = synthetic_park(robots=1, distance=20.0, observe_every=21)
+    assert _park_bytes(huge) == _park_bytes(long)
+    assert set(huge.runs[0].observations["pose"].tolist()) <= {0}
 
 
 def test_synthetic_takes_numpy_scalars_as_the_numbers_they_are():

@@ -270,6 +270,34 @@ def test_bad_counts_of_a_config_built_in_python_are_config_errors(source, counts
     assert built == []  # refused before any map is built
 
 
+def test_a_config_naming_a_device_as_its_data_is_a_data_error():
+    # /dev/zero was read until MemoryError (tested through the CLI in tests/test_config.py, under a memory
+    # cap); /dev/null, the same kind of file, was "no ODOMETRY lines"
+    import os
+
+    from mrslam.errors import DataError
+
+    if not os.path.exists("/dev/null"):
+        pytest.skip("no /dev/null")
+    built = []
+    with pytest.raises(DataError, match=r"^/dev/null: cannot read data file: it is a character device, not a regular file$"):
+        load_stream(config_from_dict({"data": {"path": "/dev/null"}}), progress=lambda done, total: built.append(done))
+    assert built == []
+
+
+def test_a_synthetic_config_built_in_python_beyond_the_size_limits_is_refused_by_the_park():
+    # the loader never saw it: synthetic_park itself names the argument, before allocating anything
+    config = default_config("synthetic")
+    for change, message in (
+        ({"trees": 2**63 - 1}, r"^synthetic_park: trees must be an integer in \[1, 1000000\]"),
+        ({"distance": 1e13}, r"^synthetic_park: distance = 1e\+13 m at step_length = 1 m gives 10,000,000,000,001 poses"),
+        ({"step_length": 1e-300}, r"^synthetic_park: distance = 620 m at step_length = 1e-300 m gives about 6.2e\+302"),
+    ):
+        syn = dataclasses.replace(config.data.synthetic, **change)
+        with pytest.raises(ValueError, match=message):
+            load_stream(dataclasses.replace(config, data=dataclasses.replace(config.data, synthetic=syn)))
+
+
 @pytest.mark.parametrize("module", ['mrslam.protocol'])
 def test_docstring_examples_run(module):
     import doctest

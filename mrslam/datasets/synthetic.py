@@ -20,13 +20,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from ..checks import is_integer, is_positive_real
 from . import se2
 from .dataset import Dataset, make_observations
 
-__all__ = ["SyntheticPark", "synthetic_park"]
+__all__ = ["SyntheticPark", "synthetic_park", "poses_problem", "MAX_ROBOTS", "MAX_TREES", "MAX_POSES"]
+
+#: Most robots in a park (the built-in configurations have up to 8). All runs are built at
+#: once, so their memory adds up: ``robots x`` a run's (see :data:`MAX_POSES`).
+MAX_ROBOTS = 1_000
+#: Most trees in a park (the built-in configurations have up to 600, the benchmarks 10,000).
+#: Every observing pose is tested against every tree: time grows as ``trees x poses``.
+MAX_TREES = 1_000_000
+#: Most poses in one robot's run, ``max(1, round(distance / step_length)) + 1`` (the built-in
+#: configurations give up to 2,001): a run that long takes about a minute and 1.5 GB to
+#: generate (default park), and every robot has one.
+MAX_POSES = 2_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,11 +108,38 @@ def _positive_tuple(name: str, v: object, n: int, what: str) -> tuple[float, ...
     return tuple(float(x) for x in items)
 
 
-def _integer(name: str, v: object, low: int) -> int:
-    if not is_integer(v) or v < low:
-        kind = "a positive integer" if low == 1 else f"an integer >= {low}"
+def _integer(name: str, v: object, low: int, high: int | None = None) -> int:
+    if not is_integer(v) or v < low or (high is not None and v > high):
+        if high is not None:
+            kind = f"an integer in [{low}, {high}]"
+        else:
+            kind = "a positive integer" if low == 1 else f"an integer >= {low}"
         raise ValueError(f"synthetic_park: {name} must be {kind}, got {v!r}")
     return int(v)
+
+
+def poses_problem(distance: float, step_length: float) -> str | None:
+    """Why ``distance`` and ``step_length`` give runs too long to build (more than :data:`MAX_POSES` poses), or None.
+
+    A run has ``max(1, round(distance / step_length)) + 1`` poses. The message
+    names both settings, says how many poses they give and the limit, and what to change.
+
+    Examples
+    --------
+    >>> poses_problem(620.0, 1.0) is None
+    True
+    >>> poses_problem(1e13, 1.0)
+    'distance = 1e+13 m at step_length = 1 m gives 10,000,000,000,001 poses per robot, more than the 2,000,000 ...'
+    """
+    ratio = float(distance) / float(step_length)  # inf, not an error, when it overflows
+    poses = max(1, round(ratio)) + 1 if math.isfinite(ratio) else math.inf
+    if poses <= MAX_POSES:
+        return None
+    count = f"{poses:,}" if poses < 10**18 else f"about {poses:.3g}" if poses < math.inf else "over 1e+308"
+    return (
+        f"distance = {distance:.10g} m at step_length = {step_length:.10g} m gives {count} poses per robot, "
+        f"more than the {MAX_POSES:,} allowed (MAX_POSES); give a shorter distance or a longer step_length"
+    )
 
 
 def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn_sigma: float) -> np.ndarray:
@@ -147,17 +187,20 @@ def synthetic_park(
     Parameters
     ----------
     robots : int
-        Number of robots, each with its own run from its own (unknown to it) start.
+        Number of robots, each with its own run from its own (unknown to it)
+        start; at most :data:`MAX_ROBOTS` (1,000).
     seed : int
         Seed; the same arguments give the same park, bit for bit.
     trees : int
-        Number of trees, uniform in the park.
+        Number of trees, uniform in the park; at most :data:`MAX_TREES` (1,000,000).
     size : (float, float)
         Width and height of the park, metres.
     distance : float
         Approximate distance each robot drives, metres.
     step_length : float
-        Mean distance between poses, metres (jittered by +-10 %).
+        Mean distance between poses, metres (jittered by +-10 %). Each run has
+        ``max(1, round(distance / step_length)) + 1`` poses, at most
+        :data:`MAX_POSES` (2,000,000).
     sensor_range, field_of_view : float
         Trees closer than ``sensor_range`` m and within ``+-field_of_view / 2``
         of the heading can be seen.
@@ -182,7 +225,10 @@ def synthetic_park(
         integers; a bool or a float is refused, not truncated); ``size`` must
         be two and ``odometry_sigmas`` three finite numbers > 0; every other
         argument a finite number > 0 (numpy scalars too, not a bool), and
-        ``detection_probability`` at most 1.
+        ``detection_probability`` at most 1. Sizes beyond the limits above
+        (``robots``, ``trees``, and the poses ``distance`` and
+        ``step_length`` give, see :func:`poses_problem`) are refused too,
+        before anything is allocated.
 
     Examples
     --------
@@ -192,9 +238,9 @@ def synthetic_park(
     >>> bool(np.allclose(park.runs[0].dead_reckoning()[0], 0.0))
     True
     """
-    robots = _integer("robots", robots, 1)
+    robots = _integer("robots", robots, 1, MAX_ROBOTS)
     seed = _integer("seed", seed, 0)
-    trees = _integer("trees", trees, 1)
+    trees = _integer("trees", trees, 1, MAX_TREES)
     observe_every = _integer("observe_every", observe_every, 1)
     width, height = _positive_tuple("size", size, 2, "width and height, metres")
     odometry_sigmas = _positive_tuple("odometry_sigmas", odometry_sigmas, 3, "x m, y m, theta rad")  # type: ignore[assignment]
@@ -208,6 +254,9 @@ def synthetic_park(
     )
     if detection_probability > 1:
         raise ValueError(f"synthetic_park: detection_probability must be in (0, 1], got {detection_probability!r}")
+    too_long = poses_problem(distance, step_length)
+    if too_long:  # before anything is allocated: numpy would fail (or fill the memory) on it
+        raise ValueError(f"synthetic_park: {too_long}")
     margin = min(15.0, width / 5.0, height / 5.0)
     seeds = np.random.SeedSequence(int(seed)).spawn(int(robots) + 1)
 
@@ -231,7 +280,7 @@ def synthetic_park(
         noise = rng.normal(0.0, 1.0, size=rel.shape) * odo_sigmas
         measured = se2.compose(rel, se2.expmap(noise))
 
-        observing = np.arange(0, len(true), int(observe_every))
+        observing = np.arange(0, len(true), min(int(observe_every), len(true)))  # numpy takes no step beyond int64
         trees_se2 = np.concatenate([tree_xy, np.zeros((len(tree_xy), 1))], axis=1)[None]
         # every (observing pose, tree) pair is tested, in chunks of poses so memory stays
         # O(chunk x trees + sightings); one uniform per pair in row-major order, drawn chunk

@@ -27,6 +27,8 @@ condition number of at most :data:`MAX_CONDITION` (Victoria Park's: 4e-6 to
 1e-4, conditions up to 25); a LANDMARK covariance must be positive definite,
 and its ``vxx``, when the sigmas are derived from it, in :data:`COVARIANCE_RANGE`.
 So a file that could only fail later, in a solver, fails here with its line.
+The file must be a regular file (not a directory, a device such as
+``/dev/zero`` or a pipe) of at most :data:`MAX_FILE_BYTES` (1 GiB).
 
 Nothing here imports gtsam except :func:`victoria_park_path`, which asks the
 installed wheel where its copy of the file is.
@@ -34,8 +36,10 @@ installed wheel where its copy of the file is.
 
 from __future__ import annotations
 
+import codecs
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +47,7 @@ import numpy as np
 from ..errors import DataError
 from .dataset import MAX_ID, Dataset, make_observations
 
-__all__ = ["read_dataset", "victoria_park", "victoria_park_path", "COVARIANCE_RANGE", "MAX_CONDITION"]
+__all__ = ["read_dataset", "victoria_park", "victoria_park_path", "COVARIANCE_RANGE", "MAX_CONDITION", "MAX_FILE_BYTES"]
 
 _ODOMETRY_FIELDS = 12
 _LANDMARK_FIELDS = 8
@@ -51,6 +55,9 @@ _LANDMARK_FIELDS = 8
 COVARIANCE_RANGE = (1e-12, 1e12)
 #: Largest accepted ratio of a covariance's largest to smallest eigenvalue.
 MAX_CONDITION = 1e10
+#: Largest data file :func:`read_dataset` reads, bytes: 1 GiB (Victoria Park's is 0.7 MB). Reading
+#: takes about 15 times a file's size in memory (measured), so a file this large needs about 16 GB.
+MAX_FILE_BYTES = 2**30
 
 
 def victoria_park_path() -> Path:
@@ -88,6 +95,12 @@ def victoria_park(path: str | os.PathLike | None = None) -> Dataset:
     Dataset
         6,969 poses, 6,968 odometry steps (about 4,027 m), 3,640 observations
         of 151 trees, for the bundled file.
+
+    Raises
+    ------
+    DataError
+        As :func:`read_dataset`: if the file is not a regular file, is larger
+        than :data:`MAX_FILE_BYTES`, cannot be read or is malformed.
 
     Examples
     --------
@@ -138,6 +151,62 @@ def _covariance_problem(eigenvalues: np.ndarray) -> str | None:
     return None
 
 
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a pipe"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _read_text(path: Path) -> str:
+    """The text of data file ``path``: a regular file of at most :data:`MAX_FILE_BYTES`, UTF-8 (a BOM skipped).
+
+    Opened without blocking (a pipe would wait for a writer), then checked on
+    the open file, and read in chunks up to the limit (a file that grows while
+    it is read, or a ``/proc`` file that says it is empty, is not read past it).
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
+    except ValueError:  # "embedded null byte": no file has such a name
+        raise DataError(f"{str(path)!r}: not a data file path: it contains a NUL character") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):  # on the descriptor: open() would refuse a directory with its own OSError
+            kind = next((what for test, what in _FILE_KINDS if test(info.st_mode)), "not a regular file")
+            raise DataError(f"{path}: cannot read data file: it is {kind}, not a regular file")
+        if info.st_size > MAX_FILE_BYTES:
+            raise DataError(
+                f"{path}: data file is {info.st_size:,} bytes, larger than the {MAX_FILE_BYTES:,} "
+                "read_dataset reads (MAX_FILE_BYTES)"
+            )
+        chunks, size = [], 0
+        with open(fd, "rb", buffering=0, closefd=False) as f:
+            while chunk := f.read(min(1 << 24, MAX_FILE_BYTES + 1 - size)):
+                chunks.append(chunk)
+                size += len(chunk)
+                if size > MAX_FILE_BYTES:
+                    raise DataError(
+                        f"{path}: data file is larger than the {MAX_FILE_BYTES:,} bytes read_dataset reads "
+                        "(MAX_FILE_BYTES)"
+                    )
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    data = b"".join(chunks)
+    bom = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
+    try:
+        return data.decode("utf-8-sig")  # not the locale's: the format is ASCII (a BOM is skipped)
+    except UnicodeDecodeError as exc:
+        raise DataError(
+            f"{path}: not a text data file (not UTF-8): byte 0x{exc.object[exc.start]:02x} at offset {bom + exc.start}"
+        ) from None
+
+
 def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     """Read a planar ODOMETRY/LANDMARK file (gtsam's ``load2D`` format) into a :class:`Dataset`.
 
@@ -159,8 +228,11 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     Raises
     ------
     DataError
-        If the file cannot be read or is not UTF-8 text (the message starts
-        with ``FILE:``), or on any malformed line (``FILE:LINE:``).
+        If the file cannot be read, is not a regular file (a directory, a
+        device such as ``/dev/zero``, a pipe), is larger than
+        :data:`MAX_FILE_BYTES` or is not UTF-8 text (the message starts with
+        ``FILE:``), if the path is not one (it contains a NUL character), or
+        on any malformed line (``FILE:LINE:``).
 
     Examples
     --------
@@ -174,14 +246,7 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     ([0, 1], 5.0)
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # not the locale's: the format is ASCII (a BOM is skipped)
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read data file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise DataError(
-            f"{path}: not a text data file (not UTF-8): byte 0x{exc.object[exc.start]:02x} at offset {exc.start}"
-        ) from None
+    text = _read_text(path)
 
     pose_ids: list[int] = []
     index_of: dict[int, int] = {}
