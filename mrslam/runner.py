@@ -23,12 +23,15 @@ from .reports import ReplayResult, StepReport
 __all__ = ["demo_run", "replay", "verify_basis"]
 
 
-def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
+def verify_basis(manager: Any, rel_tol: float = 1e-11) -> tuple[bool, bool]:
     """Compare the manager's incremental basis with de Pina's batch MCB of the same graph.
 
     Returns ``(same_weight, same_cycles)``: minimality is the weight check
     (with tied weights several minimum bases exist, so the cycle sets may
     legitimately differ); ``same_cycles`` says whether they are identical too.
+    The weights must agree to ``rel_tol`` (default 1e-11: ten times the
+    engine's tie tolerance ``REL_TOL``, so tied bases pass and a basis heavier
+    than the minimum by more does not).
     ``same_weight`` also requires the basis's own invariants to hold
     (``CycleBasis.check``: independent simple cycles of the graph with their
     stored weights, N = m - n + c, witnesses orthogonal) and its
@@ -59,7 +62,7 @@ def verify_basis(manager: Any, rel_tol: float = 1e-9) -> tuple[bool, bool]:
     inc = basis.cycles()
     w_batch = sum(c.weight for c in batch)
     w_inc = sum(c.weight for c in inc)
-    close = lambda a, b: math.isclose(a, b, rel_tol=rel_tol, abs_tol=1e-9)  # noqa: E731
+    close = lambda a, b: math.isclose(a, b, rel_tol=rel_tol, abs_tol=1e-12)  # noqa: E731
     same_weight = len(batch) == len(inc) and close(w_batch, w_inc) and close(float(basis.weight()), w_inc)
     as_set = lambda cs: {frozenset(frozenset(e) for e in c.edges) for c in cs}  # noqa: E731
     return same_weight, same_weight and as_set(batch) == as_set(inc)

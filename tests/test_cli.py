@@ -751,7 +751,7 @@ def test_a_verify_mismatch_makes_the_exit_code_1(monkeypatch, capsys):
     # mutant (a mutation run): the exit code ignored mismatches; every test had none
     import mrslam.runner as runner
 
-    monkeypatch.setattr(runner, "verify_basis", lambda manager, rel_tol=1e-9: (False, False))
+    monkeypatch.setattr(runner, "verify_basis", lambda manager, rel_tol=1e-11: (False, False))
     assert main(["replay", "synthetic", "--viewer", "none", "--verify", "--steps", "1", "--quiet"]) == 1
     assert "basis mismatches against the batch algorithm" in capsys.readouterr().err
 

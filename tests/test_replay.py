@@ -126,6 +126,36 @@ def test_verify_basis_counts_a_basis_that_fails_its_own_check(vp, monkeypatch):
     assert res.summary["verify_identical"] == 0
 
 
+def test_verify_basis_flags_a_basis_heavier_than_the_minimum_by_1e_10(monkeypatch):
+    # with the engine's old tie tolerance (1e-9) the basis below is 1 heavier than the
+    # minimum in 4e10; verify's own rel_tol of 1e-9 passed it too
+    from types import SimpleNamespace
+
+    from mrslam.mcb import CycleBasis, _search, basis as basis_module
+    from mrslam.runner import verify_basis
+
+    def build() -> CycleBasis:
+        W = 1e10
+        b = CycleBasis()
+        b.add_node("A")
+        b.add_node("x3", parent="A", weight=(W + 2) / 2)
+        b.add_node("B", parent="x3", weight=(W + 2) / 2)
+        b.add_node("x2", parent="A", weight=(W + 1) / 2)
+        b.add_edge("x2", "B", (W + 1) / 2)
+        b.add_node("x1", parent="A", weight=W / 2)
+        b.add_edge("x1", "B", W / 2)
+        return b
+
+    assert verify_basis(SimpleNamespace(basis=build())) == (True, True)
+    monkeypatch.setattr(basis_module, "REL_TOL", 1e-9)
+    monkeypatch.setattr(_search, "REL_TOL", 1e-9)
+    old = build()
+    monkeypatch.undo()
+    assert old.weight() == 4e10 + 4  # the minimum is 4e10 + 3
+    assert verify_basis(SimpleNamespace(basis=old)) == (False, False)
+    assert verify_basis(SimpleNamespace(basis=old), rel_tol=1e-9) == (True, False)
+
+
 def test_summary_names_a_data_file_of_the_users_own(tmp_path):
     """A Victoria Park-format file given as [data] path is named in the summary."""
     import shutil
