@@ -784,7 +784,11 @@ class MapManager:
         # ``alignment_inflation`` (default: the number of trees, the bound for
         # fully correlated errors, where averaging k trees gains nothing).
         scale = float(len(shared)) if self.alignment_inflation == "trees" else float(self.alignment_inflation)
-        return res.pose, res.covariance * scale
+        cov = res.covariance * scale
+        # a ValueError here rejects the candidate ("alignment failed"); as a factor it would
+        # refuse the whole submission (PoseFactor checks its covariance)
+        check_conditioning(cov, (3, 3), "the alignment's covariance")
+        return res.pose, cov
 
     # ------------------------------------------------------------- decisions
     def _consider(self, a, b, shared, ratio, st: _Step) -> FusionCandidate:

@@ -272,3 +272,310 @@ def test_region_radius_includes_the_nodes_exactly_at_it():
     assert region_nodes(g, 2, radius=1.0, distance=dist) == {1, 2, 3}
     assert region_nodes(g, 2, radius=0.999, distance=dist) == {2}
     assert region_nodes(g, 2, hops=2, radius=1.0, distance=dist) == {1, 2, 3}
+
+
+# -- input checks: a refused call says what and where, and changes nothing ----------------------------
+
+_COV = np.diag([0.01, 0.01, 0.001])
+
+
+@pytest.mark.parametrize(
+    "kwargs,error,match",
+    [({"relinearize_skip": 0}, ValueError, "relinearize_skip must be in \\[1, "),  # was SIGFPE at the first update
+     ({"relinearize_skip": -1}, ValueError, "relinearize_skip"), ({"relinearize_skip": 2**31}, ValueError, "relinearize_skip must be .*C int"),
+     ({"relinearize_skip": 1.5}, TypeError, "relinearize_skip must be an integer"),
+     ({"relinearize_skip": True}, TypeError, "relinearize_skip"),
+     ({"relinearize_threshold": float("nan")}, ValueError, "relinearize_threshold must be a finite"),
+     ({"relinearize_threshold": -1}, ValueError, "relinearize_threshold must be >= 0"),
+     ({"relinearize_threshold": float("inf")}, ValueError, "relinearize_threshold"),
+     ({"relinearize_threshold": "0.1"}, TypeError, "relinearize_threshold"),
+     ({"extra_iterations": -2}, ValueError, "extra_iterations must be >= 0"),
+     ({"extra_iterations": 2.7}, TypeError, "extra_iterations must be an integer"),
+     ({"extra_iterations": True}, TypeError, "extra_iterations")],
+)
+def test_solver_refuses_bad_settings(kwargs, error, match):
+    with pytest.raises(error, match=f"IncrementalSolver: {match}"):
+        IncrementalSolver(**kwargs)
+
+
+@pytest.mark.parametrize("name,value", [("relinearize_skip", v) for v in (0, 1, 7, 2**31 - 1, 2**31, -3, 1.0)]
+                         + [("relinearize_threshold", v) for v in (0, 0.0, 0.5, 100, -1e-9, float("nan"), True)])
+def test_solver_settings_follow_the_managers_rules(name, value):
+    # one range for the two ways in: MapManager's [solver] settings and IncrementalSolver's arguments
+    from types import SimpleNamespace
+
+    from mrslam.config import read_setting
+    from mrslam.errors import ConfigError
+
+    try:
+        read_setting(SimpleNamespace(**{name: value}), "solver", name)
+        config_ok = True
+    except ConfigError:
+        config_ok = False
+    try:
+        IncrementalSolver(**{name: value})
+        solver_ok = True
+    except (TypeError, ValueError):
+        solver_ok = False
+    assert solver_ok == config_ok
+
+
+def _solver_state(s):
+    """Everything a refused update must leave alone, the iSAM2 inside included."""
+    fs = {i: (f.kind, f.keys, f.measured.tolist(), f.covariance.tolist()) for i, f in s.factors.items()}
+    return (s.keys(), fs, dict(s._slot), {k: as_xyt(p).tolist() for k, p in s.estimates().items()},
+            s._isam.getFactorsUnsafe().size(), s._isam.getLinearizationPoint().size(), getattr(s, "_failure", None))
+
+
+def _two_pose_solver():
+    s = IncrementalSolver()
+    s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6),
+              1: PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)},
+             {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0, 0)})
+    return s
+
+
+def _step(a, b, cov=np.eye(3) * 0.01, z=(1.0, 0, 0), kind="branch"):
+    return PoseFactor(kind, a, b, np.array(z, float), cov)
+
+
+@pytest.mark.parametrize(
+    "bad,error,match",
+    [  # a factor that cannot be built (iSAM2 took these, threw, and every later update failed)
+     (lambda s: s.update({2: _step("b", "c", z=(np.nan, 0, 0))}, {"c": gtsam.Pose2(2, 0, 0)}), ValueError, "measured is not finite"),
+     (lambda s: s.update({2: _step("b", "c", np.zeros((3, 3)))}, {"c": gtsam.Pose2(2, 0, 0)}), ValueError, "not positive definite"),
+     (lambda s: s.update({2: _step("b", "c", np.diag([1, np.inf, 1]))}, {"c": gtsam.Pose2(2, 0, 0)}), ValueError, "non-finite"),
+     (lambda s: s.update({2: _step("b", "c", np.diag([1, 1, 1e-16]))}, {"c": gtsam.Pose2(2, 0, 0)}), ValueError, "ill-conditioned"),
+     (lambda s: s.update({2: _step("b", "b")}), ValueError, "two different keys"),
+     (lambda s: s.update({2: _step("b", "c", kind="odometry")}, {"c": gtsam.Pose2()}), ValueError, "kind must be one of"),
+     # an update the solver refuses before touching iSAM2 or its tables
+     (lambda s: s.update({2: _step("b", "c")}, {"c": np.array([2.0, 0, 0])}), TypeError, "initial value of key 'c' must be a gtsam.Pose2"),
+     (lambda s: s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(np.inf, 0, 0)}), ValueError, "initial value of key 'c' is not finite"),
+     (lambda s: s.update(remove=[1, 1]), ValueError, "factor id 1 is twice in remove"),
+     (lambda s: s.update(remove=[1]), ValueError, "key 'b' would be left without any factor"),
+     (lambda s: s.update({2: _step("b", "a")}, remove=[0]), ValueError, "no chain of factors to a prior \\(removing factors \\[0\\]\\)"),
+     (lambda s: s.update({2: _step("c", "d")}, {"c": gtsam.Pose2(), "d": gtsam.Pose2()}), ValueError, "key 'c' would have no chain"),
+     (lambda s: s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(), "z": gtsam.Pose2()}), ValueError, "keys no new factor uses: \\['z'\\]"),
+     (lambda s: s.update({2: _step("b", "c")}), KeyError, "factor 2 \\(branch\\) uses keys neither in the solver nor in initial: \\['c'\\]"),
+     (lambda s: s.update({2: _step("a", "b")}, {"b": gtsam.Pose2()}), ValueError, "key 'b', which is already in the solver"),
+     (lambda s: s.update({1: _step("b", "c")}, {"c": gtsam.Pose2()}), ValueError, "factor id 1 already in the solver"),
+     (lambda s: s.update(remove=[9]), KeyError, "factor id 9 not in the solver"),
+     (lambda s: s.update({2: "branch"}), TypeError, "factor 2 must be a PoseFactor"),
+     (lambda s: s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)}, iterate="yes"), TypeError, "iterate")],
+)
+def test_a_refused_update_leaves_the_solver_as_it_was(bad, error, match):
+    # review: gtsam threw after iSAM2 had taken the new factor and value (or update raised after
+    # _slot/_factors had changed): the solver refused every later update
+    s = _two_pose_solver()
+    before = _solver_state(s)
+    with pytest.raises(error, match=match):
+        bad(s)
+    assert _solver_state(s) == before
+    nxt = {7: _step("a", "c", z=(2.0, 0, 0)), 8: _step("b", "c", cov=np.eye(3) * 0.02)}
+    s.update(nxt, {"c": gtsam.Pose2(1.9, 0.1, 0)})
+    twin = _two_pose_solver()
+    twin.update(nxt, {"c": gtsam.Pose2(1.9, 0.1, 0)})
+    assert _solver_state(s) == _solver_state(twin)
+    assert np.array_equal(s.marginal_covariance("c"), twin.marginal_covariance("c"))
+
+
+class _FailingISAM2:
+    """An iSAM2 that takes the update, then throws as gtsam does on an indeterminate system."""
+
+    def __init__(self, isam):
+        self.isam = isam
+
+    def update(self, *args):
+        self.isam.update(*args)
+        raise RuntimeError("\nIndeterminate linear system detected while working near variable\n2 (Symbol: 2).\n\n"
+                           "Thrown when a linear system is ill-posed. ...")
+
+
+def test_an_isam2_failure_says_so_and_the_solver_refuses_to_go_on():
+    s = _two_pose_solver()
+    undo = s.copy()
+    estimates = {k: as_xyt(p).tolist() for k, p in s.estimates().items()}
+    s._isam = _FailingISAM2(s._isam)
+    with pytest.raises(RuntimeError) as info:
+        s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    assert type(info.value) is RuntimeError  # what the manager treats as gtsam's failure
+    msg = str(info.value)
+    assert "near variable 2 (Symbol: 2), key 'c'" in msg and "unusable" in msg and "copy()" in msg, msg
+    assert "\n" not in msg and "Thrown when" not in msg
+    assert s.keys() == ["a", "b"] and sorted(s.factors) == [0, 1]  # its tables: from before the update
+    assert {k: as_xyt(p).tolist() for k, p in s.estimates().items()} == estimates
+    for call in (lambda: s.update({3: _step("a", "d")}, {"d": gtsam.Pose2()}), s.copy, lambda: s.marginal_covariance("a")):
+        with pytest.raises(RuntimeError, match="unusable since an update failed inside iSAM2 \\(Indeterminate"):
+            call()
+    undo.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})  # the copy taken before is the undo
+    assert undo.estimate("c").x() == pytest.approx(2.0)
+
+
+def test_a_valid_update_gtsam_cannot_solve_leaves_an_unusable_solver_that_says_so():
+    # a covariance check_conditioning accepts, far from the root prior's scale: iSAM2 finds the
+    # next system indeterminate (not predictable from one factor)
+    cov = np.diag([1e11, 1e11, 1e11])
+    if not factors.well_conditioned(cov):
+        pytest.skip("the variance bounds now refuse this covariance")
+    s = IncrementalSolver()
+    s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)}, {"a": gtsam.Pose2()})
+    s.update({1: _step("a", "b", cov)}, {"b": gtsam.Pose2(1, 0, 0)})
+    undo = s.copy()
+    with pytest.raises(RuntimeError, match="Indeterminate linear system .* key 'b'; .* unusable"):
+        s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    with pytest.raises(RuntimeError, match="unusable"):
+        s.update({3: _step("a", "d")}, {"d": gtsam.Pose2()})
+    assert sorted(undo.keys()) == ["a", "b"]
+
+
+@pytest.mark.parametrize(
+    "args,error,match",
+    [(("loop", "a", "b", np.array([np.nan, 0, 0]), _COV), ValueError, "PoseFactor\\('loop', 'a', 'b'\\): measured is not finite"),
+     (("loop", "a", "b", np.array([np.inf, 0, 0]), _COV), ValueError, "measured is not finite"),
+     (("loop", "a", "b", np.zeros(2), _COV), ValueError, "measured has shape \\(2,\\), expected \\(3,\\)"),
+     (("loop", "a", "b", ["1", "2", "3"], _COV), TypeError, "measured must be an array \\(3,\\) of real numbers"),
+     (("loop", "a", "b", np.array([1j, 0, 0]), _COV), TypeError, "measured must be an array"),
+     (("loop", "a", "b", gtsam.Pose2(), _COV), TypeError, "measured must be an array"),
+     (("loop", "a", "b", np.zeros(3), np.eye(2)), ValueError, "covariance has shape \\(2, 2\\)"),
+     (("loop", "a", "b", np.zeros(3), np.full((3, 3), True)), TypeError, "covariance must be an array"),
+     (("loop", "a", "b", np.zeros(3), [[1, 0], [0, 1, 2], [0]]), TypeError, "covariance must be an array"),
+     (("loop", "a", "b", np.zeros(3), np.diag([1.0, np.inf, 1.0])), ValueError, "'b'\\): covariance has non-finite entries"),
+     (("loop", "a", "b", np.zeros(3), np.zeros((3, 3))), ValueError, "covariance is not positive definite"),
+     (("loop", "a", "b", np.zeros(3), np.diag([1.0, 1.0, 1e-16])), ValueError, "covariance is ill-conditioned"),
+     (("loop", "a", "b", np.zeros(3), np.eye(3) * 1e13), ValueError, "covariance is implausibly large"),
+     (("loop", "a", "b", np.zeros(3), np.triu(np.ones((3, 3))) + np.eye(3)), ValueError, "covariance is not symmetric"),
+     (("prior", "a", None, np.zeros(3), -np.eye(3)), ValueError, "PoseFactor\\('prior', 'a', None\\): covariance is not positive definite"),
+     (("loop", "a", "a", np.zeros(3), _COV), ValueError, "must join two different keys"),
+     (("loop", "a", None, np.zeros(3), _COV), ValueError, "a loop factor needs a second key b"),
+     (("prior", "a", "b", np.zeros(3), _COV), ValueError, "a prior has no second key"),
+     (("odometry", "a", "b", np.zeros(3), _COV), ValueError, "kind must be one of 'branch', 'fusion', 'loop', 'prior', got 'odometry'"),
+     (([], "a", "b", np.zeros(3), _COV), ValueError, "kind must be one of"),
+     (("loop", None, "b", np.zeros(3), _COV), ValueError, "a must be a map key"),
+     (("loop", ["a"], "b", np.zeros(3), _COV), TypeError, "a must be a hashable map key"),
+     (("loop", "a", {"b": 1}, np.zeros(3), _COV), TypeError, "b must be a hashable map key")],
+)
+def test_a_pose_factor_cannot_be_built_from_bad_input(args, error, match):
+    with pytest.raises(error, match=match):
+        PoseFactor(*args)
+
+
+def test_a_pose_factor_takes_real_arrays_of_any_numeric_type_and_a_tight_prior():
+    f = PoseFactor("loop", "a", "b", [1, 2, 3], np.eye(3, dtype=np.float32))
+    assert f.measured.dtype == f.covariance.dtype == np.float64 and f.measured.tolist() == [1.0, 2.0, 3.0]
+    # iSAM2 takes a prior far tighter (and worse conditioned) than a between factor may be: the
+    # manager's root prior sigmas go down to 1e-9 (ROOT_PRIOR_SIGMA_RANGE)
+    PoseFactor("prior", "a", None, np.zeros(3), np.diag([1e-18, 100.0, 100.0]))
+    with pytest.raises(ValueError, match="ill-conditioned"):
+        PoseFactor("loop", "a", "b", np.zeros(3), np.diag([1e-18, 100.0, 100.0]))
+
+
+@st.composite
+def cov3(draw):
+    """3x3 matrices around the bounds: eigenvalues over 40 orders of magnitude, 0 to 12 apart (some
+    0 or negative), a rotation, an asymmetric perturbation near the 1e-9 tolerance, sometimes a
+    non-finite entry."""
+    e0 = draw(st.floats(-18, 16))
+    lam = [10.0 ** (e0 + draw(st.floats(0, 12))) for _ in range(3)]
+    if draw(st.integers(0, 5)) == 0:
+        lam[draw(st.integers(0, 2))] *= draw(st.sampled_from([0.0, -1.0]))
+    q, _ = np.linalg.qr(np.array(draw(st.lists(st.floats(-1, 1), min_size=9, max_size=9))).reshape(3, 3) + np.eye(3) * 2)
+    c = q @ np.diag(lam) @ q.T
+    c = 0.5 * (c + c.T)
+    i, j = draw(st.sampled_from([(0, 1), (0, 2), (1, 2)]))
+    c[i, j] += draw(st.sampled_from([0.0, 0.4e-9, 0.6e-9, 1.0e-9, 1.1e-9, 1e-6])) * abs(c[j, i]) * draw(st.sampled_from([1, -1]))
+    if draw(st.integers(0, 20)) == 0:
+        c[draw(st.integers(0, 2)), draw(st.integers(0, 2))] = draw(st.sampled_from([np.nan, np.inf, -np.inf]))
+    return c
+
+
+def _accepts(check, c, *args):
+    try:
+        check(c, *args)
+        return True
+    except ValueError:
+        return False
+
+
+_EDGE3 = [np.diag([factors.MIN_VARIANCE, 1e-3, factors.MIN_VARIANCE * factors.MAX_CONDITION]),
+          np.diag([factors.MIN_VARIANCE * 0.999, 1.0, 1.0]), np.eye(3) * factors.MAX_VARIANCE,
+          np.eye(3) * factors.MAX_VARIANCE * 1.001, np.diag([1.0, 1.0, 1.0 / factors.MAX_CONDITION]),
+          np.array([[1, 1 - 1e-9, 0], [1, 1, 0], [0, 0, 1.0]]), np.array([[1, 1, 0], [1, 1, 0], [0, 0, 1.0]]),
+          np.eye(3) * 1e-300, np.eye(3) * 1e300, np.eye(3) * 5e-324, np.full((3, 3), 1e308), np.eye(3)]
+
+
+@settings(max_examples=400, deadline=None)
+@given(cov3())
+def test_a_pose_factor_accepts_exactly_what_check_conditioning_accepts(c):
+    # PoseFactor has a quick pure-float test of its covariance (numpy's checks cost 60 µs a factor);
+    # it must never accept what check_conditioning (check_covariance, for a prior) refuses
+    for m in [c, *_EDGE3]:
+        assert _accepts(lambda m: PoseFactor("loop", 1, 2, np.zeros(3), m), m) == _accepts(factors.check_conditioning, m)
+        assert _accepts(lambda m: PoseFactor("prior", 1, None, np.zeros(3), m), m) == _accepts(check_covariance, m)
+
+
+def test_a_pose_factor_stays_read_only_through_pickle_and_copies():
+    # review: pickle.loads(pickle.dumps(f)).measured.flags.writeable was True
+    import copy
+    import dataclasses
+    import pickle
+
+    f = PoseFactor("loop", "a", "b", np.array([1.0, 2.0, 3.0]), _COV)
+    for twin in (pickle.loads(pickle.dumps(f)), copy.deepcopy(f), copy.copy(f)):
+        assert (twin.kind, twin.a, twin.b) == ("loop", "a", "b")
+        for name in ("measured", "covariance"):
+            assert np.array_equal(getattr(twin, name), getattr(f, name))
+            assert not getattr(twin, name).flags.writeable, name
+            with pytest.raises(ValueError):
+                getattr(twin, name)[0] = 0.0
+    assert not dataclasses.replace(f, measured=[0, 0, 0]).measured.flags.writeable
+
+
+@pytest.mark.parametrize(
+    "fs,initial,error,match",
+    [(lambda: [_step("a", "b")], {"a": gtsam.Pose2()}, KeyError, "batch_solve: factors\\[1\\] \\(branch\\) uses keys without an initial value: \\['b'\\]"),
+     (lambda: [_step("a", "b")], {"a": gtsam.Pose2(), "b": gtsam.Pose2(), "z": gtsam.Pose2()}, ValueError, "keys no factor uses: \\['z'\\]"),
+     (lambda: [_step("a", "b"), _step("c", "d")], {k: gtsam.Pose2() for k in "abcd"}, ValueError, "key 'c' has no chain of factors to a prior"),
+     (lambda: [_step("a", "b")], {"a": gtsam.Pose2(), "b": (1.0, 0, 0)}, TypeError, "initial value of key 'b' must be a gtsam.Pose2"),
+     (lambda: [_step("a", "b")], {"a": gtsam.Pose2(), "b": gtsam.Pose2(0, np.nan, 0)}, ValueError, "initial value of key 'b' is not finite"),
+     (lambda: [_step("a", "b"), "prior"], {"a": gtsam.Pose2(), "b": gtsam.Pose2()}, TypeError, "factors\\[2\\] must be a PoseFactor"),
+     (lambda: [_step("a", "b", z=(np.nan, 0, 0))], {"a": gtsam.Pose2(), "b": gtsam.Pose2()}, ValueError, "measured is not finite")],
+)
+def test_batch_solve_refuses_bad_input(fs, initial, error, match):
+    # review: a NaN measurement returned the initial guess; a missing initial value was a bare KeyError: 'b'
+    prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
+    with pytest.raises(error, match=match):
+        batch_solve([prior, *fs()], initial)
+
+
+def test_well_conditioned_takes_stacks_and_one_matrix():
+    # review: one (2, 2) matrix gave two verdicts (its rows as a stack); an empty stack raised a reshape error
+    one = factors.well_conditioned(np.eye(2))
+    assert one.shape == () and bool(one) is True
+    assert factors.well_conditioned(-np.eye(3)).shape == () and not factors.well_conditioned(-np.eye(3))
+    assert factors.well_conditioned(np.zeros((0, 2, 2))).shape == (0,)
+    assert factors.well_conditioned([np.eye(2), np.eye(2)]).tolist() == [True, True]
+    for shape in [(2, 3), (3,), (4, 2, 3), (1, 1, 2, 2), (0, 0), ()]:
+        with pytest.raises(ValueError, match="well_conditioned: expected a stack \\(k, n, n\\)"):
+            factors.well_conditioned(np.ones(shape))
+
+
+def test_well_conditioned_agrees_with_check_conditioning_on_nearly_symmetric_matrices():
+    # review: c passed the symmetry tolerance; Cholesky of its lower triangle (singular) refused it
+    # while the eigenvalues of its symmetric part accepted it
+    c = np.array([[1.0, 1.0 - 1e-9], [1.0, 1.0]])  # symmetric part: eigenvalues 5e-10 and 2
+    assert factors.well_conditioned(c[None]).tolist() == [True]
+    assert _accepts(factors.check_conditioning, c, (2, 2)) and _accepts(check_covariance, c, (2, 2))
+    factors.check_conditioning(np.kron(np.eye(2), c)[:3, :3])  # the same in a factor's 3x3
+    PoseFactor("loop", 1, 2, np.zeros(3), np.kron(np.eye(2), c)[:3, :3])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(cov3(), min_size=1, max_size=5))
+def test_well_conditioned_agrees_with_check_conditioning_on_any_matrix(mats):
+    for stack in (np.array(mats), np.array(_EDGE3), np.array(mats)[:, :2, :2], np.array(_EDGE3)[:, 1:, 1:]):
+        n = stack.shape[-1]
+        expected = [_accepts(factors.check_conditioning, m, (n, n)) for m in stack]
+        assert factors.well_conditioned(stack).tolist() == expected
+        assert [bool(factors.well_conditioned(m)) for m in stack] == expected
+        # accepted by check_conditioning: accepted by check_covariance too (Cholesky of the same matrix)
+        assert all(_accepts(check_covariance, m, (n, n)) for m, ok in zip(stack, expected) if ok)

@@ -938,3 +938,20 @@ def test_a_bug_inside_a_candidate_refuses_the_map_rather_than_the_candidate(vp_s
         mgr.submit(vp_stream.order[12][1])
     monkeypatch.undo()
     assert snapshot(mgr) == before
+
+
+def test_an_ill_conditioned_alignment_rejects_its_candidate_not_the_map(vp_stream, monkeypatch):
+    # PoseFactor now checks its covariance: an alignment covariance it refuses would have
+    # refused the whole submission (a ValueError while the factor was built)
+    mgr = _manager_after(vp_stream, 12)
+    original = manager_module.align_trees
+
+    def degenerate(*args, **kwargs):
+        res = original(*args, **kwargs)
+        return dataclasses.replace(res, covariance=np.diag([1.0, 1.0, 1e-16]))
+
+    monkeypatch.setattr(manager_module, "align_trees", degenerate)
+    report = mgr.submit(vp_stream.order[12][1])
+    assert report.candidates and all(c.decision == "rejected" for c in report.candidates)
+    assert all(c.reason.startswith("alignment failed: the alignment's covariance") for c in report.candidates)
+    assert mgr.submissions == 13

@@ -12,6 +12,7 @@ import networkx as nx
 import numpy as np
 
 import mrslam
+from mrslam.backend.factors import PoseFactor
 from mrslam.backend.solver import IncrementalSolver, batch_solve, pose2
 from mrslam.config import Config
 from mrslam.keys import MapKey
@@ -48,9 +49,11 @@ def back_end(config: Config) -> None:
 
 def solver() -> None:
     s = IncrementalSolver()
-    initial: dict[MapKey, gtsam.Pose2] = {MapKey(1, 0): pose2(np.zeros(3))}
-    s.update({}, initial)
-    estimates, seconds = batch_solve([], initial)
+    root = MapKey(1, 0)
+    prior = PoseFactor("prior", root, None, np.zeros(3), np.eye(3) * 1e-6)
+    initial: dict[MapKey, gtsam.Pose2] = {root: pose2(np.zeros(3))}
+    s.update({0: prior}, initial)
+    estimates, seconds = batch_solve([prior], initial)
     print(len(estimates), seconds, s.keys())
 
 

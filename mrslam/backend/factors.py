@@ -9,10 +9,13 @@ graphs fuse and select the subset a regional map needs without touching gtsam.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Hashable, Literal
+from typing import Any, Hashable, Literal
 
 import numpy as np
+
+from ..checks import shown
 
 __all__ = [
     "PoseFactor",
@@ -25,6 +28,8 @@ __all__ = [
 ]
 
 FactorKind = Literal["branch", "fusion", "loop", "prior"]
+#: The values of :attr:`PoseFactor.kind`.
+FACTOR_KINDS: tuple[FactorKind, ...] = ("branch", "fusion", "loop", "prior")
 
 #: Smallest eigenvalue a submitted covariance may have (m² or rad²: σ ≥ 1 µm, 1 µrad).
 #: Below it iSAM2's elimination meets "Indeterminate linear system" beside the
@@ -37,8 +42,35 @@ MAX_VARIANCE = 1e12
 MAX_CONDITION = 1e10
 
 
+def _symmetric_part(c: np.ndarray) -> np.ndarray:
+    """``(c + cᵀ) / 2`` of a matrix or a stack, without overflow near the float range.
+
+    What the checks judge and what the solver gives gtsam: the symmetry test
+    allows ``c`` and ``cᵀ`` to differ by a relative 1e-9, and a test of one
+    triangle (Cholesky reads the lower one) could then disagree with one of the
+    eigenvalues.
+    """
+    return 0.5 * c + 0.5 * np.swapaxes(c, -1, -2)
+
+
+def _checked_matrix(cov: object, shape: tuple[int, int], what: str) -> np.ndarray:
+    """``cov`` as a float array of ``shape``, finite and symmetric (to a relative 1e-9)."""
+    c = np.asarray(cov, dtype=float)
+    if c.shape != shape:
+        raise ValueError(f"{what} has shape {c.shape}, expected {shape}")
+    if not np.isfinite(c).all():
+        raise ValueError(f"{what} has non-finite entries")
+    scale = max(1e-300, float(np.abs(c).max()))
+    if not np.allclose(c, c.T, rtol=1e-9, atol=1e-12 * scale):
+        raise ValueError(f"{what} is not symmetric")
+    return c
+
+
 def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "covariance") -> np.ndarray:
     """Return ``cov`` as a float array if it is finite, symmetric and positive definite.
+
+    Symmetric means to a relative 1e-9; positive definite is then asked of the
+    symmetric part ``(c + cᵀ) / 2`` (what the solver gives gtsam).
 
     Raises
     ------
@@ -54,16 +86,9 @@ def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "
     ...
     ValueError: to_next_covariance is not positive definite
     """
-    c = np.asarray(cov, dtype=float)
-    if c.shape != shape:
-        raise ValueError(f"{what} has shape {c.shape}, expected {shape}")
-    if not np.isfinite(c).all():
-        raise ValueError(f"{what} has non-finite entries")
-    scale = max(1e-300, float(np.abs(c).max()))
-    if not np.allclose(c, c.T, rtol=1e-9, atol=1e-12 * scale):
-        raise ValueError(f"{what} is not symmetric")
+    c = _checked_matrix(cov, shape, what)
     try:
-        np.linalg.cholesky(c)
+        np.linalg.cholesky(_symmetric_part(c))
     except np.linalg.LinAlgError:
         raise ValueError(f"{what} is not positive definite") from None
     return c
@@ -72,10 +97,11 @@ def check_covariance(cov: object, shape: tuple[int, int] = (3, 3), what: str = "
 def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str = "covariance") -> np.ndarray:
     """:func:`check_covariance`, and eigenvalues iSAM2 can work with.
 
-    The eigenvalues must lie in [:data:`MIN_VARIANCE`, :data:`MAX_VARIANCE`]
-    and their ratio must not exceed :data:`MAX_CONDITION`: a covariance that is
-    positive definite but nearly singular passes Cholesky yet makes a later
-    iSAM2 update throw, long after the map that carried it was accepted.
+    The eigenvalues (of the symmetric part) must lie in [:data:`MIN_VARIANCE`,
+    :data:`MAX_VARIANCE`] and their ratio must not exceed :data:`MAX_CONDITION`:
+    a covariance that is positive definite but nearly singular passes Cholesky
+    yet makes a later iSAM2 update throw, long after the map that carried it
+    was accepted. :func:`well_conditioned` gives the same verdict, vectorised.
 
     Raises
     ------
@@ -91,9 +117,13 @@ def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str =
     ...
     ValueError: to_next_covariance is ill-conditioned: smallest eigenvalue 1e-16 < 1e-12
     """
-    c = check_covariance(cov, shape, what)
-    eig = np.linalg.eigvalsh(0.5 * (c + c.T))
+    c = _checked_matrix(cov, shape, what)
+    # the eigenvalues decide (as in well_conditioned); those bounds passed, Cholesky
+    # cannot fail (a condition number far below 1/eps), so it is not asked
+    eig = np.linalg.eigvalsh(_symmetric_part(c))
     lo, hi = float(eig[0]), float(eig[-1])
+    if not lo > 0:
+        raise ValueError(f"{what} is not positive definite")
     if lo < MIN_VARIANCE:
         raise ValueError(f"{what} is ill-conditioned: smallest eigenvalue {lo:.3g} < {MIN_VARIANCE:.3g}")
     if hi > MAX_VARIANCE:
@@ -103,32 +133,122 @@ def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str =
     return c
 
 
-def well_conditioned(covs: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`check_conditioning` over a stack ``(k, d, d)``: one bool per matrix.
+def well_conditioned(covs: object) -> np.ndarray:
+    """Vectorised :func:`check_conditioning`: the same verdict for each matrix of a stack.
 
     The fast path for the many tree covariances of a local map; a False entry
     is then passed to :func:`check_conditioning` for its message.
+
+    Parameters
+    ----------
+    covs : array_like, shape (k, n, n) or (n, n)
+        A stack of ``k`` square matrices (``k`` may be 0), or one matrix.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (k,) or ()
+        One verdict per matrix of the stack; for one ``(n, n)`` matrix a 0-d
+        array (``bool(...)`` of it is the verdict).
+
+    Raises
+    ------
+    ValueError
+        ``covs`` is not of one of those shapes (or ``n`` is 0), or not numbers.
 
     Examples
     --------
     >>> well_conditioned(np.stack([np.eye(2), np.diag([1.0, 1e-13]), -np.eye(2)])).tolist()
     [True, False, False]
+    >>> well_conditioned(np.eye(2)).tolist(), well_conditioned(np.zeros((0, 3, 3))).shape
+    (True, (0,))
     """
     c = np.asarray(covs, dtype=float)
-    k = len(c)
-    finite = np.isfinite(c).reshape(k, -1).all(axis=1)
+    if c.ndim not in (2, 3) or c.shape[-1] != c.shape[-2] or c.shape[-1] == 0:
+        raise ValueError(f"well_conditioned: expected a stack (k, n, n) of square matrices or one (n, n), got shape {c.shape}")
+    if c.ndim == 2:
+        return well_conditioned(c[None]).reshape(())
+    k, n = len(c), c.shape[-1]
+    flat = c.reshape(k, n * n)
+    finite = np.isfinite(flat).all(axis=1)
     c = np.where(finite[:, None, None], c, 1.0)
     cT = np.swapaxes(c, 1, 2)
-    scale = np.maximum(1e-300, np.abs(c).reshape(k, -1).max(axis=1))[:, None, None]
-    symmetric = (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, -1).all(axis=1)
-    eig = np.linalg.eigvalsh(0.5 * (c + cT))
+    # as check_covariance: np.allclose(c, cᵀ, rtol=1e-9, atol=1e-12 * scale)
+    scale = np.maximum(1e-300, np.abs(c).reshape(k, n * n).max(axis=1, initial=0.0))[:, None, None]
+    symmetric = (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, n * n).all(axis=1)
+    eig = np.linalg.eigvalsh(_symmetric_part(c))
     lo, hi = eig[:, 0], eig[:, -1]
-    return finite & symmetric & (lo >= MIN_VARIANCE) & (hi <= MAX_VARIANCE) & (hi <= MAX_CONDITION * lo)
+    with np.errstate(over="ignore"):  # MAX_CONDITION * lo may be inf, as in check_conditioning's floats
+        bounded = (lo > 0) & (lo >= MIN_VARIANCE) & (hi <= MAX_VARIANCE) & (hi <= MAX_CONDITION * lo)
+    return finite & symmetric & bounded
+
+
+#: The quick test of a factor's covariance answers only below this bound on the
+#: condition number (and half ``MAX_CONDITION``); above it the exact check decides.
+_QUICK_CONDITION = min(5e7, 0.5 * MAX_CONDITION)
+
+
+def _surely_acceptable(c: list[list[float]], prior: bool) -> bool:
+    """True only if :func:`check_conditioning` (``prior``: :func:`check_covariance`) accepts
+    the 3x3 ``c``: a few µs of float arithmetic instead of numpy's tens.
+
+    False means "not sure": the exact check then decides (and says why). A True
+    needs margins of 2 on every bound, from the pivots of the symmetric part
+    (all positive: positive definite) and ``det``/``tr`` bounds of its eigenvalues:
+    ``λmax <= tr``, ``λmin >= 4 det / tr²``, so ``κ <= tr³ / (4 det)``. That
+    bound on κ also bounds the rounding of ``det`` and of numpy's eigenvalues
+    far below the margins.
+    """
+    (a, d1, e1), (d2, b, g1), (e2, g2, f) = c
+    if not math.isfinite(a + d1 + e1 + d2 + b + g1 + e2 + g2 + f):  # a NaN or an inf (or a huge sum: not sure)
+        return False
+    if d1 == d2 and e1 == e2 and g1 == g2:  # the common case, exactly symmetric
+        d, e, g = d1, e1, g1
+    else:  # half of check_covariance's tolerance, either way round; its scale is the largest |entry|,
+        # the largest diagonal one if c is positive definite (if not, the pivots below say so)
+        atol = 0.5e-12 * max(1e-300, abs(a), abs(b), abs(f))
+        if not (abs(d1 - d2) <= atol + 0.5e-9 * min(abs(d1), abs(d2))
+                and abs(e1 - e2) <= atol + 0.5e-9 * min(abs(e1), abs(e2))
+                and abs(g1 - g2) <= atol + 0.5e-9 * min(abs(g1), abs(g2))):
+            return False
+        d, e, g = 0.5 * d1 + 0.5 * d2, 0.5 * e1 + 0.5 * e2, 0.5 * g1 + 0.5 * g2  # as _symmetric_part
+    tr = a + b + f
+    if not (a > 0 and 1e-90 <= tr <= 1e90):  # no over- or underflow below
+        return False
+    p2 = b - d * d / a
+    if not p2 > 0:
+        return False
+    m = g - d * e / a
+    p3 = f - e * e / a - m * m / p2
+    if not p3 > 0:
+        return False
+    det = a * p2 * p3
+    if not tr * tr * tr <= 4.0 * det * _QUICK_CONDITION:
+        return False
+    return prior or (tr <= 0.5 * MAX_VARIANCE and 4.0 * det >= 2.0 * MIN_VARIANCE * tr * tr)
+
+
+def _frozen(value: object, shape: tuple[int, ...], name: str, where: Any) -> np.ndarray:
+    """A read-only float copy of ``value``, an array of real numbers of ``shape``."""
+    try:
+        arr = np.array(value)  # a copy: the caller keeps its own buffer
+    except (TypeError, ValueError):  # ragged nesting
+        arr = None
+    if arr is None or arr.dtype.kind not in "iuf":  # not bools, text, complex or objects
+        raise TypeError(f"{where()}: {name} must be an array {shape} of real numbers, got {shown(value)}")
+    if arr.shape != shape:
+        raise ValueError(f"{where()}: {name} has shape {arr.shape}, expected {shape}")
+    if arr.dtype != np.float64:
+        arr = arr.astype(float)
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
 class PoseFactor:
     """One pose-graph factor between local-map references (or a prior on one).
+
+    Checked when built (so an invalid factor cannot exist, in the solver or in
+    the manager's tables), see Raises.
 
     Attributes
     ----------
@@ -140,11 +260,27 @@ class PoseFactor:
         maps, which stay distinct nodes (a loop-closure chord of the basis);
         ``prior``: anchors a graph's root (``b`` is None, ``measured`` is the pose).
     a, b : Hashable
-        Map keys; the factor measures ``aTb``.
+        Map keys; the factor measures ``aTb``. Two different keys, except for a
+        prior (``b`` None).
     measured : numpy.ndarray, shape (3,)
-        ``(x, y, theta)`` of ``aTb`` (or of the prior pose).
+        ``(x, y, theta)`` of ``aTb`` (or of the prior pose), finite.
+        A read-only copy of what was given (so is ``covariance``; a pickled or
+        copied factor is checked again and gets read-only copies too).
     covariance : numpy.ndarray, shape (3, 3)
-        In gtsam's right-tangent convention.
+        In gtsam's right-tangent convention. It must pass
+        :func:`check_conditioning`; a prior's only :func:`check_covariance`
+        (iSAM2 takes a tight prior: a root prior σ may be 1e-9).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``; ``a`` None; a prior with a ``b``, another factor
+        without one or with ``a == b``; ``measured`` not of shape (3,) or not
+        finite; ``covariance`` not (3, 3) or failing its check. The message
+        names the factor (kind and keys) and the field.
+    TypeError
+        An unhashable key, or arrays that are not real numbers (text, bools,
+        complex, objects).
 
     Examples
     --------
@@ -157,6 +293,10 @@ class PoseFactor:
     False
     >>> PoseFactor("prior", MapKey(2, 0), None, np.zeros(3), np.diag([1e-6, 1e-6, 1e-8])).keys
     (MapKey(robot=2, index=0),)
+    >>> PoseFactor("loop", "a", "b", np.array([np.nan, 0, 0]), cov)
+    Traceback (most recent call last):
+    ...
+    ValueError: PoseFactor('loop', 'a', 'b'): measured is not finite: [nan, 0.0, 0.0]
     """
 
     kind: FactorKind
@@ -166,12 +306,44 @@ class PoseFactor:
     covariance: np.ndarray
 
     def __post_init__(self) -> None:
+        # built for every factor: the checks are cheap (a few µs; see _surely_acceptable)
+        kind, a, b = self.kind, self.a, self.b
+        where = self._where
+        if kind not in FACTOR_KINDS:  # a tuple: an unhashable kind compares unequal, no TypeError
+            raise ValueError(f"{where()}: kind must be one of {', '.join(map(repr, FACTOR_KINDS))}, got {shown(kind)}")
+        for name, key in (("a", a), ("b", b)):
+            try:
+                hash(key)
+            except TypeError:
+                raise TypeError(f"{where()}: {name} must be a hashable map key, got {shown(key)}") from None
+        if a is None:
+            raise ValueError(f"{where()}: a must be a map key, got None")
+        if kind == "prior":
+            if b is not None:
+                raise ValueError(f"{where()}: a prior has no second key, b must be None")
+        elif b is None:
+            raise ValueError(f"{where()}: a {kind} factor needs a second key b, got None")
+        elif a == b:
+            raise ValueError(f"{where()}: a {kind} factor must join two different keys, got a == b")
         # the factor owns read-only copies: a caller reusing its buffers (or writing
         # into what ``MapManager.factors`` returns) cannot change a stored factor
-        for name in ("measured", "covariance"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+        measured = _frozen(self.measured, (3,), "measured", where)
+        z = measured.tolist()
+        if not (math.isfinite(z[0]) and math.isfinite(z[1]) and math.isfinite(z[2])):
+            raise ValueError(f"{where()}: measured is not finite: {z}")
+        cov = _frozen(self.covariance, (3, 3), "covariance", where)
+        if not _surely_acceptable(cov.tolist(), kind == "prior"):
+            (check_covariance if kind == "prior" else check_conditioning)(cov, (3, 3), f"{where()}: covariance")
+        object.__setattr__(self, "measured", measured)
+        object.__setattr__(self, "covariance", cov)
+
+    def _where(self) -> str:
+        return f"PoseFactor({self.kind!r}, {self.a!r}, {self.b!r})"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickle, copy and deepcopy rebuild the factor through __init__: checked,
+        # with read-only copies of the arrays (the default would restore writable ones)
+        return (type(self), (self.kind, self.a, self.b, self.measured, self.covariance))
 
     @property
     def keys(self) -> tuple[Hashable, ...]:

@@ -11,13 +11,19 @@ removed (``removeFactorIndices``) by id.
 
 from __future__ import annotations
 
+import math
+import numbers
+import re
 import time
-from typing import Any, Hashable, Iterable, Mapping, Sequence
+from typing import Any, Container, Hashable, Iterable, Mapping, NoReturn, Sequence
 
 import gtsam
 import numpy as np
 
-from .factors import PoseFactor
+from ..checks import is_finite_real, is_integer, shown
+from ..config import _SETTING_RULES
+from ..errors import first_paragraph
+from .factors import PoseFactor, _symmetric_part
 
 __all__ = [
     "pose2",
@@ -72,30 +78,109 @@ def relative_covariance(wTa: gtsam.Pose2, wTb: gtsam.Pose2, joint: np.ndarray) -
 def gtsam_factor(f: PoseFactor, index: Mapping[Any, int]) -> gtsam.NonlinearFactor:
     """The gtsam factor of a :class:`PoseFactor`, with keys numbered by ``index``.
 
+    gtsam gets the symmetric part of the covariance, the matrix the factor's
+    checks judged (they allow a relative 1e-9 of asymmetry).
+
     Examples
     --------
     >>> f = PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)
     >>> type(gtsam_factor(f, {"a": 0, "b": 1})).__name__
     'BetweenFactorPose2'
     """
-    noise = gtsam.noiseModel.Gaussian.Covariance(np.asarray(f.covariance, float))
+    noise = gtsam.noiseModel.Gaussian.Covariance(_symmetric_part(np.asarray(f.covariance, float)))
     if f.kind == "prior":
         return gtsam.PriorFactorPose2(index[f.a], pose2(f.measured), noise)
     return gtsam.BetweenFactorPose2(index[f.a], index[f.b], pose2(f.measured), noise)
 
 
+def _solver_setting(value: object, name: str) -> Any:
+    """``value`` of :class:`IncrementalSolver`'s argument ``name``, checked by the rule the
+    manager applies to ``[solver] name`` (``mrslam.config._SETTING_RULES``)."""
+    rule = _SETTING_RULES["solver"][name]
+    v: int | float
+    if rule.kind is int:
+        if not is_integer(value):
+            raise TypeError(f"IncrementalSolver: {name} must be an integer, got {shown(value)}")
+        v = int(value)
+    else:
+        if not is_finite_real(value):
+            real = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+            raise (ValueError if real else TypeError)(
+                f"IncrementalSolver: {name} must be a finite real number, got {shown(value)}"
+            )
+        v = float(value)
+    if not rule.ok(v):
+        raise ValueError(f"IncrementalSolver: {name} {rule.text}, got {value!r}")
+    return v
+
+
+def _check_initial(initial: object, where: str) -> None:
+    """``initial`` must map keys to finite ``gtsam.Pose2`` values (TypeError / ValueError naming the key)."""
+    if not isinstance(initial, Mapping):
+        raise TypeError(f"{where}: initial must be a mapping of keys to gtsam.Pose2, got {shown(initial)}")
+    for k, p in initial.items():
+        if not isinstance(p, gtsam.Pose2):
+            raise TypeError(f"{where}: the initial value of key {k!r} must be a gtsam.Pose2, got {shown(p)}")
+        if not (math.isfinite(p.x()) and math.isfinite(p.y()) and math.isfinite(p.theta())):
+            raise ValueError(f"{where}: the initial value of key {k!r} is not finite: {as_xyt(p).tolist()}")
+
+
+def _unanchored(
+    factors: Iterable[PoseFactor], keys: Iterable[Hashable], anchored: Container[Hashable] = ()
+) -> Hashable | None:
+    """A key of ``keys`` whose connected part of the graph of ``factors`` holds no prior
+    (nor a key of ``anchored``), or None: iSAM2 cannot fix its pose (a free gauge)."""
+    parent: dict[Hashable, Hashable] = {}
+
+    def find(k: Hashable) -> Hashable:
+        path = []
+        while (p := parent.setdefault(k, k)) != k:
+            path.append(k)
+            k = p
+        for x in path:
+            parent[x] = k
+        return k
+
+    priors = []
+    for f in factors:
+        if f.b is None:
+            priors.append(f.a)
+        else:
+            ra, rb = find(f.a), find(f.b)
+            if ra != rb:
+                parent[ra] = rb
+    roots = {find(k) for k in priors}
+    roots.update(find(k) for k in list(parent) if k in anchored)
+    for k in keys:
+        if find(k) not in roots:
+            return k
+    return None
+
+
 class IncrementalSolver:
     """An iSAM2 pose graph over hashable keys, with factors under caller-chosen ids.
+
+    Every part of the graph is anchored by a prior (:meth:`update` refuses a
+    change that would leave a key without one).
 
     Parameters
     ----------
     relinearize_threshold : float
-        ``ISAM2Params.relinearizeThreshold``.
+        ``ISAM2Params.relinearizeThreshold``, finite and >= 0.
     relinearize_skip : int
-        ``ISAM2Params.relinearizeSkip``.
+        ``ISAM2Params.relinearizeSkip``, in [1, 2**31 - 1] (0 kills the process
+        with SIGFPE inside gtsam). The manager's ``[solver]`` settings of the same
+        names follow the same rules.
     extra_iterations : int
         Extra ``update()`` calls (no new factors) after an update that added a
-        loop-closing factor, to let iSAM2 converge (one Gauss–Newton step per call).
+        loop-closing factor, to let iSAM2 converge (one Gauss–Newton step per call); >= 0.
+
+    Raises
+    ------
+    TypeError
+        An argument of the wrong type (``extra_iterations=2.7``, a bool, text).
+    ValueError
+        An argument out of its range, naming it.
 
     Examples
     --------
@@ -106,18 +191,33 @@ class IncrementalSolver:
     >>> s.update({0: prior, 1: step}, {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0, 0)})
     >>> round(s.estimate("b").x(), 6)
     1.0
+    >>> s.update(remove=[1])  # b would keep no factor: refused, the solver is unchanged
+    Traceback (most recent call last):
+    ...
+    ValueError: IncrementalSolver.update: key 'b' would be left without any factor (removing factors [1])
+    >>> IncrementalSolver(relinearize_skip=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: IncrementalSolver: relinearize_skip must be in [1, 2147483647] (iSAM2 takes a C int), got 0
     """
 
     def __init__(self, relinearize_threshold: float = 0.01, relinearize_skip: int = 1, extra_iterations: int = 3):
+        threshold = _solver_setting(relinearize_threshold, "relinearize_threshold")
+        skip = _solver_setting(relinearize_skip, "relinearize_skip")
+        if not is_integer(extra_iterations):
+            raise TypeError(f"IncrementalSolver: extra_iterations must be an integer, got {shown(extra_iterations)}")
+        if extra_iterations < 0:
+            raise ValueError(f"IncrementalSolver: extra_iterations must be >= 0, got {extra_iterations!r}")
         params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(float(relinearize_threshold))
-        params.relinearizeSkip = int(relinearize_skip)
+        params.setRelinearizeThreshold(threshold)
+        params.relinearizeSkip = skip
         self._isam = gtsam.ISAM2(params)
         self._extra = int(extra_iterations)
         self._index: dict[Hashable, int] = {}
         self._slot: dict[int, int] = {}  # factor id -> iSAM2 factor index
         self._factors: dict[int, PoseFactor] = {}
         self._estimate: dict[Hashable, gtsam.Pose2] = {}
+        self._failure: str | None = None  # why iSAM2 is unusable (an update threw inside it)
 
     # -- reads -----------------------------------------------------------
     def __contains__(self, key: Hashable) -> bool:
@@ -137,10 +237,12 @@ class IncrementalSolver:
         return dict(self._estimate)
 
     def marginal_covariance(self, key: Hashable) -> np.ndarray:
+        self._check_usable("marginal_covariance")
         return np.asarray(self._isam.marginalCovariance(self._index[key]))
 
     def joint_covariance(self, keys: Sequence[Hashable]) -> np.ndarray:
         """Joint marginal covariance (3k x 3k) of ``keys``, blocks in that order."""
+        self._check_usable("joint_covariance")
         ids = [self._index[k] for k in keys]
         if len(set(ids)) != len(ids):
             raise ValueError("joint_covariance: repeated key")
@@ -164,6 +266,7 @@ class IncrementalSolver:
         updates; the manager keeps one as the undo of a submission. O(size of
         the Bayes tree).
         """
+        self._check_usable("copy")
         new = IncrementalSolver.__new__(IncrementalSolver)
         new._isam = gtsam.ISAM2(self._isam)
         new._extra = self._extra
@@ -171,7 +274,15 @@ class IncrementalSolver:
         new._slot = dict(self._slot)
         new._factors = dict(self._factors)
         new._estimate = dict(self._estimate)
+        new._failure = None
         return new
+
+    def _check_usable(self, method: str) -> None:
+        if self._failure is not None:
+            raise RuntimeError(
+                f"IncrementalSolver.{method}: this solver is unusable since an update failed inside iSAM2"
+                f" ({self._failure}); use a copy() taken before that update"
+            )
 
     # -- writes ----------------------------------------------------------
     def update(
@@ -187,31 +298,106 @@ class IncrementalSolver:
         ``iterate`` forces (True) or skips (False) the extra iterations; by
         default they run when a new factor joins two keys already in the graph,
         or when factors are removed (the rest of the graph springs back).
+
+        Everything below but the RuntimeError is checked before iSAM2 or this
+        solver's tables change: a refused update leaves the solver as it was.
+        A :class:`~mrslam.backend.factors.PoseFactor` checked itself when built.
+
+        Raises
+        ------
+        TypeError
+            ``factors`` or ``initial`` not a mapping, a factor id not an
+            integer, a factor not a ``PoseFactor``, an initial value not a
+            ``gtsam.Pose2``, ``iterate`` not None or a bool.
+        ValueError
+            A new factor id already in the solver, an id twice in ``remove``;
+            an initial value not finite, for a key already in the solver, or
+            for a key no new factor uses; a key the update would leave without
+            a factor, or without a chain of factors to a prior (iSAM2 would
+            find the system indeterminate). The message names the factor id or key.
+        KeyError
+            An id in ``remove`` not in the solver; a new factor's key neither
+            in the solver nor in ``initial``.
+        RuntimeError
+            iSAM2 itself failed, on an update valid by all the checks above
+            (e.g. "Indeterminate linear system" from a numerically poor
+            system). iSAM2 has then taken part of the update and cannot be
+            repaired: the message says so (and which key gtsam named), and this
+            solver refuses every later update, copy and covariance (its keys,
+            factors and estimates stay those from before the update). A caller
+            that needs an undo keeps a :meth:`copy` from before the update, as
+            :class:`~mrslam.manager.MapManager` does.
         """
+        self._check_usable("update")
+        where = "IncrementalSolver.update"
+        if not isinstance(factors, Mapping):
+            raise TypeError(f"{where}: factors must be a mapping of factor ids to PoseFactor, got {shown(factors)}")
+        if iterate is not None and not isinstance(iterate, bool):
+            raise TypeError(f"{where}: iterate must be None, True or False, got {shown(iterate)}")
         remove = list(remove)
-        for fid in factors:
+        for fid, f in factors.items():
+            if not is_integer(fid):
+                raise TypeError(f"{where}: factor ids must be integers, got {shown(fid)}")
+            if not isinstance(f, PoseFactor):
+                raise TypeError(f"{where}: factor {fid} must be a PoseFactor, got {shown(f)}")
             if fid in self._factors:
-                raise ValueError(f"factor id {fid} already in the solver")
+                raise ValueError(f"{where}: factor id {fid} already in the solver")
+        removed: set[int] = set()
         for fid in remove:
+            if not is_integer(fid):
+                raise TypeError(f"{where}: remove must hold factor ids (integers), got {shown(fid)}")
+            if fid in removed:
+                raise ValueError(f"{where}: factor id {fid} is twice in remove")
             if fid not in self._factors:
-                raise KeyError(f"factor id {fid} not in the solver")
-        new_keys = [k for k in initial if k not in self._index]
-        graph = gtsam.NonlinearFactorGraph()
-        index = dict(self._index)
-        for k in new_keys:
-            index[k] = len(index)
-        values = gtsam.Values()
-        for k in new_keys:
-            values.insert(index[k], initial[k])
+                raise KeyError(f"{where}: factor id {fid} not in the solver")
+            removed.add(fid)
+        _check_initial(initial, where)
+        for k in initial:
+            if k in self._index:
+                raise ValueError(f"{where}: initial value for key {k!r}, which is already in the solver (initial values are for new keys)")
+        used: set[Hashable] = set()
         closes_loop = False
         for fid, f in factors.items():
-            missing = [k for k in f.keys if k not in index]
+            missing = [k for k in f.keys if k not in self._index and k not in initial]
             if missing:
-                raise KeyError(f"factor {fid} ({f.kind}) uses keys without values: {missing}")
+                raise KeyError(f"{where}: factor {fid} ({f.kind}) uses keys neither in the solver nor in initial: {missing}")
+            used.update(f.keys)
             if f.b is not None and f.a in self._index and f.b in self._index:
                 closes_loop = True
+        unused = [k for k in initial if k not in used]
+        if unused:
+            raise ValueError(f"{where}: initial values for keys no new factor uses: {shown(unused)}")
+        if remove:  # the graph may fall apart: look at all of it
+            kept = [f for fid, f in self._factors.items() if fid not in removed]
+            kept += factors.values()
+            with_factor = {k for f in kept for k in f.keys}
+            for k in [*self._index, *initial]:
+                if k not in with_factor:
+                    raise ValueError(f"{where}: key {k!r} would be left without any factor (removing factors {remove})")
+            lost = _unanchored(kept, [*self._index, *initial])
+            because = f" (removing factors {remove})"
+        else:  # new factors only: each part of the graph already holds a prior
+            lost = _unanchored(factors.values(), initial, self._index)
+            because = ""
+        if lost is not None:
+            raise ValueError(
+                f"{where}: key {lost!r} would have no chain of factors to a prior{because}: iSAM2 cannot fix its pose"
+            )
+
+        # checked: build the update, then change iSAM2, then (once it took the update) the tables
+        index = dict(self._index)
+        for k in initial:
+            index[k] = len(index)
+        values = gtsam.Values()
+        for k in initial:
+            values.insert(index[k], initial[k])
+        graph = gtsam.NonlinearFactorGraph()
+        for f in factors.values():
             graph.add(gtsam_factor(f, index))
-        result = self._isam.update(graph, values, [self._slot[fid] for fid in remove])
+        try:
+            result = self._isam.update(graph, values, [self._slot[fid] for fid in remove])
+        except BaseException as e:  # KeyboardInterrupt too: iSAM2 may be half-way
+            self._failed(e, index)
         self._index = index
         for fid, slot in zip(factors, result.getNewFactorsIndices()):
             self._slot[fid] = int(slot)
@@ -219,10 +405,34 @@ class IncrementalSolver:
         for fid in remove:
             del self._slot[fid]
             del self._factors[fid]
-        if iterate or (iterate is None and (closes_loop or remove)):
-            for _ in range(self._extra):
-                self._isam.update()
-        self._refresh()
+        try:
+            if iterate or (iterate is None and (closes_loop or remove)):
+                for _ in range(self._extra):
+                    self._isam.update()
+            self._refresh()
+        except BaseException as e:
+            self._failed(e, index)
+
+    def _failed(self, e: BaseException, index: Mapping[Hashable, int]) -> NoReturn:
+        """Mark this solver unusable after iSAM2 threw ``e`` (during an update), and raise.
+
+        gtsam's failures (a plain RuntimeError) become a RuntimeError that says
+        so, names the key gtsam means by "variable n" and how to undo; anything
+        else is raised as it is.
+        """
+        reason = first_paragraph(e)
+        self._failure = reason
+        if type(e) is not RuntimeError:
+            raise e
+        m = re.search(r"variable (\d+)", reason)
+        names = {i: k for k, i in index.items()}
+        text = reason.rstrip(".")
+        if m and int(m.group(1)) in names:
+            text += f", key {names[int(m.group(1))]!r}"
+        raise RuntimeError(
+            f"IncrementalSolver.update: iSAM2 failed: {text}; it took part of the update, so this solver"
+            " is unusable now (undo with a copy() taken before the update)"
+        ) from e
 
     def _refresh(self) -> None:
         est = self._isam.calculateEstimate()
@@ -236,6 +446,18 @@ def batch_solve(
 
     The reference point for timings: a full batch solve of everything.
 
+    Raises
+    ------
+    TypeError, ValueError, KeyError
+        The checks of :meth:`IncrementalSolver.update`, before gtsam sees
+        anything: a factor not a ``PoseFactor`` (``factors[i]``), an initial
+        value not a finite ``gtsam.Pose2``, a factor key without an initial
+        value (KeyError), an initial value no factor uses, a key without a
+        chain of factors to a prior (its pose would be arbitrary: LM returns
+        the initial guess).
+    RuntimeError
+        gtsam failed (e.g. an indeterminate system).
+
     Examples
     --------
     >>> prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
@@ -243,8 +465,30 @@ def batch_solve(
     >>> poses, seconds = batch_solve([prior, step], {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.8, 0.1, 0.0)})
     >>> round(poses["b"].x(), 6), seconds >= 0
     (1.0, True)
+    >>> batch_solve([prior, step], {"a": gtsam.Pose2()})
+    Traceback (most recent call last):
+    ...
+    KeyError: "batch_solve: factors[1] (branch) uses keys without an initial value: ['b']"
     """
     t0 = time.perf_counter()
+    where = "batch_solve"
+    factors = list(factors)
+    for i, f in enumerate(factors):
+        if not isinstance(f, PoseFactor):
+            raise TypeError(f"{where}: factors[{i}] must be a PoseFactor, got {shown(f)}")
+    _check_initial(initial, where)
+    used: set[Hashable] = set()
+    for i, f in enumerate(factors):
+        missing = [k for k in f.keys if k not in initial]
+        if missing:
+            raise KeyError(f"{where}: factors[{i}] ({f.kind}) uses keys without an initial value: {missing}")
+        used.update(f.keys)
+    unused = [k for k in initial if k not in used]
+    if unused:
+        raise ValueError(f"{where}: initial values for keys no factor uses: {shown(unused)}")
+    lost = _unanchored(factors, initial)
+    if lost is not None:
+        raise ValueError(f"{where}: key {lost!r} has no chain of factors to a prior: its pose is not determined")
     index = {k: i for i, k in enumerate(initial)}
     graph = gtsam.NonlinearFactorGraph()
     for f in factors:
