@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .checks import is_integer, is_positive_real
+from .checks import is_integer, is_positive_real, shown
 from .errors import DataError, first_paragraph
 from .keys import MapKey
 
@@ -64,6 +64,11 @@ class LocalMap:
     pose_ids : tuple[int, int]
         Data-set ids of the segment's first and last pose.
 
+    Notes
+    -----
+    The arrays of the maps :func:`build_local_maps` gives are read-only, and
+    so are those of a copy made by ``pickle`` or ``copy.deepcopy``.
+
     Examples
     --------
     >>> from mrslam.datasets import synthetic_park
@@ -88,6 +93,31 @@ class LocalMap:
     trajectory: np.ndarray
     distance: float
     pose_ids: tuple[int, int] = field(default=(-1, -1))
+
+    def __reduce__(self):
+        # pickle and deepcopy give arrays back writable: rebuild the copy with read-only
+        # ones (as the report types do), so a copy is as frozen as the map it copies
+        return (_restored, tuple(getattr(self, f.name) for f in fields(self)))
+
+
+#: The array fields of :class:`LocalMap` (read-only in every map :func:`build_local_maps` gives, and in copies).
+_ARRAY_FIELDS = ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory")
+
+
+def _restored(*values: Any) -> LocalMap:
+    """A :class:`LocalMap` from its field values (pickle's and deepcopy's way back), arrays read-only.
+
+    A writable array is copied before it is frozen: a shallow ``copy.copy`` passes the
+    original's own arrays, which must stay as they were.
+    """
+    m = LocalMap(*values)
+    for name in _ARRAY_FIELDS:
+        a = getattr(m, name)
+        if isinstance(a, np.ndarray) and a.flags.writeable:
+            a = a.copy()
+            a.setflags(write=False)
+            object.__setattr__(m, name, a)
+    return m
 
 
 @dataclass(frozen=True)
@@ -324,7 +354,8 @@ def build_local_maps(
         call builds.
     keep_remainder : bool
         Whether the short stretch left at the end of the run (less than
-        ``segment_length``) becomes a last, shorter map.
+        ``segment_length``) becomes a last, shorter map: a bool (numpy's
+        too; not ``"no"``, not 0).
     odometry_sigma_scale : float
         Multiplies the standard deviations of the data set's odometry (its
         covariances by the square) in every segment's problem: a finite real
@@ -349,8 +380,9 @@ def build_local_maps(
     ValueError
         If ``segment_length`` or ``odometry_sigma_scale`` is not a finite
         real number > 0 (a bool is not), ``odometry_sigma_scale`` squared is
-        not finite and positive, ``robot`` is not an integer >= 1 or
-        ``max_maps`` is neither None nor an integer >= 0.
+        not finite and positive, ``robot`` is not an integer >= 1,
+        ``max_maps`` is neither None nor an integer >= 0, or
+        ``keep_remainder`` is not a bool.
 
     Notes
     -----
@@ -377,6 +409,8 @@ def build_local_maps(
         raise ValueError(f"robot must be an integer >= 1, got {robot!r}")
     if max_maps is not None and (not is_integer(max_maps) or max_maps < 0):
         raise ValueError(f"max_maps must be None or an integer >= 0, got {max_maps!r}")
+    if not isinstance(keep_remainder, (bool, np.bool_)):  # "no" is truthy: it must not mean yes
+        raise ValueError(f"keep_remainder must be a bool, got {shown(keep_remainder)}")
     variance_scale = float(scale) * float(scale)  # not ** 2: that raises OverflowError instead of giving inf
     if not 0.0 < variance_scale < math.inf:
         raise ValueError(f"odometry_sigma_scale {scale!r}: its square (the covariance factor) is not finite, > 0")

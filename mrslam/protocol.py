@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checks import is_integer
+from .checks import is_integer, shown
 from .errors import ConfigError
 from .keys import MapKey
 from .localmap import LocalMap
@@ -40,6 +40,24 @@ PAPER_COUNTS = (21, 14, 13, 13, 17, 21)
 def rekey(local_map: LocalMap, robot: int, index: int) -> LocalMap:
     """The same map under a new robot and index (a new object; the map is frozen).
 
+    Parameters
+    ----------
+    local_map : LocalMap
+    robot : int
+        The new robot number: an integer >= 1 (robots are 1-based; numpy
+        integers too; not a bool, a float or text), as
+        :func:`mrslam.checks.robot_numbers` takes them.
+    index : int
+        The new index: an integer >= 0 (likewise).
+
+    Raises
+    ------
+    TypeError
+        ``robot`` or ``index`` is not an integer (``2.7`` is not robot 2,
+        ``True`` not robot 1, ``"3"`` not robot 3).
+    ValueError
+        ``robot`` below 1 or ``index`` below 0.
+
     Examples
     --------
     >>> from mrslam.datasets import synthetic_park
@@ -47,7 +65,16 @@ def rekey(local_map: LocalMap, robot: int, index: int) -> LocalMap:
     >>> m = build_local_maps(synthetic_park(robots=1, distance=45.0).runs[0], keep_remainder=False)[0]
     >>> str(rekey(m, 3, 5).key)
     'r3:5'
+    >>> rekey(m, 2.7, 0)
+    Traceback (most recent call last):
+    ...
+    TypeError: rekey: robot must be an int >= 1, got 2.7 (float)
     """
+    for name, value, least in (("robot", robot, 1), ("index", index, 0)):
+        if not is_integer(value):
+            raise TypeError(f"rekey: {name} must be an int >= {least}, got {shown(value)}")
+        if value < least:
+            raise ValueError(f"rekey: {name} must be an int >= {least}, got {value!r}")
     return dataclasses.replace(local_map, robot=int(robot), index=int(index), key=MapKey(int(robot), int(index)))
 
 

@@ -34,7 +34,8 @@ class _ReadOnlyMapping(dict):
     ``json.dumps`` and ``dict(...)`` take it, and it pickles; every method
     that would change it raises ``TypeError`` (``dict``'s own methods called
     on it through the class still can: Python has no sealed dict). Array
-    values are made read-only, in a copy made by pickle or ``deepcopy`` too.
+    values are read-only copies (the caller's arrays stay as they were), in
+    a copy made by pickle or ``deepcopy`` too.
     """
 
     __slots__ = ()
@@ -42,9 +43,11 @@ class _ReadOnlyMapping(dict):
     def __new__(cls, items: Mapping | Iterable[tuple[Any, Any]] = ()) -> "_ReadOnlyMapping":
         self = super().__new__(cls)
         dict.__init__(self, items)
-        for v in dict.values(self):
-            if isinstance(v, np.ndarray):
+        for k, v in dict.items(self):
+            if isinstance(v, np.ndarray):  # a copy: freezing the caller's own array would change its state
+                v = v.copy()
                 v.setflags(write=False)
+                dict.__setitem__(self, k, v)
         return self
 
     def __init__(self, *args, **kwargs) -> None:  # filled by __new__: calling it again changes nothing
@@ -75,11 +78,11 @@ class _ReadOnlyMapping(dict):
 
 
 def _frozen_arrays(items: Mapping) -> "_ReadOnlyMapping":
-    """A read-only mapping of copies of ``items``' arrays (the caller's stay its own; the
-    mapping makes the copies read-only)."""
+    """A read-only mapping of float copies of ``items``' arrays (the caller's stay its own;
+    the mapping copies them and makes the copies read-only)."""
     if isinstance(items, _ReadOnlyMapping):
         return items  # frozen already (its arrays are read-only copies): the viewer's cheap path
-    return _ReadOnlyMapping({k: np.array(v, dtype=float) for k, v in items.items()})
+    return _ReadOnlyMapping({k: np.asarray(v, dtype=float) for k, v in items.items()})
 
 
 @dataclass(frozen=True)
@@ -373,12 +376,15 @@ def to_jsonable(obj: Any) -> Any:
     become strings (a :class:`~mrslam.keys.MapKey` ``"r1:0"``); two keys
     with the same string are a ValueError, not one silently dropped.
     Non-finite floats become the strings ``"nan"``, ``"inf"``, ``"-inf"``
-    (JSON has no such numbers).
+    (JSON has no such numbers). numpy scalars become Python numbers (a
+    ``longdouble`` the nearest float, a complex its string), arrays lists.
 
     Examples
     --------
     >>> to_jsonable({"a": (1, 2.5), "b": float("inf")})
     {'a': [1, 2.5], 'b': 'inf'}
+    >>> to_jsonable([np.longdouble(1.5), np.int8(3), np.array([np.longdouble(2)])])
+    [1.5, 3, [2.0]]
     >>> to_jsonable({1: "x", "1": "y"})
     Traceback (most recent call last):
     ...
@@ -389,7 +395,18 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, float):
         return obj if np.isfinite(obj) else str(obj)
     if isinstance(obj, np.generic):
-        return to_jsonable(obj.item())
+        # not obj.item() alone: a longdouble's (and a clongdouble's) item() is a longdouble
+        # again, and to_jsonable would recurse without end
+        if isinstance(obj, np.bool_):
+            return bool(obj)
+        if isinstance(obj, np.integer):
+            return int(obj)
+        if isinstance(obj, np.floating):
+            return to_jsonable(float(obj))  # beyond float's range: inf (then "inf")
+        if isinstance(obj, np.complexfloating):
+            return str(complex(obj))  # JSON has no complex numbers (as a Python complex gives)
+        item = obj.item()
+        return str(obj) if isinstance(item, np.generic) else to_jsonable(item)
     if isinstance(obj, np.ndarray):
         return to_jsonable(obj.tolist())
     if is_dataclass(obj) and not isinstance(obj, type):

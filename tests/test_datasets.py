@@ -267,6 +267,98 @@ def test_dataset_checks_its_shapes():
         Dataset("x", "test", [0, 1], [[1.0, 0, 0]], np.eye(3)[None], make_observations([5], [9], [0], [1], [1], [1]))
 
 
+def _toy(**change):
+    """The arguments of a small valid Dataset (3 poses, one sighting), with ``change`` applied."""
+    args = dict(
+        name="toy", source="test", pose_ids=[0, 1, 2], odometry=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
+        odometry_covariances=np.tile(np.eye(3) * 1e-4, (2, 1, 1)),
+        observations=make_observations([1], [9], [0.0], [5.0], [0.01], [0.1]),
+    )
+    args.update(change)
+    return args
+
+
+def test_dataset_refuses_a_non_symmetric_odometry_covariance():
+    # review: only the symmetric part's eigenvalues were tested; gtsam reads the raw matrix
+    # and the local map's theta variance came out 18,000x too small, without a word
+    run = synthetic_park(robots=1, seed=1, distance=45.0).runs[0]
+    covs = np.array(run.odometry_covariances)
+    covs[5, 0, 1] += 1e-3
+    covs[5, 1, 0] -= 1e-3  # antisymmetric: the symmetric part is unchanged
+    before = covs.copy()
+    with pytest.raises(DataError, match=r"^data set 'synthetic-r1' .*odometry covariance 5 \(the step from pose id 5 "
+                                        r"to 6\) is not symmetric"):
+        Dataset(run.name, run.source, run.pose_ids, run.odometry, covs, run.observations)
+    np.testing.assert_array_equal(covs, before)
+    # rounding-level asymmetry (relative 1e-12) is symmetric enough, as in check_covariance
+    covs = np.array(run.odometry_covariances)
+    covs[5, 0, 1] = covs[5, 0, 0] * 1e-12
+    assert Dataset(run.name, run.source, run.pose_ids, run.odometry, covs, run.observations).num_poses == run.num_poses
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(pose_ids=[0.7, 1.2, 2.9]), r"pose_ids must be integers \(an integer dtype\), got dtype float64 \(e.g. 0.7"),
+    (dict(pose_ids=[0.0, 1.0, 2.0]), r"pose_ids must be integers"),  # no float, even integer-valued
+    (dict(pose_ids=[0, 1, np.nan]), r"pose_ids must be integers .*nan"),  # was INT64_MIN (a RuntimeWarning only)
+    (dict(pose_ids=[0, 1, 2**70]), r"pose_ids must fit a 64-bit integer, got 1180591620717411303424"),
+    (dict(pose_ids=np.array([0, 1, 2**63], dtype=np.uint64)), r"pose_ids must fit a 64-bit integer"),
+    (dict(pose_ids=[True, False, True]), r"pose_ids must be integers .*dtype bool"),
+    (dict(pose_ids=["0", "1", "2"]), r"pose_ids must be integers"),
+    (dict(pose_ids=[[0, 1, 2]]), r"pose_ids must be a 1-D array, got shape \(1, 3\)"),
+    (dict(odometry=[[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]), r"odometry must have shape \(2, 3\) .*got \(3, 2\)"),
+    (dict(odometry=np.zeros(6)), r"odometry must have shape \(2, 3\) .*got \(6,\)"),
+    (dict(odometry=[[1.0, 0.0, 0.0], [1.0, 0.0]]), r"odometry is not an array of numbers"),
+    (dict(odometry=[[True, False, False]] * 2), r"odometry must be real numbers, got dtype bool"),
+    (dict(odometry_covariances=np.tile(np.eye(3) * 1e-4, (2, 1)).reshape(2, 9)),
+     r"odometry_covariances must have shape \(2, 3, 3\) .*got \(2, 9\)"),
+    (dict(odometry_covariances=np.eye(3) * 1e-4), r"odometry_covariances must have shape \(2, 3, 3\)"),
+])
+def test_dataset_refuses_what_it_would_have_reshaped_or_rounded(change, field):
+    # review: a (3, 2) odometry array was re-read as other numbers, float ids were truncated,
+    # NaN or 2**70 gave raw numpy errors without the data set's name, bools were ids
+    with pytest.raises(DataError, match=r"^data set 'toy' \(test\): " + field):
+        Dataset(**_toy(**change))
+
+
+@pytest.mark.parametrize("column, values, message", [
+    ("pose", [0.7], r"pose must be integers \(an integer dtype\), got dtype float64 \(e.g. 0.7"),
+    ("tree", [9.9], r"tree must be integers .*9.9"),  # was tree 9
+    ("tree", [np.nan], r"tree must be integers .*nan"),
+    ("tree", [2**70], r"tree must fit a 64-bit integer"),
+    ("pose", [True], r"pose must be integers .*dtype bool"),
+    ("pose", [[0]], r"pose must be a 1-D array, got shape \(1, 1\)"),
+    ("bearing", [[0.0]], r"bearing must have shape \(m,\), got \(1, 1\)"),
+    ("range_", ["5"], r"range must be real numbers"),
+])
+def test_make_observations_refuses_non_integer_ids_and_reshaped_columns(column, values, message):
+    cols = dict(pose=[0], tree=[9], bearing=[0.0], range_=[5.0], bearing_sigma=[0.01], range_sigma=[0.1])
+    cols[column] = values
+    with pytest.raises(DataError, match=r"^make_observations: " + message):
+        make_observations(**cols)
+
+
+def test_integer_ids_of_any_integer_dtype_and_empty_columns_are_taken():
+    obs = make_observations(np.array([0], np.int32), np.array([9], np.uint16), [0.0], [5.0], [0.01], [0.1])
+    assert obs["pose"].tolist() == [0] and obs["tree"].tolist() == [9]
+    assert len(make_observations([], [], [], [], [], [])) == 0  # [] is a float array to numpy
+    d = Dataset(**_toy(pose_ids=np.array([4, 5, 6], dtype=np.uint8)))
+    assert d.pose_ids.dtype == np.int64 and d.pose_ids.tolist() == [4, 5, 6]
+
+
+def test_dataset_stays_read_only_through_pickle_and_copies():
+    # review: pickle and deepcopy gave writable arrays back
+    import copy
+    import pickle
+
+    run = synthetic_park(robots=1, seed=1, distance=45.0).runs[0]
+    for twin in (pickle.loads(pickle.dumps(run)), copy.deepcopy(run), copy.copy(run)):
+        for name in ("pose_ids", "odometry", "odometry_covariances", "observations"):
+            a, b = getattr(run, name), getattr(twin, name)
+            assert not b.flags.writeable, name
+            assert a.tobytes() == b.tobytes() and a.dtype == b.dtype
+        assert (twin.name, twin.source) == (run.name, run.source)
+
+
 # --- synthetic park -----------------------------------------------------------------------
 
 
@@ -474,6 +566,32 @@ def test_dead_reckon_is_repeated_compose(steps):
         acc = acc.compose(gtsam.Pose2(*s))
         np.testing.assert_allclose(poses[k, :2], [acc.x(), acc.y()], atol=1e-7)
         assert abs(float(se2.wrap_angle(poses[k, 2] - acc.theta()))) < 1e-9
+
+
+def test_wrap_angle_gives_a_half_turn_as_plus_pi_like_gtsam_and_the_backend():
+    # review: the twin modules disagreed: mrslam.backend.se2 wraps to (-pi, pi] (gtsam's +pi
+    # for a half turn), this one wrapped to [-pi, pi)
+    from mrslam.backend import se2 as backend_se2
+
+    for theta in (-np.pi, np.pi, 3 * np.pi, -3 * np.pi):
+        assert float(se2.wrap_angle(theta)) == np.pi == backend_se2.wrap_angle(theta)
+    half = gtsam.Pose2(0, 0, np.pi / 2).compose(gtsam.Pose2(0, 0, np.pi / 2))
+    assert se2.compose([0, 0, np.pi / 2], [0, 0, np.pi / 2])[2] == half.theta() == np.pi
+    assert se2.between([0, 0, -np.pi / 2], [0, 0, np.pi / 2])[2] == np.pi
+    assert se2.wrap_angle([-np.pi, 0.0]).tolist() == [np.pi, 0.0]
+    assert isinstance(se2.wrap_angle(1.0), np.floating)  # a scalar for a scalar, as before
+
+
+def test_wrap_angle_keeps_every_other_angle_bit_for_bit():
+    # the synthetic parks are pinned: only -pi itself may change
+    x = np.random.default_rng(0).uniform(-50.0, 50.0, 200_000)
+    edges = [np.nextafter(-np.pi, 0.0), np.nextafter(np.pi, 4.0), -np.pi, np.pi, 0.0, -0.0, 2 * np.pi, 1e-300]
+    x = np.concatenate([x, edges])
+    old = (x + np.pi) % (2.0 * np.pi) - np.pi
+    new = se2.wrap_angle(x)
+    changed = old.view(np.int64) != new.view(np.int64)
+    assert np.all(old[changed] == -np.pi) and np.all(new[changed] == np.pi)
+    assert np.all((new > -np.pi) & (new <= np.pi))
 
 
 @pytest.mark.parametrize("module", ['mrslam.datasets.se2', 'mrslam.datasets.dataset', 'mrslam.datasets.victoria', 'mrslam.datasets.synthetic'])

@@ -185,6 +185,51 @@ def test_build_local_maps_names_a_bad_argument(kwargs, name):
         build_local_maps(run, 30.0, **kwargs)
 
 
+@pytest.mark.parametrize("value", ["no", "yes", 0, 1, None, 1.0])
+def test_keep_remainder_must_be_a_bool(value):
+    # review: keep_remainder="no" was taken as true (a non-empty string)
+    run = synthetic_park(robots=1, seed=2, distance=40.0).runs[0]
+    with pytest.raises(ValueError, match=r"^keep_remainder must be a bool, got "):
+        build_local_maps(run, 30.0, keep_remainder=value)
+
+
+def test_keep_remainder_takes_numpy_bools():
+    run = synthetic_park(robots=1, seed=2, distance=40.0).runs[0]
+    assert len(build_local_maps(run, 30.0, keep_remainder=np.bool_(False))) == 1
+    assert len(build_local_maps(run, 30.0, keep_remainder=np.bool_(True))) == 2
+
+
+_ARRAYS = ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory")
+
+
+def test_local_maps_stay_read_only_through_pickle_and_copies():
+    # review: pickle and deepcopy gave writable arrays back
+    import copy
+    import pickle
+
+    m = build_local_maps(synthetic_park(robots=1, seed=1, distance=45.0).runs[0], keep_remainder=False)[0]
+    for twin in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m), copy.copy(m)):
+        assert isinstance(twin, LocalMap)
+        for name in _ARRAYS:
+            a, b = getattr(m, name), getattr(twin, name)
+            assert not b.flags.writeable, name
+            assert a.tobytes() == b.tobytes() and a.dtype == b.dtype and a.shape == b.shape, name
+        assert (twin.key, twin.robot, twin.index, twin.pose_ids, twin.distance) == (m.key, m.robot, m.index,
+                                                                                   m.pose_ids, m.distance)
+        assert twin.to_next.equals(m.to_next, 0.0)
+
+
+def test_copying_a_map_built_by_hand_leaves_its_arrays_as_they_were():
+    import copy
+
+    arrays = dict(to_next_covariance=np.eye(3), trees=np.zeros((1, 2)), tree_covariances=np.eye(2)[None],
+                  tree_ids=np.array([4]), trajectory=np.zeros((2, 3)))
+    m = LocalMap(1, 0, MapKey(1, 0), gtsam.Pose2(), distance=1.0, **arrays)
+    twin = copy.copy(m)
+    assert all(a.flags.writeable for a in arrays.values())  # the caller's arrays: not frozen behind its back
+    assert not any(getattr(twin, name).flags.writeable for name in _ARRAYS)
+
+
 def test_max_maps_builds_the_first_maps_of_a_full_build():
     run = synthetic_park(robots=1, seed=2, distance=130.0).runs[0]
     full = build_local_maps(run, 30.0)

@@ -1,15 +1,22 @@
 """Weighted least-squares alignment of the trees two local maps share.
 
 Given the same trees seen in map A (``p_a``, covariances ``Σ_a``) and map B
-(``p_b``, ``Σ_b``), :func:`align_trees` finds the pose ``aTb`` of B's
-reference in A's that minimises
+(``p_b``, ``Σ_b``), :func:`align_trees` estimates the pose ``aTb`` of B's
+reference in A's by weighted least squares on the residuals
 
-    Σ_i r_iᵀ (Σ_a,i + R Σ_b,i Rᵀ)⁻¹ r_i,     r_i = p_a,i − (R p_b,i + t),
+    r_i = p_a,i − (R p_b,i + t),     weights W_i = (Σ_a,i + R Σ_b,i Rᵀ)⁻¹,
 
 starting from a closed-form weighted Kabsch solution and refining with a few
-Gauss–Newton steps; its covariance is ``(Jᵀ W J)⁻¹`` in gtsam's right tangent
-convention (``aTb · Exp(δ)``), ready to become a ``BetweenFactorPose2``. This
-is the measurement of a map fusion (paper section IV: "high degree of
+Gauss–Newton steps. Each step re-evaluates the weights at the current
+rotation but holds them fixed (it does not differentiate them), so the result
+is a fixed point of that iteration, not the exact minimiser of
+``Σ_i r_iᵀ W_i(θ) r_i``: the two coincide when the tree covariances of B are
+isotropic (``R Σ_b Rᵀ = Σ_b``) and otherwise differ by a small fraction of the
+result's standard deviation (on synthetic-park map pairs: median 0.006 σ,
+90th percentile 0.03 σ, the worst of 158 pairs 0.45 σ, with 3 trees). Its
+covariance is ``(Jᵀ W J)⁻¹`` in gtsam's right tangent convention
+(``aTb · Exp(δ)``), ready to become a ``BetweenFactorPose2``. This is the
+measurement of a map fusion (paper section IV: "high degree of
 overlapping"). Pure numpy.
 """
 
@@ -19,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .factors import check_conditioning, well_conditioned
 from .se2 import expmap, rot, wrap_angle
 
 __all__ = ["Alignment", "align_trees"]
@@ -105,7 +113,8 @@ def align_trees(
     points_a, points_b : numpy.ndarray, shape (k, 2)
         The same k trees (row i is the same tree) in A's and B's frames.
     cov_a, cov_b : numpy.ndarray, shape (k, 2, 2)
-        Their marginal covariances (symmetric positive definite).
+        Their marginal covariances: symmetric positive definite and well
+        conditioned (:func:`mrslam.backend.factors.well_conditioned`).
     max_iterations : int
         Gauss–Newton iterations after the closed-form start.
     tolerance : float
@@ -118,7 +127,12 @@ def align_trees(
     Raises
     ------
     ValueError
-        Fewer than 2 trees, mismatched shapes, or non-finite input.
+        Fewer than 2 trees, mismatched shapes, non-finite input, a covariance
+        that is not symmetric positive definite and well conditioned (naming
+        it, e.g. ``cov_b[3]``), or a degenerate configuration that does not
+        fix the pose (all trees at one point in either map's frame, or
+        normal equations that are singular). The manager counts any of
+        these as a failed alignment.
 
     Examples
     --------
@@ -133,7 +147,10 @@ def align_trees(
     Notes
     -----
     O(k) per iteration. The weights depend on the rotation and are
-    recomputed at every step.
+    recomputed at every step, but each Gauss–Newton step treats them as
+    constants: the iteration converges to where the weighted residuals'
+    gradient with the weights frozen vanishes, close to (not exactly at)
+    the minimum of the weighted squared residuals (see the module docstring).
     """
     pa = np.asarray(points_a, float)
     pb = np.asarray(points_b, float)
@@ -149,18 +166,41 @@ def align_trees(
         raise ValueError(f"align_trees: need at least 2 shared trees, got {k}")
     if not all(np.isfinite(x).all() for x in (pa, pb, ca, cb)):
         raise ValueError("align_trees: non-finite tree positions or covariances")
+    for name, c in (("cov_a", ca), ("cov_b", cb)):
+        bad = np.flatnonzero(~well_conditioned(c))
+        for i in bad:  # check_conditioning says what is wrong with it
+            check_conditioning(c[i], (2, 2), f"align_trees: {name}[{i}]")
+        if len(bad):  # the vectorised test refused one the scalar test passes (at its tolerance's edge)
+            raise ValueError(f"align_trees: {name}[{bad[0]}] is not a well-conditioned covariance: {c[bad[0]]}")
+    for name, p in (("A", pa), ("B", pb)):
+        if not np.ptp(p, axis=0).any():
+            raise ValueError(
+                f"align_trees: degenerate geometry: the {k} trees are all at one point {p[0].tolist()} "
+                f"in map {name}'s frame, which does not fix the rotation"
+            )
     w = 1.0 / (np.trace(ca, axis1=1, axis2=2) + np.trace(cb, axis1=1, axis2=2))
     pose = _kabsch(pa, pb, w)
     it = 0
-    for it in range(1, max_iterations + 1):
-        H, g, _ = _normal_equations(pose, pa, ca, pb, cb)
-        delta = -np.linalg.solve(H, g)
-        step = expmap(delta)
-        R = rot(pose[2])
-        pose = np.array([*(pose[:2] + R @ step[:2]), wrap_angle(pose[2] + step[2])])
-        if float(delta @ delta) < tolerance:
-            break
-    H, _, chi2 = _normal_equations(pose, pa, ca, pb, cb)
-    cov = np.linalg.inv(H)
+    try:
+        for it in range(1, max_iterations + 1):
+            H, g, _ = _normal_equations(pose, pa, ca, pb, cb)
+            delta = -np.linalg.solve(H, g)
+            step = expmap(delta)
+            R = rot(pose[2])
+            pose = np.array([*(pose[:2] + R @ step[:2]), wrap_angle(pose[2] + step[2])])
+            if float(delta @ delta) < tolerance:
+                break
+        H, _, chi2 = _normal_equations(pose, pa, ca, pb, cb)
+        cov = np.linalg.inv(H)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(
+            f"align_trees: degenerate geometry: the normal equations of the {k} trees are singular "
+            f"({exc}); the trees (nearly) coincide and do not fix the pose"
+        ) from None
     cov = 0.5 * (cov + cov.T)
+    if not (np.isfinite(pose).all() and np.isfinite(cov).all() and np.isfinite(chi2)):
+        raise ValueError(
+            f"align_trees: degenerate geometry: the solution of the {k} trees is not finite "
+            "(the trees nearly coincide and do not fix the pose)"
+        )
     return Alignment(pose=pose, covariance=cov, chi2=chi2, count=k, iterations=it)

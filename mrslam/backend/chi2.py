@@ -11,9 +11,12 @@ Pure Python; no gtsam.
 from __future__ import annotations
 
 import math
+import numbers
 from functools import lru_cache
 
-__all__ = ["chi2_cdf", "chi2_quantile"]
+from ..checks import is_finite_real, is_integer, shown
+
+__all__ = ["chi2_cdf", "chi2_quantile", "MAX_DOF"]
 
 _EPS = 1e-15
 _MAX_TERMS = 10_000
@@ -55,33 +58,86 @@ def _gamma_p(a: float, x: float) -> float:
     return max(0.0, 1.0 - math.exp(log_prefactor) * h)
 
 
+#: Largest number of degrees of freedom taken: up to it the series and the continued
+#: fraction converge within their term limit (the CDF agrees with the Wilson–Hilferty
+#: approximation to 1e-8 at 10**6 dof; at 10**7 it is off by 4e-6, at 10**8 by 0.08).
+MAX_DOF = 10**6
+
+
+def _check_dof(dof: object, where: str) -> int:
+    """``dof`` as an int if it is an integer in [1, :data:`MAX_DOF`] (not a bool, not a float)."""
+    if not is_integer(dof) or not 1 <= dof <= MAX_DOF:
+        raise ValueError(f"{where}: dof must be a positive integer (at most {MAX_DOF:,}; not a bool), got {shown(dof)}")
+    return int(dof)
+
+
 def chi2_cdf(x: float, dof: int) -> float:
     """Probability that a χ² variable with ``dof`` degrees of freedom is at most ``x``.
+
+    Parameters
+    ----------
+    x : float
+        A real number (Python or numpy; not a bool, not NaN): ``inf`` gives
+        1, anything <= 0 (``-inf`` too) gives 0.
+    dof : int
+        Degrees of freedom: an integer in [1, :data:`MAX_DOF`] (numpy
+        integers too; not a bool, not a float such as ``3.0``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        ``x`` is NaN or not a real number, or ``dof`` is not a positive
+        integer (NaN has no probability: it is refused, not returned).
 
     Examples
     --------
     >>> round(chi2_cdf(11.344866730144373, 3), 6)
     0.99
+    >>> chi2_cdf(float("inf"), 3), chi2_cdf(-1.0, 3)
+    (1.0, 0.0)
+    >>> chi2_cdf(float("nan"), 3)
+    Traceback (most recent call last):
+    ...
+    ValueError: chi2_cdf: x must be a real number (not NaN), got nan (float)
     """
-    if dof < 1:
-        raise ValueError(f"chi2_cdf: dof must be a positive integer, got {dof}")
-    return _gamma_p(dof / 2.0, max(0.0, float(x)) / 2.0)
+    dof = _check_dof(dof, "chi2_cdf")
+    xf = math.nan
+    if isinstance(x, numbers.Real) and not isinstance(x, bool):  # numpy's bool is no numbers.Real
+        try:
+            xf = float(x)
+        except OverflowError:  # an int beyond float range
+            xf = math.inf if x > 0 else -math.inf
+    if math.isnan(xf):
+        raise ValueError(f"chi2_cdf: x must be a real number (not NaN), got {shown(x)}")
+    if xf == math.inf:
+        return 1.0
+    return _gamma_p(dof / 2.0, max(0.0, xf) / 2.0)
 
 
-@lru_cache(maxsize=256)
 def chi2_quantile(confidence: float, dof: int) -> float:
     """The χ² bound ``x`` with ``P(X <= x) = confidence`` for ``dof`` degrees of freedom.
 
     Parameters
     ----------
     confidence : float
-        In (0, 1), e.g. 0.99.
+        In (0, 1), e.g. 0.99: a real number (not a bool).
     dof : int
-        Degrees of freedom (3 for a Pose2 innovation).
+        Degrees of freedom (3 for a Pose2 innovation): an integer in
+        [1, :data:`MAX_DOF`] (numpy integers too; not a bool, not a float).
 
     Returns
     -------
     float
+
+    Raises
+    ------
+    ValueError
+        ``confidence`` is not a real number in (0, 1), or ``dof`` is not a
+        positive integer.
 
     Examples
     --------
@@ -89,16 +145,24 @@ def chi2_quantile(confidence: float, dof: int) -> float:
     11.3449
     >>> round(chi2_quantile(0.95, 2), 4)
     5.9915
+    >>> chi2_quantile(0.9, True)
+    Traceback (most recent call last):
+    ...
+    ValueError: chi2_quantile: dof must be a positive integer (at most 1,000,000; not a bool), got True (bool)
 
     Notes
     -----
     Bisection to 1e-12 relative width on the CDF, about 60 CDF evaluations;
-    results are cached.
+    results are cached (after the arguments are checked: the cache takes
+    ``True`` for ``1`` and ``3.0`` for ``3``).
     """
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"chi2_quantile: confidence must be in (0, 1), got {confidence}")
-    if int(dof) != dof or dof < 1:
-        raise ValueError(f"chi2_quantile: dof must be a positive integer, got {dof}")
+    if not is_finite_real(confidence) or not 0.0 < confidence < 1.0:
+        raise ValueError(f"chi2_quantile: confidence must be in (0, 1), got {shown(confidence)}")
+    return _quantile(float(confidence), _check_dof(dof, "chi2_quantile"))
+
+
+@lru_cache(maxsize=256)
+def _quantile(confidence: float, dof: int) -> float:
     lo, hi = 0.0, max(1.0, 2.0 * dof)
     while chi2_cdf(hi, dof) < confidence:
         hi *= 2.0

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..checks import is_integer, shown
 from ..errors import DataError
 from . import se2
 
@@ -36,10 +37,68 @@ OBSERVATION_DTYPE = np.dtype(
 )
 
 
+#: Relative tolerance of the odometry covariances' symmetry test (as :func:`mrslam.backend.factors.check_covariance`).
+SYMMETRY_RTOL = 1e-9
+
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
+
 def _frozen(a, dtype=None) -> np.ndarray:
     a = np.array(a, dtype=dtype, copy=True)
     a.setflags(write=False)
     return a
+
+
+def _as_array(values: object, where: str, what: str) -> np.ndarray:
+    """``values`` as an array; a ragged or otherwise unreadable one is a DataError naming ``what``."""
+    try:
+        return np.asarray(values)
+    except (ValueError, TypeError) as exc:  # ragged nested lists, ...
+        raise DataError(f"{where}: {what} is not an array of numbers: {exc}") from None
+
+
+def _integer_column(values: object, where: str, what: str) -> np.ndarray:
+    """A 1-D column of integer ids as int64: an integer dtype (not bool, not float), or Python ints.
+
+    Nothing is rounded or wrapped: ``0.7`` is no id (numpy would make it 0), NaN is
+    none (numpy would make it -2**63), ``2**70`` does not fit int64. An empty column
+    of any numeric dtype (``np.asarray([])`` is float) is an empty int64 column.
+    """
+    a = _as_array(values, where, what)
+    if a.ndim != 1:
+        raise DataError(f"{where}: {what} must be a 1-D array, got shape {a.shape}")
+    if a.size == 0 and a.dtype.kind in "iuf":
+        return np.zeros(0, dtype=np.int64)
+    if a.dtype.kind == "O":  # Python ints beyond int64 (or anything else) make an object array
+        for v in a:
+            if not is_integer(v):
+                raise DataError(f"{where}: {what} must be integers, got {shown(v)}")
+            if not -_INT64_MAX - 1 <= v <= _INT64_MAX:
+                raise DataError(f"{where}: {what} must fit a 64-bit integer, got {int(v)}")
+        return a.astype(np.int64)
+    if a.dtype.kind not in "iu":
+        fractional = a[~(np.isfinite(a) & (a == np.floor(a)))] if a.dtype.kind == "f" else a  # 1.0 is refused too
+        bad = fractional[0] if len(fractional) else a[0]
+        raise DataError(
+            f"{where}: {what} must be integers (an integer dtype), got dtype {a.dtype} (e.g. {shown(bad.item())})"
+        )
+    if a.dtype.kind == "u" and a.size and int(a.max()) > _INT64_MAX:
+        raise DataError(f"{where}: {what} must fit a 64-bit integer, got {int(a.max())}")
+    return a.astype(np.int64)
+
+
+def _real_array(values: object, where: str, what: str, shape: tuple[int, ...], why: str = "") -> np.ndarray:
+    """``values`` as a float array of exactly ``shape`` (-1: any length): real numbers, not bools or text.
+
+    Nothing is reshaped: a ``(3, 2)`` array is not read as two rows of three numbers.
+    """
+    a = _as_array(values, where, what)
+    if a.ndim != len(shape) or any(want not in (-1, got) for want, got in zip(shape, a.shape)):
+        expected = "(" + ", ".join("m" if d == -1 else str(d) for d in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise DataError(f"{where}: {what} must have shape {expected}{why}, got {a.shape}")
+    if a.dtype.kind not in "iuf":
+        raise DataError(f"{where}: {what} must be real numbers, got dtype {a.dtype}")
+    return a.astype(float)
 
 
 def make_observations(
@@ -52,16 +111,40 @@ def make_observations(
 ) -> np.ndarray:
     """Build an :data:`OBSERVATION_DTYPE` record array from equal-length columns.
 
+    Parameters
+    ----------
+    pose, tree : array_like of int, shape (m,)
+        Pose indices and tree ids: integers (an integer dtype or Python ints;
+        not bools, not floats: ``0.7`` is no index). An empty column may be
+        ``[]`` (a float array to numpy).
+    bearing, range_, bearing_sigma, range_sigma : array_like of float, shape (m,)
+        Real numbers (their values are checked by :class:`Dataset`).
+
+    Raises
+    ------
+    DataError
+        (a ValueError) A column that is not 1-D, an id column that is not
+        integers (or does not fit int64), a value column that is not real
+        numbers, or columns of different lengths; the message names the column.
+
     Examples
     --------
     >>> obs = make_observations([0], [7], [0.1], [10.0], [0.01], [0.1])
     >>> int(obs["tree"][0]), float(obs["range"][0])
     (7, 10.0)
+    >>> make_observations([0.7], [9], [0.0], [5.0], [0.01], [0.1])
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.DataError: make_observations: pose must be integers (an integer dtype), got dtype float64 (e.g. 0.7 ...)
     """
-    cols = [np.asarray(c).reshape(-1) for c in (pose, tree, bearing, range_, bearing_sigma, range_sigma)]
+    where = "make_observations"
+    names = ("pose", "tree", "bearing", "range", "bearing_sigma", "range_sigma")
+    given = (pose, tree, bearing, range_, bearing_sigma, range_sigma)
+    cols = [_integer_column(c, where, name) for name, c in zip(names[:2], given[:2])]
+    cols += [_real_array(c, where, name, (-1,)) for name, c in zip(names[2:], given[2:])]
     n = len(cols[0])
     if any(len(c) != n for c in cols):
-        raise ValueError(f"observation columns differ in length: {[len(c) for c in cols]}")
+        raise DataError(f"{where}: observation columns differ in length: {dict(zip(names, map(len, cols)))}")
     out = np.empty(n, dtype=OBSERVATION_DTYPE)
     for name, col in zip(OBSERVATION_DTYPE.names, cols):  # type: ignore[arg-type]  # a structured dtype: names is set
         out[name] = col
@@ -72,7 +155,8 @@ def make_observations(
 class Dataset:
     """One robot's run: a chain of poses linked by odometry, and tree sightings.
 
-    Arrays are read-only. Pose ``i`` and pose ``i + 1`` are linked by
+    Arrays are read-only (in a copy made by ``pickle`` or ``copy.deepcopy``
+    too: one is rebuilt, and checked, by the constructor). Pose ``i`` and pose ``i + 1`` are linked by
     ``odometry[i]`` (the pose of ``i + 1`` in the frame of ``i``, as in a
     ``BetweenFactorPose2``), with covariance ``odometry_covariances[i]`` in
     gtsam's Pose2 tangent order (x, y, theta).
@@ -91,6 +175,18 @@ class Dataset:
         Covariance of each odometry step.
     observations : numpy.ndarray, shape (m,), dtype :data:`OBSERVATION_DTYPE`
         Tree observations sorted by pose index (known data association).
+
+    Raises
+    ------
+    DataError
+        (a ValueError) Naming the data set and the field at fault: an array
+        of the wrong shape (nothing is reshaped), pose ids that are not
+        unique integers (an integer dtype: not floats, not bools) fitting
+        int64, fewer than 2 poses, non-finite odometry, an odometry
+        covariance that is not symmetric (to a relative 1e-9: gtsam reads
+        the raw matrix) or not positive definite (naming the step), or
+        observations with an index outside the run, a tree id outside
+        [0, 2**56), or non-finite or non-positive values.
 
     Examples
     --------
@@ -114,21 +210,19 @@ class Dataset:
     observations: np.ndarray
 
     def __post_init__(self) -> None:
-        pose_ids = _frozen(self.pose_ids, np.int64).reshape(-1)
-        odometry = _frozen(np.asarray(self.odometry, dtype=float).reshape(-1, 3))
-        covs = _frozen(np.asarray(self.odometry_covariances, dtype=float).reshape(-1, 3, 3))
-        obs = np.asarray(self.observations)
-        if obs.dtype != OBSERVATION_DTYPE:
-            raise DataError(f"{self.name}: observations must have dtype OBSERVATION_DTYPE, got {obs.dtype}")
-        n = len(pose_ids)
         where = f"data set {self.name!r} ({self.source})"
+        pose_ids = _integer_column(self.pose_ids, where, "pose_ids")
+        n = len(pose_ids)
         if n < 2:
             raise DataError(f"{where}: needs at least 2 poses, got {n}")
-        if len(odometry) != n - 1 or len(covs) != n - 1:
-            raise DataError(
-                f"{where}: {n} poses need {n - 1} odometry steps and covariances, "
-                f"got {len(odometry)} and {len(covs)}"
-            )
+        why = f" ({n} poses: {n - 1} odometry steps)"
+        odometry = _real_array(self.odometry, where, "odometry", (n - 1, 3), why)
+        covs = _real_array(self.odometry_covariances, where, "odometry_covariances", (n - 1, 3, 3), why)
+        obs = np.asarray(self.observations)
+        if obs.dtype != OBSERVATION_DTYPE:
+            raise DataError(f"{where}: observations must have dtype OBSERVATION_DTYPE, got {obs.dtype}")
+        if obs.ndim != 1:
+            raise DataError(f"{where}: observations must be a 1-D record array, got shape {obs.shape}")
         if len(np.unique(pose_ids)) != n:
             raise DataError(f"{where}: pose ids are not unique")
         if len(obs) and (obs["pose"].min() < 0 or obs["pose"].max() >= n):
@@ -138,9 +232,24 @@ class Dataset:
             raise DataError(f"{where}: tree ids must be in [0, 2**56) (gtsam Symbol indices), got {int(bad)}")
         if not np.all(np.isfinite(odometry)) or not np.all(np.isfinite(covs)):
             raise DataError(f"{where}: odometry and its covariances must be finite")
-        if n > 1 and np.linalg.eigvalsh(0.5 * (covs + covs.transpose(0, 2, 1)))[:, 0].min() <= 0.0:
-            bad = int(np.flatnonzero(np.linalg.eigvalsh(0.5 * (covs + covs.transpose(0, 2, 1)))[:, 0] <= 0.0)[0])
-            raise DataError(f"{where}: odometry covariance {bad} is not positive definite")
+        covs_t = covs.transpose(0, 2, 1)
+        # gtsam reads the raw matrix (not its symmetric part): refuse one that is not symmetric,
+        # to the relative tolerance of mrslam.backend.factors.check_covariance
+        scale = np.maximum(1e-300, np.abs(covs).reshape(n - 1, -1).max(axis=1))[:, None, None]
+        asymmetric = ~(np.abs(covs - covs_t) <= SYMMETRY_RTOL * np.abs(covs_t) + 1e-12 * scale).all(axis=(1, 2))
+        if asymmetric.any():
+            bad = int(np.flatnonzero(asymmetric)[0])
+            raise DataError(
+                f"{where}: odometry covariance {bad} (the step from pose id {int(pose_ids[bad])} to "
+                f"{int(pose_ids[bad + 1])}) is not symmetric: {covs[bad].tolist()}"
+            )
+        smallest = np.linalg.eigvalsh(0.5 * (covs + covs_t))[:, 0]
+        if smallest.min() <= 0.0:
+            bad = int(np.flatnonzero(smallest <= 0.0)[0])
+            raise DataError(
+                f"{where}: odometry covariance {bad} (the step from pose id {int(pose_ids[bad])} to "
+                f"{int(pose_ids[bad + 1])}) is not positive definite"
+            )
         if len(obs):
             for col in ("bearing", "range", "bearing_sigma", "range_sigma"):
                 if not np.all(np.isfinite(obs[col])):
@@ -151,11 +260,16 @@ class Dataset:
         if len(obs) and np.any(np.diff(obs["pose"]) < 0):
             order = np.argsort(obs["pose"], kind="stable")
             obs = obs[order]
-        obs = _frozen(obs)
-        object.__setattr__(self, "pose_ids", pose_ids)
-        object.__setattr__(self, "odometry", odometry)
-        object.__setattr__(self, "odometry_covariances", covs)
-        object.__setattr__(self, "observations", obs)
+        object.__setattr__(self, "pose_ids", _frozen(pose_ids))
+        object.__setattr__(self, "odometry", _frozen(odometry))
+        object.__setattr__(self, "odometry_covariances", _frozen(covs))
+        object.__setattr__(self, "observations", _frozen(obs))
+
+    def __reduce__(self):
+        # pickle and deepcopy rebuild through the constructor, so the copy's arrays are
+        # read-only too (the arrays pickle gives back are writable), as the report types do
+        return (type(self), (self.name, self.source, self.pose_ids, self.odometry, self.odometry_covariances,
+                             self.observations))
 
     @property
     def num_poses(self) -> int:

@@ -3,7 +3,7 @@
 The data-set layer stays free of gtsam (gtsam is touched only where factor
 graphs are solved, :mod:`mrslam.localmap`), so the little SE(2) algebra it
 needs lives here. Conventions match ``gtsam.Pose2``: a pose is
-``(x, y, theta)``; ``compose(aTb, bTc) = aTc``; ``expmap`` is the Pose2
+``(x, y, theta)`` with ``theta`` in ``(-pi, pi]``; ``compose(aTb, bTc) = aTc``; ``expmap`` is the Pose2
 exponential, so ``compose(T, expmap(xi))`` perturbs ``T`` in its own frame,
 which is how gtsam's ``BetweenFactorPose2`` reads its noise.
 """
@@ -17,14 +17,22 @@ __all__ = ["wrap_angle", "compose", "between", "expmap", "logmap", "dead_reckon"
 
 
 def wrap_angle(theta: npt.ArrayLike) -> np.ndarray:
-    """Wrap angles to ``[-pi, pi)``.
+    """Wrap angles to ``(-pi, pi]``: a half turn is ``+pi``, as ``gtsam.Pose2`` gives it
+    (``Pose2(0, 0, pi/2).compose(Pose2(0, 0, pi/2)).theta()`` is ``+pi``) and as
+    :func:`mrslam.backend.se2.wrap_angle` does.
+
+    Every other angle gets the same bits as ``(theta + pi) % (2 pi) - pi``
+    (the ``[-pi, pi)`` wrap this module used before): only ``-pi`` becomes ``+pi``.
 
     Examples
     --------
     >>> round(float(wrap_angle(3 * np.pi / 2)), 6)
     -1.570796
+    >>> float(wrap_angle(-np.pi)), float(wrap_angle(np.pi)), float(wrap_angle(3 * np.pi))
+    (3.141592653589793, 3.141592653589793, 3.141592653589793)
     """
-    return (np.asarray(theta, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    w = (np.asarray(theta, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)[()]  # [()]: a scalar for a scalar, as before
 
 
 def compose(a: npt.ArrayLike, b: npt.ArrayLike) -> np.ndarray:
