@@ -38,3 +38,17 @@ def chain(b: CycleBasis, keys, weights, root=True) -> None:
         b.add_node(keys[0])
     for p, k, w in zip(keys, keys[1:], weights):
         b.add_node(k, parent=p, weight=w)
+
+
+def three_routes(W: float) -> CycleBasis:
+    """Three A–B routes of W + 2, W + 1 and W (two branches each half): a minimum basis
+    keeps the two lightest cycles, 2W + 1 and 2W + 2 (4W + 3 in all), however large W is."""
+    b = CycleBasis()
+    b.add_node("A")
+    b.add_node("x3", parent="A", weight=(W + 2) / 2)
+    b.add_node("B", parent="x3", weight=(W + 2) / 2)
+    b.add_node("x2", parent="A", weight=(W + 1) / 2)
+    b.add_edge("x2", "B", (W + 1) / 2)
+    b.add_node("x1", parent="A", weight=W / 2)
+    b.add_edge("x1", "B", W / 2)
+    return b

@@ -21,7 +21,7 @@ from hypothesis import HealthCheck, event, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
-from mcb_helpers import chain, gf2_rank, nx_mcb_weight
+from mcb_helpers import chain, gf2_rank, nx_mcb_weight, three_routes
 
 from mrslam.errors import MrslamError
 from mrslam.mcb import CycleBasis, depina
@@ -782,14 +782,7 @@ def test_regression_weights_apart_by_more_than_the_tolerance_are_not_ties(W):
     # three A-B routes of W+2, W+1 and W (halves): the basis must keep the two lightest
     # cycles (2W+1, 2W+2), 4W+3 in all; with a relative tolerance of 1e-9 the update
     # took 1e-10-close weights for ties and kept 4W+4, depina the true 4W+3
-    b = CycleBasis()
-    b.add_node("A")
-    b.add_node("x3", parent="A", weight=(W + 2) / 2)
-    b.add_node("B", parent="x3", weight=(W + 2) / 2)
-    b.add_node("x2", parent="A", weight=(W + 1) / 2)
-    b.add_edge("x2", "B", (W + 1) / 2)
-    b.add_node("x1", parent="A", weight=W / 2)
-    b.add_edge("x1", "B", W / 2)
+    b = three_routes(W)
     b.check()
     assert b.weight() == 4 * W + 3 == sum(c.weight for c in depina(b.graph()))
     assert sorted(c.weight for c in b.cycles()) == [2 * W + 1, 2 * W + 2]

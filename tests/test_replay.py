@@ -131,20 +131,12 @@ def test_verify_basis_flags_a_basis_heavier_than_the_minimum_by_1e_10(monkeypatc
     # minimum in 4e10; verify's own rel_tol of 1e-9 passed it too
     from types import SimpleNamespace
 
+    from mcb_helpers import three_routes
     from mrslam.mcb import CycleBasis, _search, basis as basis_module
     from mrslam.runner import verify_basis
 
     def build() -> CycleBasis:
-        W = 1e10
-        b = CycleBasis()
-        b.add_node("A")
-        b.add_node("x3", parent="A", weight=(W + 2) / 2)
-        b.add_node("B", parent="x3", weight=(W + 2) / 2)
-        b.add_node("x2", parent="A", weight=(W + 1) / 2)
-        b.add_edge("x2", "B", (W + 1) / 2)
-        b.add_node("x1", parent="A", weight=W / 2)
-        b.add_edge("x1", "B", W / 2)
-        return b
+        return three_routes(1e10)
 
     assert verify_basis(SimpleNamespace(basis=build())) == (True, True)
     monkeypatch.setattr(basis_module, "REL_TOL", 1e-9)
