@@ -23,7 +23,7 @@ def script(name, *args, cwd) -> subprocess.CompletedProcess:
 
 
 NAMES = ["bench_mcb.py", "bench_regional.py", "bench_localmaps.py", "bench_viewer.py", "calibrate_odometry.py",
-         "study_cycleset_radius.py"]
+         "study_cycleset_radius.py", "study_covariance_bounds.py"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -58,6 +58,8 @@ def test_help_explains_every_option(name, tmp_path):
         ("calibrate_odometry.py", ["--scales", "-1"], "--scales"),
         ("study_cycleset_radius.py", ["--sizes", "10"], "at least 50"),
         ("study_cycleset_radius.py", ["--updates", "0"], "--updates"),
+        ("study_covariance_bounds.py", ["--seconds", "-1"], "--seconds"),
+        ("study_covariance_bounds.py", ["--bounds", "1e-8", "x", "1e6"], "--bounds"),
         ("calibrate_odometry.py", ["nosuch.toml"], "configuration file not found"),
     ],
 )
