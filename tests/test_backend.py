@@ -506,8 +506,8 @@ _EDGE3 = [np.diag([factors.MIN_VARIANCE, 1e-3, factors.MIN_VARIANCE * factors.MA
 @settings(max_examples=400, deadline=None)
 @given(cov3())
 def test_a_pose_factor_accepts_exactly_what_check_conditioning_accepts(c):
-    # PoseFactor has a quick pure-float test of its covariance (numpy's checks cost 60 µs a factor);
-    # it must never accept what check_conditioning (check_covariance, for a prior) refuses
+    # PoseFactor judges its covariance as check_conditioning does (check_covariance, for a
+    # prior): it must accept exactly what they accept
     for m in [c, *_EDGE3]:
         assert _accepts(lambda m: PoseFactor("loop", 1, 2, np.zeros(3), m), m) == _accepts(factors.check_conditioning, m)
         assert _accepts(lambda m: PoseFactor("prior", 1, None, np.zeros(3), m), m) == _accepts(check_covariance, m)

@@ -182,51 +182,6 @@ def well_conditioned(covs: object) -> np.ndarray:
     return finite & symmetric & bounded
 
 
-#: The quick test of a factor's covariance answers only below this bound on the
-#: condition number (and half ``MAX_CONDITION``); above it the exact check decides.
-_QUICK_CONDITION = min(5e7, 0.5 * MAX_CONDITION)
-
-
-def _surely_acceptable(c: list[list[float]], prior: bool) -> bool:
-    """True only if :func:`check_conditioning` (``prior``: :func:`check_covariance`) accepts
-    the 3x3 ``c``: a few µs of float arithmetic instead of numpy's tens.
-
-    False means "not sure": the exact check then decides (and says why). A True
-    needs margins of 2 on every bound, from the pivots of the symmetric part
-    (all positive: positive definite) and ``det``/``tr`` bounds of its eigenvalues:
-    ``λmax <= tr``, ``λmin >= 4 det / tr²``, so ``κ <= tr³ / (4 det)``. That
-    bound on κ also bounds the rounding of ``det`` and of numpy's eigenvalues
-    far below the margins.
-    """
-    (a, d1, e1), (d2, b, g1), (e2, g2, f) = c
-    if not math.isfinite(a + d1 + e1 + d2 + b + g1 + e2 + g2 + f):  # a NaN or an inf (or a huge sum: not sure)
-        return False
-    if d1 == d2 and e1 == e2 and g1 == g2:  # the common case, exactly symmetric
-        d, e, g = d1, e1, g1
-    else:  # half of check_covariance's tolerance, either way round; its scale is the largest |entry|,
-        # the largest diagonal one if c is positive definite (if not, the pivots below say so)
-        atol = 0.5e-12 * max(1e-300, abs(a), abs(b), abs(f))
-        if not (abs(d1 - d2) <= atol + 0.5e-9 * min(abs(d1), abs(d2))
-                and abs(e1 - e2) <= atol + 0.5e-9 * min(abs(e1), abs(e2))
-                and abs(g1 - g2) <= atol + 0.5e-9 * min(abs(g1), abs(g2))):
-            return False
-        d, e, g = 0.5 * d1 + 0.5 * d2, 0.5 * e1 + 0.5 * e2, 0.5 * g1 + 0.5 * g2  # as _symmetric_part
-    tr = a + b + f
-    if not (a > 0 and 1e-90 <= tr <= 1e90):  # no over- or underflow below
-        return False
-    p2 = b - d * d / a
-    if not p2 > 0:
-        return False
-    m = g - d * e / a
-    p3 = f - e * e / a - m * m / p2
-    if not p3 > 0:
-        return False
-    det = a * p2 * p3
-    if not tr * tr * tr <= 4.0 * det * _QUICK_CONDITION:
-        return False
-    return prior or (tr <= 0.5 * MAX_VARIANCE and 4.0 * det >= 2.0 * MIN_VARIANCE * tr * tr)
-
-
 def _frozen(value: object, shape: tuple[int, ...], name: str, where: Any) -> np.ndarray:
     """A read-only float copy of ``value``, an array of real numbers of ``shape``."""
     try:
@@ -306,7 +261,7 @@ class PoseFactor:
     covariance: np.ndarray
 
     def __post_init__(self) -> None:
-        # built for every factor: the checks are cheap (a few µs; see _surely_acceptable)
+        # built for every factor: about 30 µs, most of it check_conditioning's
         kind, a, b = self.kind, self.a, self.b
         where = self._where
         if kind not in FACTOR_KINDS:  # a tuple: an unhashable kind compares unequal, no TypeError
@@ -332,8 +287,7 @@ class PoseFactor:
         if not (math.isfinite(z[0]) and math.isfinite(z[1]) and math.isfinite(z[2])):
             raise ValueError(f"{where()}: measured is not finite: {z}")
         cov = _frozen(self.covariance, (3, 3), "covariance", where)
-        if not _surely_acceptable(cov.tolist(), kind == "prior"):
-            (check_covariance if kind == "prior" else check_conditioning)(cov, (3, 3), f"{where()}: covariance")
+        (check_covariance if kind == "prior" else check_conditioning)(cov, (3, 3), f"{where()}: covariance")
         object.__setattr__(self, "measured", measured)
         object.__setattr__(self, "covariance", cov)
 
