@@ -21,7 +21,7 @@ from typing import TypeGuard
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown"]
+__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric"]
 
 
 def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -113,3 +113,22 @@ def shown(value: object) -> str:
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({type(value).__name__})"
+
+
+def symmetric(matrices: object) -> np.ndarray:
+    """One verdict per matrix of a finite stack ``(k, n, n)``: symmetric to a relative 1e-9.
+
+    Matrix by matrix what ``np.allclose(c, c.T, rtol=1e-9, atol=1e-12 * max|c|)``
+    says: the covariance checks' symmetry rule (``mrslam.backend.factors``,
+    ``mrslam.datasets.Dataset``), vectorised.
+
+    Examples
+    --------
+    >>> symmetric([[[1.0, 0.5], [0.5, 1.0]], [[1.0, 0.5], [-0.5, 1.0]]]).tolist()
+    [True, False]
+    """
+    c = np.asarray(matrices, dtype=float)
+    k, n = len(c), c.shape[-1]
+    cT = np.swapaxes(c, -1, -2)
+    scale = np.maximum(1e-300, np.abs(c).reshape(k, n * n).max(axis=1, initial=0.0))[:, None, None]
+    return (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, n * n).all(axis=1)

@@ -15,7 +15,7 @@ from typing import Any, Hashable, Literal
 
 import numpy as np
 
-from ..checks import shown
+from ..checks import shown, symmetric
 
 __all__ = [
     "PoseFactor",
@@ -60,8 +60,7 @@ def _checked_matrix(cov: object, shape: tuple[int, int], what: str) -> np.ndarra
         raise ValueError(f"{what} has shape {c.shape}, expected {shape}")
     if not np.isfinite(c).all():
         raise ValueError(f"{what} has non-finite entries")
-    scale = max(1e-300, float(np.abs(c).max()))
-    if not np.allclose(c, c.T, rtol=1e-9, atol=1e-12 * scale):
+    if not symmetric(c[None])[0]:
         raise ValueError(f"{what} is not symmetric")
     return c
 
@@ -171,15 +170,11 @@ def well_conditioned(covs: object) -> np.ndarray:
     flat = c.reshape(k, n * n)
     finite = np.isfinite(flat).all(axis=1)
     c = np.where(finite[:, None, None], c, 1.0)
-    cT = np.swapaxes(c, 1, 2)
-    # as check_covariance: np.allclose(c, cᵀ, rtol=1e-9, atol=1e-12 * scale)
-    scale = np.maximum(1e-300, np.abs(c).reshape(k, n * n).max(axis=1, initial=0.0))[:, None, None]
-    symmetric = (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, n * n).all(axis=1)
     eig = np.linalg.eigvalsh(_symmetric_part(c))
     lo, hi = eig[:, 0], eig[:, -1]
     with np.errstate(over="ignore"):  # MAX_CONDITION * lo may be inf, as in check_conditioning's floats
         bounded = (lo > 0) & (lo >= MIN_VARIANCE) & (hi <= MAX_VARIANCE) & (hi <= MAX_CONDITION * lo)
-    return finite & symmetric & bounded
+    return finite & symmetric(c) & bounded
 
 
 def _frozen(value: object, shape: tuple[int, ...], name: str, where: Any) -> np.ndarray:

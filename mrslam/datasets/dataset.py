@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ..checks import is_integer, shown
+from ..checks import is_integer, shown, symmetric
 from ..errors import DataError
 from . import se2
 
@@ -36,9 +36,6 @@ OBSERVATION_DTYPE = np.dtype(
     ]
 )
 
-
-#: Relative tolerance of the odometry covariances' symmetry test (as :func:`mrslam.backend.factors.check_covariance`).
-SYMMETRY_RTOL = 1e-9
 
 _INT64_MAX = int(np.iinfo(np.int64).max)
 
@@ -234,9 +231,8 @@ class Dataset:
             raise DataError(f"{where}: odometry and its covariances must be finite")
         covs_t = covs.transpose(0, 2, 1)
         # gtsam reads the raw matrix (not its symmetric part): refuse one that is not symmetric,
-        # to the relative tolerance of mrslam.backend.factors.check_covariance
-        scale = np.maximum(1e-300, np.abs(covs).reshape(n - 1, -1).max(axis=1))[:, None, None]
-        asymmetric = ~(np.abs(covs - covs_t) <= SYMMETRY_RTOL * np.abs(covs_t) + 1e-12 * scale).all(axis=(1, 2))
+        # by the rule of mrslam.backend.factors.check_covariance
+        asymmetric = ~symmetric(covs)
         if asymmetric.any():
             bad = int(np.flatnonzero(asymmetric)[0])
             raise DataError(
