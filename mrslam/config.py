@@ -158,6 +158,17 @@ class _Rule:
     ok: Callable[[Any], bool]
     text: str  # what ``ok`` asks, as in "must be >= 2"
 
+    @property
+    def what(self) -> str:
+        """What a value must be before its range is asked: "an integer" or "a finite real number"."""
+        return "an integer" if self.kind is int else "a finite real number"
+
+    def convert(self, value: object) -> int | float | None:
+        """``value`` as this rule's kind (an integer: not a bool, not 2.7; a float: finite), or None."""
+        if self.kind is int:
+            return int(value) if is_integer(value) else None
+        return float(value) if is_finite_real(value) else None
+
 
 #: The numbers :class:`mrslam.manager.MapManager` reads, by section: one rule each,
 #: checked by the loader (the sections' ``_validate``) and by :func:`read_setting`
@@ -477,16 +488,9 @@ def read_setting(section: Any, name: str, key: str) -> int | float:
     rule = _SETTING_RULES[name][key]
     default = _SECTION_DEFAULTS[name][key]
     value = getattr(section, key, default) if section is not None else default
-    v: int | float | None
-    if rule.kind is int:
-        ok_type = is_integer(value)
-        v = int(value) if ok_type else None
-    else:
-        ok_type = is_finite_real(value)
-        v = float(value) if ok_type else None
+    v = rule.convert(value)
     if v is None:
-        what = "an integer" if rule.kind is int else "a finite real number"
-        raise ConfigError(f"[{name}] {key} must be {what}, got {value!r}")
+        raise ConfigError(f"[{name}] {key} must be {rule.what}, got {value!r}")
     if not rule.ok(v):
         raise ConfigError(f"[{name}] {key} {rule.text}, got {value!r}")
     return v

@@ -20,7 +20,7 @@ from typing import Any, Container, Hashable, Iterable, Mapping, NoReturn, Sequen
 import gtsam
 import numpy as np
 
-from ..checks import is_finite_real, is_integer, shown
+from ..checks import is_integer, shown
 from ..config import _SETTING_RULES
 from ..errors import first_paragraph
 from .factors import PoseFactor, _symmetric_part
@@ -97,18 +97,10 @@ def _solver_setting(value: object, name: str) -> Any:
     """``value`` of :class:`IncrementalSolver`'s argument ``name``, checked by the rule the
     manager applies to ``[solver] name`` (``mrslam.config._SETTING_RULES``)."""
     rule = _SETTING_RULES["solver"][name]
-    v: int | float
-    if rule.kind is int:
-        if not is_integer(value):
-            raise TypeError(f"IncrementalSolver: {name} must be an integer, got {shown(value)}")
-        v = int(value)
-    else:
-        if not is_finite_real(value):
-            real = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-            raise (ValueError if real else TypeError)(
-                f"IncrementalSolver: {name} must be a finite real number, got {shown(value)}"
-            )
-        v = float(value)
+    v = rule.convert(value)
+    if v is None:  # a NaN or an inf is a real number of the wrong value; 2.7 for an int is the wrong type
+        real = rule.kind is float and isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+        raise (ValueError if real else TypeError)(f"IncrementalSolver: {name} must be {rule.what}, got {shown(value)}")
     if not rule.ok(v):
         raise ValueError(f"IncrementalSolver: {name} {rule.text}, got {value!r}")
     return v
