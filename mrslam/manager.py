@@ -43,7 +43,7 @@ import math
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Literal, Mapping, cast
+from typing import Any, Iterable, Iterator, Literal, Mapping, cast
 
 import gtsam
 import networkx as nx
@@ -106,9 +106,19 @@ class _Pair:
 _Kind = Literal["same-graph", "cross-graph"]
 
 
-def _gtsam_failure(e: BaseException) -> bool:
-    """gtsam's C++ exceptions arrive as plain RuntimeError; a subclass (RecursionError, ...) is a bug."""
-    return type(e) is RuntimeError
+@contextlib.contextmanager
+def _blamed_on(a: MapKey, b: MapKey) -> Iterator[None]:
+    """gtsam failing in the block rejects candidate a–b: it becomes :class:`_Unsolvable`.
+
+    gtsam's C++ exceptions arrive as plain RuntimeError; a subclass (RecursionError,
+    ...) is a bug and goes on as it is.
+    """
+    try:
+        yield
+    except RuntimeError as e:
+        if type(e) is not RuntimeError:
+            raise
+        raise _Unsolvable((a, b), _cause(e)) from e
 
 
 class _Unsolvable(Exception):
@@ -793,25 +803,24 @@ class MapManager:
     # ------------------------------------------------------------- decisions
     def _consider(self, a, b, shared, ratio, st: _Step) -> FusionCandidate:
         kind: _Kind = "same-graph" if self._graph_of[a] == self._graph_of[b] else "cross-graph"
-        if (a, b) in st.unsolvable:  # gtsam failed on it in an earlier round of this submission
-            self.counters["fusions_rejected"] += 1
-            why = f"the solver could not apply it: {st.unsolvable[(a, b)]}"
-            return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", why)
+        if (a, b) in st.unsolvable:
+            return self._unsolvable(a, b, kind, shared, ratio, st)
         try:
             z, cov = self._align(a, b)
         except (ValueError, np.linalg.LinAlgError) as e:
             self.counters["fusions_rejected"] += 1
             return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", f"alignment failed: {e}")
-        try:
+        # a graph fusion's group update is blamed on the pair that completed the group (which
+        # of its pairs made the system indeterminate is not known); a waiting pair re-tested
+        # after the fusion is blamed itself (_fuse_graphs)
+        with _blamed_on(a, b):
             return self._decide(a, b, z, cov, shared, ratio, st)
-        except RuntimeError as e:
-            if not _gtsam_failure(e):
-                raise
-            # gtsam's (indeterminate system, ...): submit rejects this candidate. A graph
-            # fusion's group update is blamed on the pair that completed the group (which of
-            # its pairs made the system indeterminate is not known); a waiting pair re-tested
-            # after the fusion is blamed itself (_fuse_graphs)
-            raise _Unsolvable((a, b), _cause(e)) from e
+
+    def _unsolvable(self, a, b, kind: _Kind, shared, ratio, st: _Step) -> FusionCandidate:
+        """The candidate a–b rejected: gtsam failed on it in an earlier round of this submission."""
+        self.counters["fusions_rejected"] += 1
+        why = f"the solver could not apply it: {st.unsolvable[(a, b)]}"
+        return FusionCandidate(a, b, kind, shared, ratio, None, self.threshold, "rejected", why)
 
     def _decide(self, a, b, z, cov, shared, ratio, st: _Step) -> FusionCandidate:
         """χ² test of a candidate; apply it as a fusion or a loop closure, or wait (cross-graph)."""
@@ -1067,17 +1076,11 @@ class MapManager:
         leftovers = [q for q in self._pending if self._graph_of[q.a] == self._graph_of[q.b]]
         self._pending = [q for q in self._pending if q not in leftovers]
         for q in leftovers:
-            if (q.a, q.b) in st.unsolvable:  # gtsam failed on it in an earlier round
-                self.counters["fusions_rejected"] += 1
-                why = f"the solver could not apply it: {st.unsolvable[(q.a, q.b)]}"
-                cand = FusionCandidate(q.a, q.b, "same-graph", q.shared, q.ratio, None, self.threshold, "rejected", why)
+            if (q.a, q.b) in st.unsolvable:
+                cand = self._unsolvable(q.a, q.b, "same-graph", q.shared, q.ratio, st)
             else:
-                try:
+                with _blamed_on(q.a, q.b):
                     cand = self._decide(q.a, q.b, q.measured, q.covariance, q.shared, q.ratio, st)
-                except RuntimeError as e:
-                    if not _gtsam_failure(e):
-                        raise
-                    raise _Unsolvable((q.a, q.b), _cause(e)) from e
             note = "waiting pair re-tested after graph fusion"
             st.candidates.append(dataclasses.replace(cand, reason=f"{note}: {cand.reason}" if cand.reason else note))
         return plan[0][0], actions
