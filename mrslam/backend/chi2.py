@@ -163,12 +163,14 @@ def chi2_quantile(confidence: float, dof: int) -> float:
 
 @lru_cache(maxsize=256)
 def _quantile(confidence: float, dof: int) -> float:
+    # checked by chi2_quantile: the CDF of finite x >= 0 straight from _gamma_p (chi2_cdf would check again)
+    a = dof / 2.0
     lo, hi = 0.0, max(1.0, 2.0 * dof)
-    while chi2_cdf(hi, dof) < confidence:
+    while _gamma_p(a, hi / 2.0) < confidence:
         hi *= 2.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
-        if chi2_cdf(mid, dof) < confidence:
+        if _gamma_p(a, mid / 2.0) < confidence:
             lo = mid
         else:
             hi = mid
