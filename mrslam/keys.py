@@ -9,7 +9,8 @@ from .checks import is_integer
 
 __all__ = ["MapKey"]
 
-_KEY_RE = re.compile(r"^\s*r?(\d+)\s*[:/.m]\s*(\d+)\s*$")
+#: ASCII digits only: ``\d`` alone also reads Arabic-Indic and other Unicode digits ("r١:٣" was r1:3).
+_KEY_RE = re.compile(r"^\s*r?(\d+)\s*[:/.m]\s*(\d+)\s*$", re.ASCII)
 
 #: Most digits (leading zeros aside) of a robot or index number in a key string:
 #: 10**18 - 1 still fits a signed 64-bit integer; longer numbers are no robot or map of a run.
@@ -66,7 +67,7 @@ class MapKey:
         Raises
         ------
         ValueError
-            ``text`` is not ``ROBOT:INDEX``, or the robot or the index has more
+            ``text`` is not ``ROBOT:INDEX`` (ASCII digits), or the robot or the index has more
             than 18 digits, leading zeros aside (no run has that many robots or
             maps, and 18 digits fit a 64-bit integer); the message shows
             ``text`` (shortened to 60 characters) and says why.

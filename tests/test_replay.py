@@ -393,3 +393,12 @@ def test_a_key_of_anything_but_ints_does_not_print_as_the_key_it_is_not():
     manager, _ = demo_run()
     with pytest.raises(UnknownKeyError, match=r"map MapKey\(robot='1', index='2'\) has not been submitted"):
         manager.regional_map(MapKey("1", "2"))
+
+
+def test_a_key_string_takes_ascii_digits_only():
+    # regression: the pattern's \d also matched Unicode digits, so "r\u0661:\u0663" parsed as r1:3
+    # (and full-width digits the same), a key nobody typed
+    for text in ("r\u0661:\u0663", "r\uff11:\uff13", "\u0967:3", "r1:\u0663"):
+        with pytest.raises(ValueError, match="^not a map key: .*expected ROBOT:INDEX"):
+            MapKey.parse(text)
+    assert MapKey.parse("\tr1 : 3\n") == MapKey(1, 3)
