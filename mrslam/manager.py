@@ -561,20 +561,24 @@ class MapManager:
         m = self._validate(local_map)
         where = f"local map {m.key}"
         unsolvable: dict[tuple[MapKey, MapKey], str] = {}
+        t0 = time.perf_counter()
+        earlier: Counter = Counter()  # phase seconds of undone rounds: the report counts them too
         while True:  # ends: each round rejects one more candidate, never tried again
+            st = _Step(unsolvable=dict(unsolvable))
             try:
                 with self._transaction():
-                    return self._submit(m, step, unsolvable)
+                    return self._submit(m, step, st, earlier, t0)
             except _Unsolvable as e:  # undone; redo the submission with that candidate rejected
                 unsolvable[e.pair] = e.reason
+                earlier.update(st.timings)
             except SubmitError:
                 raise
             except Exception as e:
                 raise SubmitError(f"{where} refused, the manager is unchanged: {_cause(e)}") from e
 
-    def _submit(self, m: LocalMap, step: int, unsolvable: Mapping[tuple[MapKey, MapKey], str] = {}) -> StepReport:
-        t0 = time.perf_counter()
-        st = _Step(unsolvable=dict(unsolvable))
+    def _submit(self, m: LocalMap, step: int, st: _Step, earlier: Mapping[str, float], t0: float) -> StepReport:
+        """One round of :meth:`submit` (started at ``t0``), filling ``st``; ``earlier``: phase
+        seconds of the rounds undone before it, which its report counts too."""
         timings = st.timings
         key = m.key
         cycles_before = self._cycle_set()
@@ -593,7 +597,9 @@ class MapManager:
         self._submissions += 1
         self.counters["maps"] += 1
         cycles_after = self._cycle_set()
-        timings["total"] = time.perf_counter() - t0
+        for phase, seconds in earlier.items():
+            timings[phase] += seconds
+        timings["total"] = time.perf_counter() - t0  # from the first round, the undoing included
         return StepReport(
             submission=self._submissions - 1,
             step=int(step),
@@ -927,12 +933,14 @@ class MapManager:
         """A ``kind`` ("fusion" or "loop") BetweenFactorPose2 ``z`` between maps a and b, into
         their graph's iSAM2; returns its factor id."""
         ts = time.perf_counter()
-        solver = self._writable(self._graph_of[a])
-        fid = self._new_fid()
-        f = PoseFactor(kind, a, b, np.asarray(z, float), np.asarray(cov, float))
-        solver.update({fid: f})
+        try:  # a failed update counts too: submit redoes the submission and reports both rounds
+            solver = self._writable(self._graph_of[a])
+            fid = self._new_fid()
+            f = PoseFactor(kind, a, b, np.asarray(z, float), np.asarray(cov, float))
+            solver.update({fid: f})
+        finally:
+            st.timings["solve"] += time.perf_counter() - ts
         self._factors[fid] = f
-        st.timings["solve"] += time.perf_counter() - ts
         return fid
 
     def _fuse_same_graph(self, a, b, z, cov, st: _Step) -> MapKey:
@@ -1051,7 +1059,11 @@ class MapManager:
         for _, q, fuse in plan:
             kind: Literal["fusion", "loop"] = "fusion" if fuse else "loop"
             new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
-        sk.update({**moved, **new}, values, iterate=True)
+        try:
+            sk.update({**moved, **new}, values, iterate=True)
+        except BaseException:  # counted too, as in _add_pair_factor
+            st.timings["solve"] += time.perf_counter() - ts
+            raise
         self._factors.update(new)
         for k, r in self._graph_of.items():
             if r == absorbed:

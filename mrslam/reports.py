@@ -184,6 +184,8 @@ class StepReport:
         ``CycleBasis.stats`` summed over the step's basis operations.
     timings : Mapping[str, float]
         Seconds spent per phase: ``"match"``, ``"basis"``, ``"solve"``, ``"total"``.
+        A submission redone without a candidate gtsam could not apply counts
+        its undone rounds too (``"total"`` from the start of the first).
     loop_closures : tuple[tuple[Hashable, Hashable], ...]
         Loop-closure factors added ``(map a, map b)``, in order (partial overlaps
         accepted as constraints between distinct nodes).

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import doctest
 import re
+import time
 from types import SimpleNamespace
 
 import gtsam
@@ -541,12 +542,15 @@ def test_a_gtsam_failure_in_a_later_isam2_update_rejects_that_candidate(vp_strea
         original(self, *args, **kwargs)
         calls.append(self)
         if len(calls) == 2:
+            time.sleep(0.25)  # a slow failed round
             raise RuntimeError("\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).")
 
     monkeypatch.setattr(IncrementalSolver, "update", update)
     report = mgr.submit(vp_stream.order[n][1])
     monkeypatch.undo()
     assert len(calls) > 2  # the failed round's two updates, then the redo's
+    # the report's phases count the undone round too (they covered the last round only)
+    assert report.timings["solve"] >= 0.25 and report.timings["total"] >= report.timings["solve"]
     rejected = [c for c in report.candidates if c.reason.startswith("the solver could not apply it")]
     assert len(rejected) == 1 and rejected[0].decision == "rejected"
     assert rejected[0].reason.endswith("RuntimeError: Indeterminate linear system detected while working near variable 1 (Symbol: 1).")
