@@ -69,8 +69,8 @@ Sizes are bounded too, so a park that could only fail (or fill the memory)
 while it is generated is refused when the file is read: ``[data.synthetic]
 robots`` at most 1,000, ``trees`` at most 1,000,000, and ``distance`` and
 ``step_length`` must give at most 2,000,000 poses per robot
-(``round(distance / step_length) + 1``; the constants are in
-:mod:`mrslam.datasets.synthetic`).
+(``round(distance / step_length) + 1``) and at most 4,000,000 for all
+robots together (the constants are in :mod:`mrslam.datasets.synthetic`).
 
 A synthetic park's ``[protocol] maps_per_robot``, when not empty, needs one
 count per ``[data.synthetic] robots``.
@@ -230,7 +230,8 @@ class SyntheticConfig:
     Distances in metres, angles in radians; see ``synthetic_park`` for each.
     Its size limits hold here too: ``robots`` at most 1,000, ``trees`` at most
     1,000,000, and at most 2,000,000 poses per robot (``round(distance /
-    step_length) + 1``); see :data:`mrslam.datasets.synthetic.MAX_POSES`.
+    step_length) + 1``), 4,000,000 in all; see
+    :data:`mrslam.datasets.synthetic.MAX_POSES` and ``MAX_TOTAL_POSES``.
 
     Examples
     --------
@@ -275,6 +276,9 @@ class SyntheticConfig:
         if too_long:  # named by the one of the two further from its default, the way that lengthens runs
             longer = self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
             raise _Invalid("distance" if longer else "step_length", too_long)
+        too_many = poses_problem(self.distance, self.step_length, self.robots)
+        if too_many:  # each run can be built, not all of them at once
+            raise _Invalid("robots", too_many)
         _require_within(self.odometry_sigmas, SIGMA_RANGE, "odometry_sigmas", "standard deviations")
         for k in ("bearing_sigma", "range_sigma"):
             _require_within(getattr(self, k), SIGMA_RANGE, k, "a standard deviation")

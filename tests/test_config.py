@@ -199,12 +199,15 @@ def test_range_bounds_are_accepted(tmp_path):
 
 
 def test_synthetic_size_limits_are_accepted_up_to_the_bound(tmp_path):
-    from mrslam.datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES
+    from mrslam.datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TOTAL_POSES, MAX_TREES
 
     cfg = load_config(_write(tmp_path, f"[data.synthetic]\nrobots = {MAX_ROBOTS}\ntrees = {MAX_TREES}\n"
-                                       f"distance = {MAX_POSES - 1}.0\nstep_length = 1.0\n"
+                                       f"distance = {MAX_TOTAL_POSES // MAX_ROBOTS - 1}.0\nstep_length = 1.0\n"
                                        "observe_every = 9223372036854775807\n"))
     assert (cfg.data.synthetic.robots, cfg.data.synthetic.trees) == (MAX_ROBOTS, MAX_TREES)
+    cfg = load_config(_write(tmp_path, f"[data.synthetic]\nrobots = 2\ndistance = {MAX_POSES - 1}.0\n"
+                                       "step_length = 1.0\n"))
+    assert cfg.data.synthetic.robots * MAX_POSES == MAX_TOTAL_POSES
     cfg = load_config(_write(tmp_path, "[data.synthetic]\ndistance = 1e300\nstep_length = 1e297\n"))
     assert cfg.data.synthetic.distance == 1e300  # 1,001 poses: only the ratio counts
 
@@ -391,3 +394,13 @@ def test_read_setting_defaults_are_the_default_config():
         for key in rules:
             assert read_setting(None, section, key) == getattr(getattr(cfg, section), key)
             assert read_setting(SimpleNamespace(), section, key) == getattr(getattr(cfg, section), key)
+
+
+def test_synthetic_runs_that_are_too_many_together_are_refused(tmp_path):
+    # regression: each setting was bounded alone, so 1,000 robots of 2,000,000 poses (about 1.5 TB) were accepted
+    with pytest.raises(ConfigError, match=r"\[data\.synthetic\]: robots: robots = 1000 runs of 2,000,000 poses "
+                                          r"\(distance = 1999999 m at step_length = 1 m\) give 2,000,000,000 poses, "
+                                          r"more than the 4,000,000 allowed in all \(MAX_TOTAL_POSES\); give fewer"):
+        load_config(_write(tmp_path, "[data.synthetic]\nrobots = 1000\ndistance = 1999999.0\nstep_length = 1.0\n"))
+    with pytest.raises(ConfigError, match=r"robots: robots = 3 runs of 2,000,000 poses"):  # one run more than fits
+        load_config(_write(tmp_path, "[data.synthetic]\nrobots = 3\ndistance = 1999999.0\nstep_length = 1.0\n"))

@@ -488,6 +488,27 @@ def test_synthetic_size_limits_and_their_boundaries():
     assert poses_problem(1e300, 1e297) is None and poses_problem(1e-300, 1.0) is None  # only the ratio counts
 
 
+def test_synthetic_park_refuses_too_many_poses_in_all(monkeypatch):
+    import tracemalloc
+
+    from mrslam.datasets import synthetic as synthetic_module
+
+    assert synthetic_module.MAX_TOTAL_POSES == 4_000_000
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=r"^synthetic_park: robots = 1000 runs of 2,000,000 poses \(distance = "
+                                             r"1999999 m at step_length = 1 m\) give 2,000,000,000 poses, more than "
+                                             r"the 4,000,000 allowed in all \(MAX_TOTAL_POSES\)"):
+            synthetic_park(robots=1000, distance=1_999_999.0)
+        assert tracemalloc.get_traced_memory()[1] < 1e6  # refused before anything is built
+    finally:
+        tracemalloc.stop()
+    monkeypatch.setattr(synthetic_module, "MAX_TOTAL_POSES", 202)  # the real one takes minutes to reach
+    assert [r.num_poses for r in synthetic_park(robots=2, distance=100.0).runs] == [101, 101]
+    with pytest.raises(ValueError, match=r"^synthetic_park: robots = 3 runs of 101 poses .* give 303 poses"):
+        synthetic_park(robots=3, distance=100.0)
+
+
 def test_synthetic_park_refuses_one_pose_beyond_the_limit(monkeypatch):
     from mrslam.datasets import synthetic as synthetic_module
 

@@ -28,7 +28,7 @@ from ..checks import is_integer, is_positive_real
 from . import se2
 from .dataset import Dataset, make_observations
 
-__all__ = ["SyntheticPark", "synthetic_park", "poses_problem", "MAX_ROBOTS", "MAX_TREES", "MAX_POSES"]
+__all__ = ["SyntheticPark", "synthetic_park", "poses_problem", "MAX_ROBOTS", "MAX_TREES", "MAX_POSES", "MAX_TOTAL_POSES"]
 
 #: Most robots in a park (the built-in configurations have up to 8). All runs are built at
 #: once, so their memory adds up: ``robots x`` a run's (see :data:`MAX_POSES`).
@@ -40,6 +40,9 @@ MAX_TREES = 1_000_000
 #: configurations give up to 2,001): a run that long takes about a minute and 1.5 GB to
 #: generate (default park), and every robot has one.
 MAX_POSES = 2_000_000
+#: Most poses of all runs together, ``robots x`` a run's poses: the runs are built at once
+#: (about 750 bytes a pose, so some 3 GB at the limit); 1,000 robots of 2,000,000 poses would be 1.5 TB.
+MAX_TOTAL_POSES = 4_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,11 +121,13 @@ def _integer(name: str, v: object, low: int, high: int | None = None) -> int:
     return int(v)
 
 
-def poses_problem(distance: float, step_length: float) -> str | None:
-    """Why ``distance`` and ``step_length`` give runs too long to build (more than :data:`MAX_POSES` poses), or None.
+def poses_problem(distance: float, step_length: float, robots: int = 1) -> str | None:
+    """Why ``distance`` and ``step_length`` give runs too long to build, or None.
 
-    A run has ``max(1, round(distance / step_length)) + 1`` poses. The message
-    names both settings, says how many poses they give and the limit, and what to change.
+    A run has ``max(1, round(distance / step_length)) + 1`` poses: at most
+    :data:`MAX_POSES` each, and at most :data:`MAX_TOTAL_POSES` for the
+    ``robots`` runs together. The message names the settings, says how many
+    poses they give and the limit, and what to change.
 
     Examples
     --------
@@ -130,16 +135,24 @@ def poses_problem(distance: float, step_length: float) -> str | None:
     True
     >>> poses_problem(1e13, 1.0)
     'distance = 1e+13 m at step_length = 1 m gives 10,000,000,000,001 poses per robot, more than the 2,000,000 ...'
+    >>> poses_problem(1e6, 1.0, robots=6)
+    'robots = 6 runs of 1,000,001 poses (distance = 1000000 m at step_length = 1 m) give 6,000,006 poses, ...'
     """
     ratio = float(distance) / float(step_length)  # inf, not an error, when it overflows
     poses = max(1, round(ratio)) + 1 if math.isfinite(ratio) else math.inf
-    if poses <= MAX_POSES:
-        return None
-    count = f"{poses:,}" if poses < 10**18 else f"about {poses:.3g}" if poses < math.inf else "over 1e+308"
-    return (
-        f"distance = {distance:.10g} m at step_length = {step_length:.10g} m gives {count} poses per robot, "
-        f"more than the {MAX_POSES:,} allowed (MAX_POSES); give a shorter distance or a longer step_length"
-    )
+    if poses > MAX_POSES:
+        count = f"{poses:,}" if poses < 10**18 else f"about {poses:.3g}" if poses < math.inf else "over 1e+308"
+        return (
+            f"distance = {distance:.10g} m at step_length = {step_length:.10g} m gives {count} poses per robot, "
+            f"more than the {MAX_POSES:,} allowed (MAX_POSES); give a shorter distance or a longer step_length"
+        )
+    if robots * poses > MAX_TOTAL_POSES:
+        return (
+            f"robots = {robots} runs of {poses:,} poses (distance = {distance:.10g} m at step_length = "
+            f"{step_length:.10g} m) give {robots * poses:,} poses, more than the {MAX_TOTAL_POSES:,} allowed "
+            f"in all (MAX_TOTAL_POSES); give fewer robots, a shorter distance or a longer step_length"
+        )
+    return None
 
 
 def _drive(rng, start, steps: int, step_length: float, size, margin: float, turn_sigma: float) -> np.ndarray:
@@ -200,7 +213,8 @@ def synthetic_park(
     step_length : float
         Mean distance between poses, metres (jittered by +-10 %). Each run has
         ``max(1, round(distance / step_length)) + 1`` poses, at most
-        :data:`MAX_POSES` (2,000,000).
+        :data:`MAX_POSES` (2,000,000), and all runs together at most
+        :data:`MAX_TOTAL_POSES` (4,000,000).
     sensor_range, field_of_view : float
         Trees closer than ``sensor_range`` m and within ``+-field_of_view / 2``
         of the heading can be seen.
@@ -226,8 +240,8 @@ def synthetic_park(
         be two and ``odometry_sigmas`` three finite numbers > 0; every other
         argument a finite number > 0 (numpy scalars too, not a bool), and
         ``detection_probability`` at most 1. Sizes beyond the limits above
-        (``robots``, ``trees``, and the poses ``distance`` and
-        ``step_length`` give, see :func:`poses_problem`) are refused too,
+        (``robots``, ``trees``, and the poses ``distance``, ``step_length``
+        and ``robots`` give, see :func:`poses_problem`) are refused too,
         before anything is allocated.
 
     Examples
@@ -254,7 +268,7 @@ def synthetic_park(
     )
     if detection_probability > 1:
         raise ValueError(f"synthetic_park: detection_probability must be in (0, 1], got {detection_probability!r}")
-    too_long = poses_problem(distance, step_length)
+    too_long = poses_problem(distance, step_length, robots)
     if too_long:  # before anything is allocated: numpy would fail (or fill the memory) on it
         raise ValueError(f"synthetic_park: {too_long}")
     margin = min(15.0, width / 5.0, height / 5.0)
