@@ -226,7 +226,8 @@ def test_the_docstrings_state_the_synthetic_size_limits():
     from mrslam.datasets import synthetic as synthetic_module
 
     for doc in (config_module.__doc__, config_module.SyntheticConfig.__doc__, synthetic_module.synthetic_park.__doc__):
-        for limit in (synthetic_module.MAX_ROBOTS, synthetic_module.MAX_TREES, synthetic_module.MAX_POSES):
+        for limit in (synthetic_module.MAX_ROBOTS, synthetic_module.MAX_TREES, synthetic_module.MAX_POSES,
+                      synthetic_module.MAX_TOTAL_POSES):
             assert f"{limit:,}" in " ".join(doc.split()), (limit, doc[:60])
 
 
