@@ -579,3 +579,28 @@ def test_well_conditioned_agrees_with_check_conditioning_on_any_matrix(mats):
         assert [bool(factors.well_conditioned(m)) for m in stack] == expected
         # accepted by check_conditioning: accepted by check_covariance too (Cholesky of the same matrix)
         assert all(_accepts(check_covariance, m, (n, n)) for m, ok in zip(stack, expected) if ok)
+
+
+def test_select_region_refuses_a_cycle_that_is_not_in_the_graph():
+    # regression: an empty cycle was an IndexError, and a cycle over non-adjacent nodes was used as it came
+    g = nx.cycle_graph(4)
+    nx.set_edge_attributes(g, "branch", "kind")
+    g[3][0]["kind"] = "chord"
+    for bad, why in [((), "has 0 node"), ((0, 1), "has 2 node"), ((0, 1, 3, 2), "no edge 1–3")]:
+        with pytest.raises(ValueError, match=f"^select_region: cycle .* {why}"):
+            select_region(g, [(0, 1, 2, 3), bad], 0, {0, 1, 2, 3})
+    # a cycle outside the region nodes is not read at all
+    assert select_region(g, [(0, 1, 2, 3), (7, 8)], 0, {0, 1, 2, 3}).cycles == ((0, 1, 2, 3),)
+
+
+def test_fundamental_cycles_refuses_branches_that_span_no_tree():
+    # regression: a chord between two trees of branches was networkx's NetworkXNoPath
+    g = nx.Graph()
+    g.add_edge(0, 1, kind="branch")
+    g.add_edge(2, 3, kind="branch")
+    g.add_edge(1, 2, kind="chord")
+    with pytest.raises(ValueError, match="^fundamental_cycles: chord 1–2 joins two trees of branches"):
+        fundamental_cycles(g)
+    g[1][2]["kind"] = "edge"
+    with pytest.raises(ValueError, match="^fundamental_cycles: edge 1–2 has kind 'edge'; expected 'branch' or 'chord'"):
+        fundamental_cycles(g)

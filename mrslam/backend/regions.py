@@ -124,6 +124,13 @@ def select_region(
     nodes : iterable
         Candidate region nodes (see :func:`region_nodes`).
 
+    Raises
+    ------
+    ValueError
+        ``center`` is not in ``nodes``, or a cycle inside ``nodes`` is not a
+        cycle of ``graph`` (fewer than three nodes, or two consecutive nodes
+        that are not adjacent): named in the message.
+
     Examples
     --------
     >>> g = nx.cycle_graph(4); g.add_edge(4, 0); nx.set_edge_attributes(g, "branch", "kind")
@@ -144,8 +151,14 @@ def select_region(
     for cyc in cycles:
         cyc = tuple(cyc)
         if set(cyc) <= nodes:
+            ring = [(cyc[i], cyc[(i + 1) % len(cyc)]) for i in range(len(cyc))]
+            if len(cyc) < 3:
+                raise ValueError(f"select_region: cycle {cyc!r} has {len(cyc)} node(s); a cycle has at least 3")
+            for u, v in ring:
+                if not graph.has_edge(u, v):
+                    raise ValueError(f"select_region: cycle {cyc!r} is not a cycle of the graph: no edge {u!r}–{v!r}")
             used.append(cyc)
-            edges.update(_canon(cyc[i], cyc[(i + 1) % len(cyc)]) for i in range(len(cyc)))
+            edges.update(_canon(u, v) for u, v in ring)
     for u, v, kind in graph.subgraph(nodes).edges(data="kind"):
         if kind == "branch":
             edges.add(_canon(u, v))
@@ -163,6 +176,13 @@ def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
 
     One cycle per chord: the chord plus the tree path between its ends.
 
+    Raises
+    ------
+    ValueError
+        An edge's ``kind`` is neither ``"branch"`` nor ``"chord"``, or a chord
+        joins two nodes that no path of branches joins (the branches span no
+        tree of its component): named in the message.
+
     Examples
     --------
     >>> g = nx.path_graph(4); nx.set_edge_attributes(g, "branch", "kind"); g.add_edge(3, 0, kind="chord")
@@ -174,6 +194,14 @@ def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
     tree.add_edges_from((u, v) for u, v, k in graph.edges(data="kind") if k == "branch")
     out = []
     for u, v, k in graph.edges(data="kind"):
-        if k != "branch":
-            out.append(tuple(nx.shortest_path(tree, v, u)))
+        if k not in ("branch", "chord"):
+            raise ValueError(f"fundamental_cycles: edge {u!r}–{v!r} has kind {k!r}; expected 'branch' or 'chord'")
+        if k == "chord":
+            try:
+                out.append(tuple(nx.shortest_path(tree, v, u)))
+            except nx.NetworkXNoPath:
+                raise ValueError(
+                    f"fundamental_cycles: chord {u!r}–{v!r} joins two trees of branches; the branches must "
+                    "span each component"
+                ) from None
     return out
