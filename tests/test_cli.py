@@ -329,6 +329,49 @@ def test_connect_to_a_dead_viewer_is_one_line(elsewhere):
     assert "no viewer at 127.0.0.1" in line, line
 
 
+@pytest.mark.parametrize("server", ["silent", "closes", "http"])
+def test_connect_to_a_port_that_is_no_grpc_server_is_one_line(server, elsewhere):
+    # regression: a port that accepted TCP but was no rerun viewer (a web viewer's port, another service)
+    # passed the check, and the replay then hung for ever in rerun's disconnect, printing nothing
+    import socket
+    import threading
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    port = listener.getsockname()[1]
+    held = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                return
+            if server == "closes":
+                conn.close()
+            elif server == "http":
+                conn.recv(100)
+                conn.sendall(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n")
+                held.append(conn)
+            else:
+                held.append(conn)  # accepts and says nothing
+
+    threading.Thread(target=serve, daemon=True).start()
+    url = f"rerun+http://127.0.0.1:{port}/proxy"
+    try:
+        line = _one_line_error(mrslam("replay", "--connect", url, "--steps", "1", "--quiet", cwd=elsewhere,
+                                      timeout=120), url)
+    finally:
+        listener.close()
+        for conn in held:
+            conn.close()
+    why = {"silent": "gives no gRPC answer within 1 s", "closes": "closed the connection without a gRPC answer",
+           "http": "answered b'HTTP/1.1 ', not gRPC"}[server]
+    assert line.endswith(f"127.0.0.1:{port} accepts connections but {why}: not a rerun viewer's gRPC port "
+                         "(a web viewer's is not one)"), line
+
+
 @pytest.mark.parametrize("url", ["not-a-url", "rerun+http://127.0.0.1:99999/proxy", "ftp://127.0.0.1:9876/x"])
 def test_connect_to_a_malformed_url_is_one_line(url, monkeypatch, capsys):
     import mrslam.cli as cli

@@ -46,12 +46,23 @@ def can_spawn() -> tuple[bool, str]:
     return True, ""
 
 
+#: The HTTP/2 client preface and an empty SETTINGS frame: a gRPC server (rerun's viewers and
+#: ``--serve``) answers with its own SETTINGS frame, a web server, a silent listener do not.
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+_H2_SETTINGS = 4  # frame type, the fourth byte of a frame header
+
+
 def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
-    """Whether something accepts a TCP connection at a viewer URL's host and port, and if not, why.
+    """Whether a gRPC server (a rerun viewer) answers at a viewer URL's host and port, and if not, why.
 
     rerun's gRPC sink does not fail when nothing listens: it warns on stderr
-    and drops the data. This asks first. It cannot tell a rerun viewer from
-    another server on that port; it only catches the dead or mistyped address.
+    and drops the data; and when something that is not a gRPC server accepts
+    the connection (a web viewer's port, another service), rerun waits for it
+    forever at ``disconnect`` and at interpreter exit. This asks first: the
+    port must accept a TCP connection and, for ``http`` and ``rerun`` URLs,
+    answer the HTTP/2 preface with a SETTINGS frame, as every gRPC server
+    does (an ``https`` URL is only checked for TCP). It cannot tell a rerun
+    viewer from another gRPC server.
 
     Parameters
     ----------
@@ -59,7 +70,7 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
         A viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy`` (no port:
         443 for https, 80 for http, rerun's 9876 otherwise).
     timeout : float
-        Seconds to wait for the connection.
+        Seconds to wait for the connection, and again for the answer.
 
     Examples
     --------
@@ -76,12 +87,36 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
         return False, "not a viewer URL; expected e.g. rerun+http://127.0.0.1:9876/proxy"
     port = port or {"https": 443, "http": 80}.get(scheme, 9876)
     try:
-        with socket.create_connection((host, port), timeout=timeout):
-            return True, ""
+        conn = socket.create_connection((host, port), timeout=timeout)
     except socket.timeout:
         return False, f"no viewer at {host}:{port} (no answer within {timeout:g} s)"
     except OSError as exc:
         return False, f"no viewer at {host}:{port} ({exc.strerror or exc})"
+    if scheme == "https":
+        conn.close()
+        return True, ""
+    answer = b""
+    with conn:
+        try:
+            conn.sendall(_H2_PREFACE)
+            while len(answer) < 9:  # one frame header
+                chunk = conn.recv(9 - len(answer))
+                if not chunk:
+                    break
+                answer += chunk
+        except socket.timeout:
+            what = f"gives no gRPC answer within {timeout:g} s"
+        except ConnectionError:  # reset, broken pipe: it hung up on the preface
+            what = "closed the connection without a gRPC answer"
+        except OSError as exc:
+            what = f"failed ({exc.strerror or exc})"
+        else:
+            if len(answer) == 9 and answer[3] == _H2_SETTINGS:
+                return True, ""
+            what = f"answered {answer!r}, not gRPC" if answer else "closed the connection without a gRPC answer"
+    return False, (
+        f"{host}:{port} accepts connections but {what}: not a rerun viewer's gRPC port (a web viewer's is not one)"
+    )
 
 
 def port_in_use(port: int) -> str | None:
