@@ -29,6 +29,7 @@ import stat
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -635,8 +636,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 
     0 on success, 1 when ``--verify`` found a mismatch, 2 for a usage, config or
-    data error (one line on stderr; ``--debug`` shows the traceback), 130 after
-    Ctrl-C.
+    data error (one line on stderr; ``--debug`` shows the traceback instead,
+    with the same exit code), 130 after Ctrl-C. A bug's exception propagates.
 
     Examples
     --------
@@ -655,7 +656,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (MrslamError, FileNotFoundError) as exc:
         if debug:
-            raise
+            return _with_traceback(exc, 2)
         what = _input_failure_behind(exc)
         if what is not None:  # e.g. a submission refused because gtsam could not solve it
             _say_input_failure(args, what, exc)
@@ -664,15 +665,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (RuntimeError, OverflowError, UnicodeDecodeError) as exc:
         what = _input_failure(exc)
-        if debug or what is None:  # a RuntimeError subclass (RecursionError, ...) is a bug: keep its traceback
+        if what is None:  # a RuntimeError subclass (RecursionError, ...) is a bug: keep its traceback
             raise
+        if debug:
+            return _with_traceback(exc, 2)
         _say_input_failure(args, what, exc)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if debug:
-            raise
+            return _with_traceback(exc, 130)
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+
+
+def _with_traceback(exc: BaseException, code: int) -> int:
+    """``--debug``: the traceback on stderr instead of the one line, and the same exit code."""
+    traceback.print_exception(exc, file=sys.stderr)
+    return code
 
 
 def _say_input_failure(args, what: str, exc: BaseException) -> None:

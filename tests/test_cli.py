@@ -183,8 +183,9 @@ def test_input_failures_escaping_the_api_are_one_line(monkeypatch, capsys, exc, 
     for needle in needles:
         assert needle in lines[0], (needle, lines[0])
     assert "Thrown when" not in lines[0]  # gtsam's page of advice is left out
-    with pytest.raises(type(exc)):
-        main(["replay", "synthetic", "--viewer", "none", "--quiet", "--debug"])
+    assert main(["replay", "synthetic", "--viewer", "none", "--quiet", "--debug"]) == 2  # the same exit code
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback") and f"{type(exc).__name__}: " in err, err
 
 
 def test_a_submission_the_solver_refused_is_reported_as_a_solver_failure(monkeypatch, capsys):
@@ -393,11 +394,15 @@ def test_summary_title_is_the_file_stem_without_a_name(elsewhere):
     assert "mrslam replay: tiny_park" in proc.stdout and "victoria_park" not in proc.stdout, proc.stdout
 
 
-def test_debug_shows_the_traceback(tmp_path):
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path, capsys):
+    # regression: under --debug the exception escaped main, so `mrslam --debug replay nope.toml` exited 1, not 2
     bad = tmp_path / "typo.toml"
     bad.write_text("[regional]\nhopz = 3\n")
-    with pytest.raises(ConfigError, match="hopz"):
-        main(["replay", str(bad), "--viewer", "none", "--debug"])
+    assert main(["replay", str(bad), "--viewer", "none", "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):") and "ConfigError: " in err and "hopz" in err, err
+    proc = mrslam("--debug", "replay", str(tmp_path / "nope.toml"), cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" in proc.stderr and "not found" in proc.stderr, proc.stderr
 
 
 def test_help_and_version(capsys):
@@ -645,16 +650,16 @@ def test_serve_and_spawn_need_a_third_port(grpc, web, needle, capsys, monkeypatc
     assert "--grpc-port + 1" in err and needle in err, err
 
 
-def test_a_viewer_error_keeps_its_traceback_under_debug(monkeypatch):
+def test_a_viewer_error_keeps_its_traceback_under_debug(monkeypatch, capsys):
     from mrslam import viz
 
     def refuse(**kwargs):
         raise RuntimeError("Failed to create server: Address already in use")
 
     monkeypatch.setattr(viz, "open_recording", refuse)
-    with pytest.raises(MrslamError) as info:
-        main(["--debug", "replay", "--save", "/dev/null", "--steps", "1", "--quiet"])
-    assert isinstance(info.value.__cause__, RuntimeError)
+    assert main(["--debug", "replay", "--save", "/dev/null", "--steps", "1", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "RuntimeError: Failed to create server: Address already in use" in err and "_ViewerError: cannot open" in err, err
 
 
 def test_a_viewer_that_cannot_open_is_not_called_a_solver_failure(monkeypatch, capsys):
