@@ -80,8 +80,23 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line (what, and where to read more), exit code 2."""
 
+    subcommands: dict[str, "_Parser"]  # name -> parser, on the top-level parser (set by build_parser)
+
     def error(self, message: str):  # noqa: D401 - argparse's signature
         raise UsageError(f"{self.prog}: error: {message} (see '{self.prog} --help')")
+
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        """argparse's, but arguments left over after a subcommand are that subcommand's error
+        (``mrslam replay --bogus`` points at ``mrslam replay --help``, not ``mrslam --help``)."""
+        argv = list(sys.argv[1:] if args is None else args)
+        parsed, extras = self.parse_known_args(argv, namespace)
+        if extras:
+            command = getattr(parsed, "command", None)
+            owner = getattr(self, "subcommands", {}).get(command, self)  # filled by build_parser
+            if command in argv and argv.index(extras[0]) < argv.index(command):
+                owner = self  # given before the subcommand
+            owner.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
 
 
 # --- argument types ------------------------------------------------------------
@@ -168,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
     region.set_defaults(run=_cmd_region)
+    parser.subcommands = {"replay": replay, "region": region}
     return parser
 
 

@@ -858,3 +858,17 @@ def test_a_json_write_that_fails_halfway_leaves_the_earlier_json(tmp_path, monke
     monkeypatch.undo()
     assert out.read_text() == '{"earlier": "result"}'
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+
+
+@pytest.mark.parametrize("argv, prog", [
+    (["replay", "--bogus"], "mrslam replay"),
+    (["replay", "synthetic", "extra"], "mrslam replay"),
+    (["region", "--center", "r1:1", "--x"], "mrslam region"),
+    (["--bogus", "replay"], "mrslam"),
+])
+def test_a_stray_argument_points_at_the_help_of_where_it_was_given(argv, prog, capsys):
+    # regression: `mrslam replay --bogus` said "mrslam: error: ... (see 'mrslam --help')", whose help has no options
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == f"{prog}: error: unrecognized arguments: {argv[-1] if prog != 'mrslam' else '--bogus'} " \
+                  f"(see '{prog} --help')\n", err
