@@ -136,7 +136,7 @@ def run_script(main: Callable[[], object]) -> None:
     ...         print("exit code", exc.code)
     exit code 2
     >>> print(stderr.getvalue().partition(": error: ")[2], end="")  # after "SCRIPT: error: "
-    missing.toml: configuration file not found
+    missing.toml: configuration file not found; built-in configurations: victoria_park, synthetic, synthetic_large
     """
     from .errors import MrslamError, one_line
 

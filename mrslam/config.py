@@ -658,6 +658,15 @@ def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config
     return config
 
 
+def _built_in_hint(path: Path) -> str:
+    """The built-in configuration names, the nearest first when ``path`` looks like a mistyped one."""
+    import difflib
+
+    near = difflib.get_close_matches(path.stem.lower(), DEFAULT_CONFIG_NAMES, n=1, cutoff=0.6)
+    names = f"built-in configurations: {', '.join(DEFAULT_CONFIG_NAMES)}"
+    return f"did you mean the built-in {near[0]!r}? ({names})" if near else names
+
+
 def load_config(path: str | os.PathLike) -> Config:
     """Read a configuration file.
 
@@ -689,7 +698,7 @@ def load_config(path: str | os.PathLike) -> Config:
         with path.open("rb") as f:
             table = tomllib.load(f)
     except FileNotFoundError:
-        raise ConfigError(f"{path}: configuration file not found") from None
+        raise ConfigError(f"{path}: configuration file not found; {_built_in_hint(path)}") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read configuration: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:  # tomllib decodes the bytes itself, before parsing

@@ -405,3 +405,14 @@ def test_synthetic_runs_that_are_too_many_together_are_refused(tmp_path):
         load_config(_write(tmp_path, "[data.synthetic]\nrobots = 1000\ndistance = 1999999.0\nstep_length = 1.0\n"))
     with pytest.raises(ConfigError, match=r"robots: robots = 3 runs of 2,000,000 poses"):  # one run more than fits
         load_config(_write(tmp_path, "[data.synthetic]\nrobots = 3\ndistance = 1999999.0\nstep_length = 1.0\n"))
+
+
+def test_a_missing_config_names_the_built_in_ones(tmp_path):
+    # a mistyped built-in name ("victoria") only said "configuration file not found"
+    with pytest.raises(ConfigError, match=r"victoria: configuration file not found; did you mean the built-in "
+                                          r"'victoria_park'\? \(built-in configurations: victoria_park, synthetic, "
+                                          r"synthetic_large\)$"):
+        load_config(tmp_path / "victoria")
+    with pytest.raises(ConfigError, match=r"nope\.toml: configuration file not found; built-in configurations: "
+                                          r"victoria_park, synthetic, synthetic_large$"):
+        load_config(tmp_path / "nope.toml")
