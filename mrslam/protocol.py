@@ -122,15 +122,15 @@ def deal(
     """
     given = list(counts)
     if not given or any(not is_integer(c) or c < 1 for c in given):  # int() turned 2.5 into 2
-        raise ConfigError(f"protocol: maps per robot must be positive integer counts, got {given}")
+        raise ConfigError(f"[protocol] maps_per_robot: must be positive integer counts, got {given}")
     counts = [int(c) for c in given]
     if remainder not in ("drop", "last_robot", "extra_robot"):
         raise ConfigError(
-            f"protocol: unknown remainder policy {remainder!r}; valid: drop, last_robot, extra_robot"
+            f"[protocol] remainder: unknown policy {remainder!r}; valid: drop, last_robot, extra_robot"
         )
     need = sum(counts)
     if need > len(maps):
-        raise ConfigError(f"protocol: maps per robot {counts} need {need} maps, the data give {len(maps)}")
+        raise ConfigError(f"[protocol] maps_per_robot: {counts} need {need} maps, the data give {len(maps)}")
     dealt: dict[int, list[LocalMap]] = {}
     start = 0
     for r, c in enumerate(counts, start=1):

@@ -87,12 +87,15 @@ def test_remainder_policies(small_maps, policy, expected):
 
 
 def test_deal_errors(small_maps):
-    with pytest.raises(ConfigError, match="need 12 maps, the data give 11"):
+    # named like every other config error: [section] key (was "protocol: maps per robot ...")
+    with pytest.raises(ConfigError, match=r"^\[protocol\] maps_per_robot: \[6, 6\] need 12 maps, the data give 11$"):
         deal(small_maps, counts=(6, 6))
+    with pytest.raises(ConfigError, match=r"^\[protocol\] remainder: unknown policy 'keep'; valid: drop, "):
+        deal(small_maps, counts=(6,), remainder="keep")
     with pytest.raises(ConfigError, match="positive"):
         deal(small_maps, counts=(3, 0))
     for bad in ((2.5,), (True, 2), ("3",)):  # 2.5 used to deal 2 maps
-        with pytest.raises(ConfigError, match="positive integer counts"):
+        with pytest.raises(ConfigError, match=r"^\[protocol\] maps_per_robot: must be positive integer counts"):
             deal(small_maps, counts=bad)
     assert [len(v) for v in deal(small_maps, counts=(np.int64(2), 3)).values()] == [2, 3]
     with pytest.raises(ConfigError, match="remainder"):
