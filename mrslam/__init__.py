@@ -23,8 +23,20 @@ if TYPE_CHECKING:  # the lazy names, for type checkers (at run time: __getattr__
     from .runner import replay
 
 
+#: Submodules reachable as attributes after a plain ``import mrslam`` (``mrslam.runner.demo_run()``),
+#: imported on first use like the names above.
+_SUBMODULES = frozenset({
+    "argtypes", "backend", "checks", "cli", "config", "datasets", "errors", "keys", "localmap", "manager", "mcb",
+    "protocol", "reports", "runner", "viz",
+})
+
+
 def __getattr__(name: str):
     # Lazy: importing mrslam must not pull in gtsam or rerun.
+    if name in _SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
     if name == "replay":
         from .runner import replay
 
@@ -42,4 +54,4 @@ def __getattr__(name: str):
 
 def __dir__() -> list[str]:
     # the lazy names too, so tab completion and dir() show the public API
-    return sorted(set(globals()) | set(__all__))
+    return sorted(set(globals()) | set(__all__) | _SUBMODULES)

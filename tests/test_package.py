@@ -26,6 +26,19 @@ def test_dir_lists_the_lazy_public_names():
         assert getattr(mrslam, name) is not None
 
 
+def test_submodules_are_attributes_after_a_plain_import():
+    # regression: README writes mrslam.runner.demo_run(), mrslam.datasets.victoria_park(), ... but after
+    # `import mrslam` alone they were AttributeErrors (only `import mrslam.runner` made them work)
+    code = ("import sys, mrslam; print(mrslam.datasets.victoria_park.__name__, mrslam.runner.demo_run.__name__, "
+            "mrslam.localmap.build_local_maps.__name__, 'runner' in dir(mrslam)); mrslam.nosuch")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert out.stdout.split() == ["victoria_park", "demo_run", "build_local_maps", "True"], out.stderr
+    assert out.stderr.strip().endswith("AttributeError: module 'mrslam' has no attribute 'nosuch'"), out.stderr
+    for name in mrslam._SUBMODULES:
+        assert (Path(mrslam.__file__).parent / name).with_suffix(".py").is_file() or \
+            (Path(mrslam.__file__).parent / name / "__init__.py").is_file(), name
+
+
 def test_importing_mrslam_loads_neither_gtsam_nor_rerun():
     code = "import sys, mrslam; dir(mrslam); print(sorted(m for m in ('gtsam', 'rerun') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
