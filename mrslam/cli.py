@@ -31,7 +31,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Sequence, Sized
 
 from . import __version__
 from .argtypes import int_at_least, non_negative_float, output_problem
@@ -58,7 +58,7 @@ SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
     ("graphs", "graphs left"),
     ("nodes", "basis nodes"),
     ("cycles", "basis cycles"),
-    ("basis_weight", "basis weight"),
+    ("basis_weight", "basis weight [m]"),
     ("verify_checks", "verify checks"),
     ("verify_mismatches", "verify mismatches"),
     ("verify_identical", "verify: identical cycle sets"),
@@ -626,10 +626,15 @@ def _cmd_region(args, out: _Out) -> int:
         out.console.print(regional_table(region, asked=args.center))
         extent = _extent_text(args.radius, args.hops, config.regional.hops)
         out.console.print(
-            f"{len(region.nodes)} nodes, {len(region.poses)} poses, {len(region.landmarks)} trees, "
-            f"{len(region.cycles)} cycles within {extent}; solved in {region.seconds:.3f} s"
+            f"{_count(region.nodes, 'node')}, {_count(region.poses, 'pose')}, {_count(region.landmarks, 'tree')}, "
+            f"{_count(region.cycles, 'cycle')} within {extent}; solved in {region.seconds:.3f} s"
         )
     return 0
+
+
+def _count(items: Sized, noun: str) -> str:
+    """``"1 node"``, ``"3 nodes"``."""
+    return f"{len(items)} {noun}{'' if len(items) == 1 else 's'}"
 
 
 def _extent_text(radius: float | None, hops: int | None, default_hops: int) -> str:

@@ -749,6 +749,9 @@ def test_region_hops_and_radius_together_keep_the_nodes_within_both(tmp_path, ca
 
 def test_region_radius_zero_is_the_centres_node(capsys):
     assert main(["region", "--center", "r1:0", "--radius", "0", "--steps", "1", "--quiet"]) == 0
+    assert main(["region", "--center", "r1:0", "--radius", "0", "--steps", "1"]) == 0
+    # one of each, in the singular (it said "1 nodes")
+    assert "1 node, 1 pose, " in capsys.readouterr().out
 
 
 def test_region_center_of_a_robot_the_config_lacks_is_refused_before_the_replay(capsys, monkeypatch):
