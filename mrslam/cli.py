@@ -592,6 +592,16 @@ def _cmd_region(args, out: _Out) -> int:
     robots = _config_robots(config)
     if robots and args.center.robot not in robots:  # known before replaying: say so now
         raise MrslamError(f"--center {args.center}: the config has robots {robots[0]}..{robots[-1]}, no robot {args.center.robot}")
+    counts = tuple(config.protocol.maps_per_robot)
+    if counts and 1 <= args.center.robot <= len(counts):  # so is the number of maps, when the config fixes it
+        robot, count = args.center.robot, int(counts[args.center.robot - 1])
+        limit = count if args.steps is None else min(count, args.steps)
+        if args.center.index >= limit:
+            where = f"in the first {args.steps} protocol steps (--steps)" if limit < count else "in the replay"
+            raise MrslamError(
+                f"--center {args.center}: not submitted {where}; robot {robot} submits r{robot}:0..r{robot}:{limit - 1} "
+                f"([protocol] maps_per_robot gives it {count})"
+            )
     result = _replay_config(
         _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
     )

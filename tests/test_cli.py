@@ -785,17 +785,33 @@ def test_region_center_with_a_huge_number_is_a_short_usage_error(center, name, d
     assert err.startswith("mrslam region: error: argument --center: not a map key: "), err
     assert f"(its {name} has {digits} digits; a robot or index number has at most 18" in err, err
 
-def test_region_center_beyond_steps_says_so(capsys):
+def test_region_center_beyond_steps_says_so(capsys, monkeypatch):
+    import mrslam.cli as cli
+
+    monkeypatch.setattr(cli, "_replay_config", _no_replay)  # the config's counts tell: refused before replaying
     assert main(["region", "--center", "r1:5", "--steps", "2", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "--center r1:5: not submitted in the first 2 protocol steps (--steps)" in err, err
-    assert "robot 1 submitted r1:0..r1:1" in err, err
+    assert "robot 1 submits r1:0..r1:1 ([protocol] maps_per_robot gives it 21)" in err, err
 
 
-def test_region_center_the_replay_never_submitted_names_the_option(capsys):
-    assert main(["region", "--center", "r1:500", "--quiet"]) == 2
+def _no_replay(*args, **kwargs):
+    raise AssertionError("replayed")
+
+
+def test_region_center_the_replay_never_submitted_names_the_option(capsys, monkeypatch):
+    import mrslam.cli as cli
+
+    # Victoria Park's counts fix robot 1's maps: refused before the replay (it was after, 1.8 s later)
+    with monkeypatch.context() as m:
+        m.setattr(cli, "_replay_config", _no_replay)
+        assert main(["region", "--center", "r1:500", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submitted r1:0..r1:20" in err, err
+    assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submits r1:0..r1:20" in err, err
+    # a synthetic park's counts come from its runs: known after the replay
+    assert main(["region", "synthetic", "--center", "r1:500", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submitted r1:0..r1:19" in err, err
 
 
 def test_a_verify_mismatch_makes_the_exit_code_1(monkeypatch, capsys):
