@@ -593,7 +593,9 @@ def _cmd_region(args, out: _Out) -> int:
     if robots and args.center.robot not in robots:  # known before replaying: say so now
         raise MrslamError(f"--center {args.center}: the config has robots {robots[0]}..{robots[-1]}, no robot {args.center.robot}")
     counts = tuple(config.protocol.maps_per_robot)
-    if counts and 1 <= args.center.robot <= len(counts):  # so is the number of maps, when the config fixes it
+    # so is the number of maps, when the config fixes it (the last robot's grows with remainder = "last_robot")
+    fixed = len(counts) if config.protocol.remainder == "drop" else len(counts) - 1
+    if 1 <= args.center.robot <= fixed:
         robot, count = args.center.robot, int(counts[args.center.robot - 1])
         limit = count if args.steps is None else min(count, args.steps)
         if args.center.index >= limit:

@@ -799,7 +799,7 @@ def _no_replay(*args, **kwargs):
     raise AssertionError("replayed")
 
 
-def test_region_center_the_replay_never_submitted_names_the_option(capsys, monkeypatch):
+def test_region_center_the_replay_never_submitted_names_the_option(capsys, monkeypatch, tmp_path):
     import mrslam.cli as cli
 
     # Victoria Park's counts fix robot 1's maps: refused before the replay (it was after, 1.8 s later)
@@ -808,6 +808,14 @@ def test_region_center_the_replay_never_submitted_names_the_option(capsys, monke
         assert main(["region", "--center", "r1:500", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "--center r1:500: not submitted in the replay; robot 1 submits r1:0..r1:20" in err, err
+    # with the remainder dealt to the last robot, its count is known only after the replay
+    last = tmp_path / "last.toml"
+    last.write_text('[protocol]\nmaps_per_robot = [10, 10]\nremainder = "last_robot"\n')
+    assert main(["region", str(last), "--center", "r2:12", "--steps", "13", "--quiet"]) == 0  # 10 + 89 maps
+    with monkeypatch.context() as m:
+        m.setattr(cli, "_replay_config", _no_replay)
+        assert main(["region", str(last), "--center", "r1:10", "--quiet"]) == 2
+    assert "robot 1 submits r1:0..r1:9 ([protocol] maps_per_robot gives it 10)" in capsys.readouterr().err
     # a synthetic park's counts come from its runs: known after the replay
     assert main(["region", "synthetic", "--center", "r1:500", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
