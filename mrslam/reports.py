@@ -62,6 +62,19 @@ class _ReadOnlyMapping(dict):
     def __hash__(self) -> int:  # type: ignore[override]
         return hash(frozenset(self.items()))
 
+    def __missing__(self, key: Any) -> Any:
+        """A KeyError; for a key string like ``"r1:5"`` where the keys are map keys, it says how to look up."""
+        from .keys import MapKey
+
+        if isinstance(key, str) and any(isinstance(k, MapKey) for k in self):
+            try:
+                found = MapKey.parse(key) in self
+            except ValueError:
+                found = False
+            if found:
+                raise KeyError(f"{key!r}: the keys are MapKey, not text; look up MapKey.parse({key!r})")
+        raise KeyError(key)
+
     def __reduce__(self):
         return (type(self), (dict(self),))
 

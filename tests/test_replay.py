@@ -402,3 +402,19 @@ def test_a_key_string_takes_ascii_digits_only():
         with pytest.raises(ValueError, match="^not a map key: .*expected ROBOT:INDEX"):
             MapKey.parse(text)
     assert MapKey.parse("\tr1 : 3\n") == MapKey(1, 3)
+
+
+def test_a_map_key_given_as_text_to_a_report_mapping_says_how_to_look_up():
+    # global_map().poses["r1:1"] was a bare KeyError: 'r1:1', though the manager's methods take key strings
+    from mrslam.runner import demo_run
+
+    manager, _ = demo_run()
+    world = manager.global_map()
+    with pytest.raises(KeyError, match=r"'r1:1': the keys are MapKey, not text; look up MapKey.parse\('r1:1'\)"):
+        world.poses["r1:1"]
+    assert world.poses[MapKey.parse("r1:1")] is not None
+    for missing in ("r9:1", "nonsense", MapKey(9, 0)):  # not a key here in any spelling: the plain KeyError
+        with pytest.raises(KeyError) as info:
+            world.poses[missing]
+        assert info.value.args == (missing,)
+    assert world.poses.get("r1:1") is None and "r1:1" not in world.poses  # a Mapping's other reads are as they were
