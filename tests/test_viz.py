@@ -7,6 +7,7 @@ The scenes are built from real values (gtsam poses, a networkx map graph with
 
 from __future__ import annotations
 
+import inspect
 import math
 import re
 import subprocess
@@ -239,6 +240,25 @@ def test_scene_has_one_strip_per_basis_cycle_and_marks_fused_nodes():
     assert scene.node_fused.sum() == 1 and scene.branch_segments.shape == (8, 2, 2)
     assert scene.landmark_xy.shape == (12, 2) and set(scene.landmark_robot) == {1, 2}
     log_scene(rr.RecordingStream("mrslam_test"), scene)  # the one-shot logger takes any scene
+
+
+def test_the_log_functions_name_a_wrong_recording_or_scene():
+    # log_scene(None, scene) was "AttributeError: 'NoneType' object has no attribute 'log'" from inside
+    from mrslam.viz import log as V
+
+    m = _Manager()
+    scene = build_scene(m.global_map(), m.basis, {})
+    rec = rr.RecordingStream("mrslam_test")
+    with pytest.raises(TypeError, match=r"^log_scene: rec must be a rerun\.RecordingStream .*got None \(NoneType\)$"):
+        log_scene(None, scene)
+    with pytest.raises(TypeError, match=r"^log_scene: scene must be a Scene \(mrslam\.viz\.build_scene\), got None"):
+        log_scene(rec, None)
+    with pytest.raises(TypeError, match=r"^log_robots: scene must be a Scene .*got 'scene' \(str\)$"):
+        V.log_robots(rec, scene="scene")
+    with pytest.raises(TypeError, match=r"^set_step: rec must be a rerun\.RecordingStream"):
+        V.set_step("rec", 0, 0)
+    V.log_robots(rec, scene=scene, robots=[1])  # by keyword too
+    assert V.log_scene.__name__ == "log_scene" and "rec" in str(inspect.signature(V.log_scene))
 
 
 # --- the logging half ---------------------------------------------------------

@@ -7,14 +7,19 @@ and callers can pass their own; none reads the manager (that is
 
 from __future__ import annotations
 
-from typing import Iterable
+import functools
+import inspect
+from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 import rerun as rr
 
 from . import layout as L
+from ..checks import shown
 from ..reports import RegionalMap
 from .scene import RegionScene, Scene, build_region_scene
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 __all__ = [
     "log_static",
@@ -36,10 +41,32 @@ _CYCLE_RADIUS = 0.8
 _TREE_RADIUS = 0.6
 
 
+def _checked(fn: _F) -> _F:
+    """``fn(rec, ...)`` refuses, by name, a ``rec`` that is no rerun RecordingStream and a
+    ``scene`` that is no :class:`Scene` (they were AttributeErrors from deep inside)."""
+    takes_scene = "scene" in inspect.signature(fn).parameters
+
+    @functools.wraps(fn)
+    def checked(rec, *args, **kwargs):
+        if not isinstance(rec, rr.RecordingStream):
+            raise TypeError(
+                f"{fn.__name__}: rec must be a rerun.RecordingStream (e.g. mrslam.viz.open_recording(...)"
+                f".recording), got {shown(rec)}"
+            )
+        if takes_scene:
+            scene = kwargs["scene"] if "scene" in kwargs else args[0] if args else None
+            if not isinstance(scene, Scene):
+                raise TypeError(f"{fn.__name__}: scene must be a Scene (mrslam.viz.build_scene), got {shown(scene)}")
+        return fn(rec, *args, **kwargs)
+
+    return checked  # type: ignore[return-value]
+
+
 def _colors(robots: np.ndarray) -> np.ndarray:
     return np.array([L.robot_color(r) if r else (200, 200, 200) for r in robots], dtype=np.uint8).reshape(-1, 3)
 
 
+@_checked
 def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
     """Log what never changes, once, as static: robot colours and names, series styles.
 
@@ -75,6 +102,7 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
         rec.log(path, rr.SeriesLines(names=name, colors=color, widths=2), static=True)
 
 
+@_checked
 def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
     """Move both timelines to this submission.
 
@@ -95,6 +123,7 @@ def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
     rec.set_time(L.SUBMISSION_TIMELINE, sequence=int(submission))
 
 
+@_checked
 def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | None = None) -> None:
     """Each robot's map references: a trajectory strip and labelled points.
 
@@ -126,6 +155,7 @@ def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | No
         )
 
 
+@_checked
 def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
     """Trees, coloured by the robot whose graph they belong to.
 
@@ -151,6 +181,7 @@ def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
     )
 
 
+@_checked
 def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
     """The map graph over the map: thin branches, thick orange chords, fused nodes ringed.
 
@@ -174,6 +205,7 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
     )
 
 
+@_checked
 def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[str] | None = None) -> None:
     """Every basis cycle as one closed line strip, all in one batch.
 
@@ -200,6 +232,7 @@ def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[s
     )
 
 
+@_checked
 def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
     """The map graph for the graph view: directed tree branches and undirected chords.
 
@@ -230,6 +263,7 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
     )
 
 
+@_checked
 def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update_seconds: float | None) -> None:
     """One point of each basis time series: size, total weight, update time.
 
@@ -252,6 +286,7 @@ def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update
         rec.log(L.SERIES_UPDATE, rr.Scalars(1e3 * float(update_seconds)))
 
 
+@_checked
 def log_events(rec: rr.RecordingStream, report) -> None:
     """One text line per accepted or rejected fusion and per graph fusion of a step.
 
@@ -287,6 +322,7 @@ def log_events(rec: rr.RecordingStream, report) -> None:
         )
 
 
+@_checked
 def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap) -> None:
     """The latest regional map, highlighted over the global map.
 
@@ -342,6 +378,7 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
     rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=1.5, colors=L.REGIONAL_COLOR, draw_order=8))
 
 
+@_checked
 def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
     """Everything of a scene: robots, landmarks, graph over the map, cycles, graph view.
 
