@@ -35,7 +35,7 @@ from typing import Any, Callable, Sequence, Sized
 
 from . import __version__
 from .argtypes import int_at_least, non_negative_float, output_problem
-from .errors import ConfigError, MrslamError, first_paragraph, one_line
+from .errors import ConfigError, DataError, MrslamError, first_paragraph, one_line
 from .keys import MapKey
 
 __all__ = ["main", "build_parser", "SUMMARY_ROWS"]
@@ -464,14 +464,15 @@ def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callabl
 
 
 def _replay_config(origin: str, run: Callable[[], Any]) -> Any:
-    """``run()``; a ConfigError found only while replaying (``[protocol] ...``) gets the config's name in front."""
+    """``run()``; a ConfigError found only while replaying (``[protocol] ...``), or a DataError
+    about the file ``[data] path`` names, gets the config's name in front."""
     try:
         return run()
-    except ConfigError as exc:
+    except (ConfigError, DataError) as exc:
         text = str(exc)
-        if text.startswith(origin):
+        if text.startswith(origin) or (isinstance(exc, DataError) and not text.startswith("[data] path: ")):
             raise
-        raise ConfigError(f"{origin}{' ' if text.startswith('[') else ': '}{text}") from exc
+        raise type(exc)(f"{origin}{' ' if text.startswith('[') else ': '}{text}") from exc
 
 
 def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verify: bool):

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .checks import is_integer, shown
-from .errors import ConfigError
+from .errors import ConfigError, DataError
 from .keys import MapKey
 from .localmap import LocalMap
 
@@ -278,7 +278,8 @@ def load_stream(
         If the protocol asks for more maps than the data give, or the data
         give no local map at all (``segment_length`` longer than every run).
     DataError
-        If a data file is malformed.
+        If the data file cannot be read or is malformed (the message names
+        the file, and ``[data] path`` when the config gave it).
 
     Examples
     --------
@@ -301,7 +302,12 @@ def load_stream(
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"load_stream: max_steps must be a positive integer, got {max_steps!r}")
     if config.data.source == "victoria_park":
-        data = victoria_park(config.data.path or None)
+        try:
+            data = victoria_park(config.data.path or None)
+        except DataError as exc:  # say which setting named that file
+            if not config.data.path:
+                raise
+            raise DataError(f"[data] path: {exc}") from exc
         # the maps deal would drop are not built (if the data give fewer, deal says so)
         limit = sum(counts) if counts and config.protocol.remainder == "drop" else None
         t0 = time.perf_counter()

@@ -899,3 +899,12 @@ def test_a_stray_argument_points_at_the_help_of_where_it_was_given(argv, prog, c
     err = capsys.readouterr().err
     assert err == f"{prog}: error: unrecognized arguments: {argv[-1] if prog != 'mrslam' else '--bogus'} " \
                   f"(see '{prog} --help')\n", err
+
+
+def test_a_missing_data_file_names_the_config_and_the_setting(tmp_path):
+    # it named the resolved file alone: "proj/data/nope.txt: cannot read data file: ..."
+    (tmp_path / "proj").mkdir()
+    (tmp_path / "proj" / "my.toml").write_text('[data]\npath = "data/nope.txt"\n')
+    line = _one_line_error(mrslam("replay", "proj/my.toml", "--viewer", "none", "-q", cwd=tmp_path))
+    assert line == ("mrslam: error: proj/my.toml [data] path: proj/data/nope.txt: cannot read data file: "
+                    "No such file or directory"), line

@@ -244,7 +244,8 @@ _UNBUILDABLE = [  # the reviewer's reproductions: each was a traceback (exit 1),
     ('[data]\nsource = "synthetic"\n[data.synthetic]\nrobots = 2\nstep_length = 1e-300\n'
      "[protocol]\nmaps_per_robot = []\n", "[data.synthetic]: step_length: distance = 620 m at step_length = 1e-300 m"),
     ('[data]\nsource = "victoria_park"\npath = "a\\u0000b"\n', "[data]: path: must not contain a NUL character"),
-    ('[data]\nsource = "victoria_park"\npath = "/dev/zero"\n', "/dev/zero: cannot read data file: it is a character device"),
+    ('[data]\nsource = "victoria_park"\npath = "/dev/zero"\n',
+     "bad.toml [data] path: /dev/zero: cannot read data file: it is a character device"),
 ]
 
 

@@ -283,7 +283,9 @@ def test_a_config_naming_a_device_as_its_data_is_a_data_error():
     if not os.path.exists("/dev/null"):
         pytest.skip("no /dev/null")
     built = []
-    with pytest.raises(DataError, match=r"^/dev/null: cannot read data file: it is a character device, not a regular file$"):
+    # the message names the setting too (it named the file alone)
+    with pytest.raises(DataError, match=r"^\[data\] path: /dev/null: cannot read data file: it is a character device, "
+                                        r"not a regular file$"):
         load_stream(config_from_dict({"data": {"path": "/dev/null"}}), progress=lambda done, total: built.append(done))
     assert built == []
 
