@@ -544,8 +544,10 @@ def _cmd_replay(args, out: _Out) -> int:
         if viewer is not None:  # finish the .rrd (its footer) before it is moved into place; keep serving
             viewer.close(disconnect=not sinks.serving)
         summary = _summary(result, viewer)
-        if args.json:
-            _write_json(staged_json.path or args.json, {"summary": summary, "steps": list(result.steps)}, shown=args.json)
+        if args.json:  # what was run, what it did, and the map it made
+            record = {"config": config, "summary": summary, "steps": list(result.steps),
+                      "map": result.manager.global_map()}
+            _write_json(staged_json.path or args.json, record, shown=args.json)
         staged.commit()  # both written: only now replace what was there
         staged_json.commit()
     if not out.quiet:

@@ -441,6 +441,18 @@ def short_run(tmp_path_factory):
     return d, proc, json.loads((d / "short.json").read_text())
 
 
+def test_replay_json_records_the_config_and_the_final_map(short_run):
+    # the JSON held the summary and the step reports only: not what was run, nor the map it made
+    _, _, data = short_run
+    assert list(data) == ["config", "summary", "steps", "map"]
+    assert data["config"]["name"] == "victoria_park" and data["config"]["protocol"]["maps_per_robot"][0] == 21
+    poses = data["map"]["poses"]
+    assert len(poses) == 18 and all(len(p) == 3 for p in poses.values())  # x, y, theta of every map submitted
+    assert set(poses) == {s["key"] for s in data["steps"]}
+    assert poses["r1:0"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)  # the root: the origin of its graph's frame
+    assert set(data["map"]["graph_of"]) == set(poses) and data["map"]["landmarks"]
+
+
 def test_steps_stops_early(short_run):
     _, _, data = short_run
     assert data["summary"]["steps"] == 3
