@@ -647,3 +647,39 @@ def test_open_recording_takes_a_path_only(save):
 
     with pytest.raises(TypeError, match="save must be a path"):
         open_recording(save=save)  # str() made b"/x" a file named "b'/x'"
+
+
+def test_a_display_that_does_not_answer_is_no_display(monkeypatch):
+    # a stale DISPLAY (ended SSH forwarding, stopped Xvfb) passed can_spawn: the spawned viewer then
+    # failed after ~17 s of rerun's retries and log lines
+    import socket
+
+    from mrslam.viz import spawn
+
+    listener, number = None, None
+    for n in range(40, 200):  # an X-like TCP display: port 6000 + N
+        s = socket.socket()
+        try:
+            s.bind(("127.0.0.1", 6000 + n))
+        except OSError:
+            s.close()
+            continue
+        s.listen()
+        listener, number = s, n
+        break
+    assert listener is not None
+    try:
+        assert spawn.x_display_problem(f"127.0.0.1:{number}.0") is None
+        assert spawn.x_display_problem(f"tcp/127.0.0.1:{number}") is None
+    finally:
+        listener.close()
+    why = spawn.x_display_problem(f"127.0.0.1:{number}")
+    assert why.startswith(f"the display DISPLAY='127.0.0.1:{number}' does not answer (no X server at 127.0.0.1:"), why
+    free = next(n for n in range(900, 1000) if not spawn.Path(f"/tmp/.X11-unix/X{n}").exists())
+    assert spawn.x_display_problem(f":{free}") == (
+        f"the display DISPLAY=':{free}' does not answer (no X server at /tmp/.X11-unix/X{free})")
+    assert "is not an X display" in spawn.x_display_problem("localhost")
+    if sys.platform.startswith("linux"):
+        monkeypatch.setenv("DISPLAY", f":{free}")
+        monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+        assert spawn.can_spawn() == (False, spawn.x_display_problem(f":{free}"))

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from urllib.parse import urlsplit
 
-__all__ = ["can_spawn", "port_in_use", "rerun_executable", "viewer_listening"]
+__all__ = ["can_spawn", "port_in_use", "rerun_executable", "viewer_listening", "x_display_problem"]
 
 
 def rerun_executable() -> str | None:
@@ -39,8 +39,14 @@ def can_spawn() -> tuple[bool, str]:
     >>> ok or bool(why)
     True
     """
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        return False, "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
+    if sys.platform.startswith("linux"):
+        display, wayland = os.environ.get("DISPLAY"), os.environ.get("WAYLAND_DISPLAY")
+        if not (display or wayland):
+            return False, "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
+        if display and not wayland:
+            why = x_display_problem(display)
+            if why:
+                return False, why
     if rerun_executable() is None:
         return False, "the rerun viewer executable is not on PATH"
     return True, ""
@@ -50,6 +56,47 @@ def can_spawn() -> tuple[bool, str]:
 #: ``--serve``) answers with its own SETTINGS frame, a web server, a silent listener do not.
 _H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
 _H2_SETTINGS = 4  # frame type, the fourth byte of a frame header
+
+
+def x_display_problem(display: str, timeout: float = 0.5) -> str | None:
+    """Why no X server answers at ``display`` (e.g. ``":0"``, ``"localhost:10.0"``), or None if one does.
+
+    A stale ``DISPLAY`` (an ended SSH session's forwarding, a stopped Xvfb) made a
+    spawned viewer fail after some 17 s of rerun's retries and log lines. A local
+    display ``:N`` is the socket ``/tmp/.X11-unix/XN`` (or Linux's abstract socket of
+    that name), ``host:N`` is TCP port 6000 + N; a connection is all this asks.
+
+    Examples
+    --------
+    >>> x_display_problem("not a display")
+    "DISPLAY='not a display' is not an X display (expected e.g. :0 or localhost:10.0)"
+    """
+    host, sep, rest = display.rpartition(":")
+    number = rest.split(".", 1)[0]
+    if not sep or not number.isdigit() or not number.isascii():
+        return f"DISPLAY={display!r} is not an X display (expected e.g. :0 or localhost:10.0)"
+    protocol = ""
+    if "/" in host and not host.startswith("/"):  # protocol/host:N, e.g. tcp/localhost:0, unix/:0
+        protocol, _, host = host.partition("/")
+    if host in ("", "unix") or protocol == "unix":
+        path = f"/tmp/.X11-unix/X{int(number)}"
+        for address in (path, "\0" + path):  # the file, then the abstract socket
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+                s.settimeout(timeout)
+                try:
+                    s.connect(address)
+                    return None
+                except OSError:
+                    continue
+        return f"the display DISPLAY={display!r} does not answer (no X server at {path})"
+    if host.startswith("/"):  # a launchd-style socket path (macOS): trust it
+        return None
+    port = 6000 + int(number)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return None
+    except OSError as exc:
+        return f"the display DISPLAY={display!r} does not answer (no X server at {host}:{port}: {exc.strerror or exc})"
 
 
 def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
