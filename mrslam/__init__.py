@@ -26,7 +26,8 @@ if TYPE_CHECKING:  # the lazy names, for type checkers (at run time: __getattr__
 #: Submodules reachable as attributes after a plain ``import mrslam`` (``mrslam.runner.demo_run()``),
 #: imported on first use like the names above.
 _SUBMODULES = frozenset({
-    "argtypes", "backend", "checks", "cli", "config", "datasets", "errors", "keys", "localmap", "manager", "mcb",
+    "argtypes", "backend", "checks", "cli", "config", "datasets", "errors", "evaluation", "keys", "localmap",
+    "manager", "mcb",
     "protocol", "reports", "runner", "viz",
 })
 

@@ -210,7 +210,11 @@ def replay(
           ``seconds_match`` (overlaps, alignments, χ² tests),
           ``seconds_basis`` (``CycleBasis`` updates), ``seconds_solve``
           (iSAM2 updates), ``seconds_submit`` (all of ``submit``),
-          ``seconds_verify``, ``seconds`` (the whole call).
+          ``seconds_verify``, ``seconds`` (the whole call);
+        - with ground truth (the synthetic park; ``stream.truth``): ``map_error_rmse``
+          and ``map_error_max`` (metres) and ``map_heading_rmse`` (radians), the
+          errors of the maps' reference poses after aligning each graph to the
+          truth rigidly (:func:`mrslam.evaluation.map_accuracy`).
 
     Raises
     ------
@@ -299,7 +303,21 @@ def replay(
         "seconds_verify": t_verify,
         "seconds": time.perf_counter() - t0,
     }
+    truth = getattr(stream, "truth", None)
+    if truth:  # the synthetic park: how good the map is (not timed: it is no part of the back end's work)
+        summary.update(_accuracy(manager, truth))
     return ReplayResult(summary=summary, steps=tuple(steps), manager=manager)
+
+
+def _accuracy(manager: Any, truth: Any) -> dict[str, float]:
+    """Summary keys for the map's error against ground truth (:func:`mrslam.evaluation.map_accuracy`)."""
+    from .evaluation import map_accuracy
+
+    keys = [k for k in manager.maps if k in truth]
+    if not keys:
+        return {}
+    acc = map_accuracy({k: manager.estimate(k) for k in keys}, truth, {k: manager.root_of(k) for k in keys})
+    return {"map_error_rmse": acc.rmse, "map_error_max": acc.max, "map_heading_rmse": acc.heading_rmse}
 
 
 def _source(stream: Any, config: Any) -> str:

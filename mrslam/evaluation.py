@@ -1,0 +1,160 @@
+"""Accuracy of a map against ground truth (the synthetic park has it): pure numpy.
+
+Every graph of the manager has its own frame (its root map is the origin), so
+each graph's estimate is first aligned to the truth by the rigid motion that
+fits it best (least squares over its maps' positions, no scale: Kabsch /
+Umeyama in 2-D), and the errors left are pooled: the absolute trajectory
+error (ATE) of the maps' reference poses, as evo's ``ape`` reports it after
+``--align``.
+
+:func:`mrslam.replay` puts :func:`map_accuracy`'s numbers in its summary when
+the data have ground truth (``map_error_rmse``, ``map_error_max``,
+``map_heading_rmse``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Hashable, Mapping
+
+import numpy as np
+
+__all__ = ["MapAccuracy", "align_se2", "map_accuracy"]
+
+
+@dataclass(frozen=True)
+class MapAccuracy:
+    """Errors of estimated poses against the truth, after aligning each graph rigidly.
+
+    Attributes
+    ----------
+    maps : int
+        Poses compared.
+    graphs : int
+        Graphs aligned, each by its own rigid motion.
+    rmse, max : float
+        Root mean square and largest position error, metres.
+    heading_rmse : float
+        Root mean square heading error, radians (wrapped to [-pi, pi]).
+    """
+
+    maps: int
+    graphs: int
+    rmse: float
+    max: float
+    heading_rmse: float
+
+
+def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
+    """The rotation ``theta`` and translation ``t`` minimising ``sum |R(theta) p_i + t - q_i|^2``.
+
+    Parameters
+    ----------
+    estimated, true : array_like, shape (n, 2)
+        Matching positions p_i (estimate) and q_i (truth), n >= 1.
+
+    Returns
+    -------
+    theta : float
+        Radians; 0 for a single point (any rotation fits it).
+    t : numpy.ndarray, shape (2,)
+
+    Raises
+    ------
+    ValueError
+        The arrays are not both (n, 2) with n >= 1, or hold a non-finite number.
+
+    Examples
+    --------
+    >>> p = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+    >>> c, s = math.cos(0.3), math.sin(0.3)
+    >>> q = p @ np.array([[c, s], [-s, c]]) + [5.0, -1.0]  # rotated by 0.3 rad, then moved
+    >>> theta, t = align_se2(p, q)
+    >>> round(theta, 12), t.round(12).tolist()
+    (0.3, [5.0, -1.0])
+    """
+    p = np.asarray(estimated, dtype=float)
+    q = np.asarray(true, dtype=float)
+    if p.ndim != 2 or p.shape[1:] != (2,) or p.shape != q.shape or len(p) == 0:
+        raise ValueError(f"align_se2: expected two (n, 2) arrays with n >= 1, got shapes {p.shape} and {q.shape}")
+    if not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise ValueError("align_se2: the positions must be finite")
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    a, b = p - pc, q - qc
+    # the best rotation maximises sum q_i . R p_i = cos(theta) * (a.b) + sin(theta) * (a x b)
+    dot = float(np.sum(a * b))
+    cross = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    theta = math.atan2(cross, dot) if (dot or cross) else 0.0
+    c, s = math.cos(theta), math.sin(theta)
+    t = qc - np.array([c * pc[0] - s * pc[1], s * pc[0] + c * pc[1]])
+    return theta, t
+
+
+def map_accuracy(
+    poses: Mapping[Hashable, Any],
+    truth: Mapping[Hashable, Any],
+    graph_of: Mapping[Hashable, Hashable] | None = None,
+) -> MapAccuracy:
+    """Position and heading errors of ``poses`` against ``truth``, each graph aligned on its own.
+
+    Parameters
+    ----------
+    poses : mapping key -> (x, y, theta)
+        Estimates, each in its graph's frame (a gtsam ``Pose2`` too).
+    truth : mapping key -> (x, y, theta)
+        True poses in one world frame; only keys in both are compared.
+    graph_of : mapping key -> graph, optional
+        Which graph (frame) each pose is in; all in one when omitted.
+
+    Returns
+    -------
+    MapAccuracy
+
+    Raises
+    ------
+    ValueError
+        No key is in both, a pose is not three finite numbers, or a key of
+        ``poses`` has no graph in ``graph_of``.
+
+    Examples
+    --------
+    >>> truth = {"a": (0.0, 0.0, 0.0), "b": (10.0, 0.0, 0.0), "c": (10.0, 10.0, 1.5)}
+    >>> seen = {"a": (1.0, 1.0, 0.0), "b": (11.0, 1.0, 0.0), "c": (11.0, 11.4, 1.5)}  # moved by (1, 1); c 0.4 off
+    >>> acc = map_accuracy(seen, truth)
+    >>> acc.maps, acc.graphs, round(acc.max, 2), acc.heading_rmse < 0.02
+    (3, 1, 0.24, True)
+    """
+    keys = [k for k in poses if k in truth]
+    if not keys:
+        raise ValueError("map_accuracy: no pose has a true pose to compare with")
+    groups: dict[Hashable, list[Hashable]] = {}
+    for k in keys:
+        if graph_of is not None and k not in graph_of:
+            raise ValueError(f"map_accuracy: pose {k} has no graph in graph_of")
+        groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
+    squared, worst, heading = 0.0, 0.0, 0.0
+    for members in groups.values():
+        est = np.array([_xyt(poses[k], k) for k in members])
+        tru = np.array([_xyt(truth[k], k) for k in members])
+        theta, t = align_se2(est[:, :2], tru[:, :2])
+        c, s = math.cos(theta), math.sin(theta)
+        moved = est[:, :2] @ np.array([[c, s], [-s, c]]) + t
+        err = np.hypot(*(moved - tru[:, :2]).T)
+        dth = np.angle(np.exp(1j * (est[:, 2] + theta - tru[:, 2])))
+        squared += float(np.sum(err**2))
+        worst = max(worst, float(err.max()))
+        heading += float(np.sum(dth**2))
+    n = len(keys)
+    return MapAccuracy(maps=n, graphs=len(groups), rmse=math.sqrt(squared / n), max=worst,
+                       heading_rmse=math.sqrt(heading / n))
+
+
+def _xyt(pose: Any, key: Hashable) -> tuple[float, float, float]:
+    if hasattr(pose, "theta") and callable(pose.theta):  # a gtsam Pose2
+        value = (pose.x(), pose.y(), pose.theta())
+    else:
+        value = tuple(np.asarray(pose, dtype=float).reshape(-1))
+    if len(value) != 3 or not all(math.isfinite(v) for v in value):
+        raise ValueError(f"map_accuracy: the pose of {key} must be three finite numbers (x, y, theta), got {value}")
+    return float(value[0]), float(value[1]), float(value[2])
