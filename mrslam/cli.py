@@ -164,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--connect", metavar="URL", help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     replay.add_argument("--serve", action="store_true", help="host rerun's gRPC server and web viewer; prints the address")
     replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
-    replay.add_argument("--web-port", type=_port, default=9090, metavar="PORT", help="--serve: web viewer port (9090)")
+    replay.add_argument("--web-port", type=_port, default=None, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
     replay.add_argument("--json", type=_path, metavar="FILE", help="write the summary and every step report as JSON")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
@@ -345,18 +345,27 @@ class _StagedSave:
             self.tmp = None
 
 
+def _web_port(args) -> int:
+    """``--web-port``, or rerun's 9090 when not given (it is refused without ``--serve``)."""
+    port = getattr(args, "web_port", None)
+    return 9090 if port is None else int(port)
+
+
 def _check_viewer(args) -> None:
     """Refuse, before the replay, a viewer that cannot work: ``--connect URL`` where nothing
     listens (rerun would only warn and drop the data), an empty URL, and ``--serve`` ports
     that are taken or clash (rerun's gRPC server would only log and serve nothing)."""
     url = getattr(args, "connect", None)
+    if getattr(args, "web_port", None) is not None and not getattr(args, "serve", False):
+        raise MrslamError(f"--web-port {args.web_port}: only --serve runs a web viewer; add --serve, or leave it out")
     if url is not None and not url.strip():
         raise MrslamError("--connect: an empty URL; expected e.g. rerun+http://127.0.0.1:9876/proxy")
     if getattr(args, "serve", False):
         from .viz.spawn import port_in_use
 
-        ports = {"--grpc-port": args.grpc_port, "--web-port": args.web_port}
-        if args.grpc_port == args.web_port:
+        web_port = _web_port(args)
+        ports = {"--grpc-port": args.grpc_port, "--web-port": web_port}
+        if args.grpc_port == web_port:
             raise MrslamError(f"--serve: --grpc-port and --web-port are both {args.grpc_port}; give two ports")
         for opt, port in ports.items():
             why = port_in_use(port)
@@ -364,7 +373,7 @@ def _check_viewer(args) -> None:
                 raise MrslamError(f"--serve: cannot listen on {opt} {port}: {why}")
         if getattr(args, "viewer", None) == "spawn":  # the spawned viewer listens on --grpc-port + 1
             spawn_port = args.grpc_port + 1
-            if spawn_port > 65535 or spawn_port == args.web_port:
+            if spawn_port > 65535 or spawn_port == web_port:
                 raise MrslamError(
                     f"--serve with --viewer spawn: the viewer needs port {spawn_port} (--grpc-port + 1), "
                     f"{'beyond 65535' if spawn_port > 65535 else 'which is --web-port'}; choose another --grpc-port"
@@ -431,7 +440,7 @@ def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regiona
 
     try:
         sinks = viz.open_recording(spawn=want_spawn, save=save_to or save, connect=connect, serve=serve,
-                                   grpc_port=getattr(args, "grpc_port", 9876), web_port=getattr(args, "web_port", 9090))
+                                   grpc_port=getattr(args, "grpc_port", 9876), web_port=_web_port(args))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
             raise _ViewerError(f"cannot open the viewer: {one_line(exc)}") from exc

@@ -920,3 +920,10 @@ def test_a_missing_data_file_names_the_config_and_the_setting(tmp_path):
     line = _one_line_error(mrslam("replay", "proj/my.toml", "--viewer", "none", "-q", cwd=tmp_path))
     assert line == ("mrslam: error: proj/my.toml [data] path: proj/data/nope.txt: cannot read data file: "
                     "No such file or directory"), line
+
+
+def test_web_port_without_serve_is_refused(capsys):
+    # it was accepted and ignored: no web viewer runs without --serve
+    assert main(["replay", "--web-port", "9091", "--steps", "1", "--quiet"]) == 2
+    assert capsys.readouterr().err == ("mrslam: error: --web-port 9091: only --serve runs a web viewer; add --serve, "
+                                       "or leave it out\n")
