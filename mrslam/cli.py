@@ -105,6 +105,15 @@ class _Parser(argparse.ArgumentParser):
 # --- argument types ------------------------------------------------------------
 
 
+def _override(text: str) -> tuple[str, Any]:
+    from .config import parse_override
+
+    try:
+        return parse_override(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix(f"--set {text!r}: ")) from None
+
+
 def _map_key(text: str) -> MapKey:
     try:
         return MapKey.parse(text)
@@ -145,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks instead of one-line errors")
     common.add_argument("--quiet", "-q", action="store_true", help="no progress bar, no tables")
+    common.add_argument("--set", dest="overrides", action="append", type=_override, default=[], metavar="KEY=VALUE",
+                        help="replace a config setting, e.g. --set fusion.confidence=0.99 (repeatable; the value is "
+                             "TOML: 3, 0.5, true, [10, 10], or plain text)")
 
     parser = _Parser(prog=PROG, description="Multi-robot hierarchical SLAM with an incremental minimum cycle basis.")
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
@@ -404,15 +416,17 @@ def _config_origin(path: str | None) -> str:
     return path if path is not None else "victoria_park"
 
 
-def _load_config(path: str | None):
-    """A config file, a built-in name (``victoria_park``, ``synthetic``, ...) or, with none, the default."""
+def _load_config(path: str | None, overrides: Sequence[tuple[str, Any]] = ()):
+    """A config file, a built-in name (``victoria_park``, ``synthetic``, ...) or, with none, the
+    default; ``overrides`` (``--set``) replace some of its settings."""
     from . import config as cfg
 
+    changes = dict(overrides)
     if path is None:
-        return cfg.default_config()
+        return cfg.default_config(overrides=changes)
     if path in cfg.DEFAULT_CONFIG_NAMES and not Path(path).exists():
-        return cfg.default_config(path)
-    return cfg.load_config(path)
+        return cfg.default_config(path, changes)
+    return cfg.load_config(path, changes)
 
 
 def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regional: bool = True) -> tuple[Any, Any]:
@@ -544,7 +558,7 @@ def _serve_forever(out: _Out, sinks) -> None:
 
 
 def _cmd_replay(args, out: _Out) -> int:
-    config = _load_config(args.config)
+    config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     _check_viewer(args)
     with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
@@ -602,7 +616,7 @@ def regional_table(region, asked=None):
 
 
 def _cmd_region(args, out: _Out) -> int:
-    config = _load_config(args.config)
+    config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     robots = _config_robots(config)
     if robots and args.center.robot not in robots:  # known before replaying: say so now

@@ -113,6 +113,7 @@ __all__ = [
     "default_config",
     "default_config_path",
     "config_from_dict",
+    "parse_override",
 ]
 
 #: Names accepted by :func:`default_config`.
@@ -667,7 +668,57 @@ def _built_in_hint(path: Path) -> str:
     return f"did you mean the built-in {near[0]!r}? ({names})" if near else names
 
 
-def load_config(path: str | os.PathLike) -> Config:
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"SECTION.KEY=VALUE"`` (a command line's ``--set``) as ``(dotted key, value)``.
+
+    The value is read as a TOML value (``3``, ``0.5``, ``true``, ``[21, 14]``,
+    ``"text"``); anything that is not one is taken as text (``synthetic``).
+
+    Raises
+    ------
+    ConfigError
+        No ``=``, or an empty or malformed key.
+
+    Examples
+    --------
+    >>> parse_override("fusion.confidence=0.99")
+    ('fusion.confidence', 0.99)
+    >>> parse_override("protocol.maps_per_robot = [10, 10]")
+    ('protocol.maps_per_robot', [10, 10])
+    >>> parse_override("data.source=synthetic")
+    ('data.source', 'synthetic')
+    """
+    key, sep, value = str(text).partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key or not all(part.strip() for part in key.split(".")) or any(c.isspace() for c in key):
+        raise ConfigError(f"--set {text!r}: expected SECTION.KEY=VALUE, e.g. fusion.confidence=0.99")
+    try:
+        parsed = tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        parsed = value  # a bare word: text
+    return key, parsed
+
+
+def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """``table`` with each dotted key of ``overrides`` set (a copy; sections made as needed)."""
+    import copy
+
+    out = copy.deepcopy(table)
+    for dotted, value in overrides.items():
+        parts = str(dotted).split(".")
+        node = out
+        for i, part in enumerate(parts[:-1]):
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"{source} --set {dotted}: {'.'.join(parts[:i + 1])} is a setting, not a section")
+            node = child
+        if isinstance(node.get(parts[-1]), dict):
+            raise ConfigError(f"{source} --set {dotted}: {dotted} is a section; set one of its keys")
+        node[parts[-1]] = value
+    return out
+
+
+def load_config(path: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Config:
     """Read a configuration file.
 
     Parameters
@@ -675,6 +726,11 @@ def load_config(path: str | os.PathLike) -> Config:
     path : path-like
         A TOML file (UTF-8, as TOML requires); keys it leaves out take their
         defaults, and ``name`` is then the file's stem.
+    overrides : mapping of dotted key -> value, optional
+        Settings that replace the file's (``{"fusion.confidence": 0.99}``;
+        :func:`parse_override` reads them from ``--set`` text), checked like
+        the file's own. A relative ``data.path`` given here is taken from the
+        current folder, not the file's.
 
     Returns
     -------
@@ -692,6 +748,8 @@ def load_config(path: str | os.PathLike) -> Config:
     >>> cfg = load_config(default_config_path("synthetic"))
     >>> cfg.data.synthetic.robots
     4
+    >>> load_config(default_config_path("synthetic"), {"data.synthetic.robots": 2}).data.synthetic.robots
+    2
     """
     path = Path(path)
     try:
@@ -707,7 +765,15 @@ def load_config(path: str | os.PathLike) -> Config:
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    config = config_from_dict({"name": path.stem, **table}, str(path))
+    source = str(path)
+    if overrides:
+        overrides = dict(overrides)
+        given = overrides.get("data.path")
+        if isinstance(given, str) and given and not Path(given).expanduser().is_absolute():
+            overrides["data.path"] = str(Path.cwd() / Path(given).expanduser())  # as the user typed it, here
+        table = _apply_overrides(table, overrides, source)
+        source = f"{path} (with --set {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
+    config = config_from_dict({"name": path.stem, **table}, source)
     return _data_path_from(config, path)
 
 
@@ -741,8 +807,10 @@ def default_config_path(name: str = "victoria_park"):
     return resources.files("mrslam.configs").joinpath(f"{name}.toml")
 
 
-def default_config(name: str = "victoria_park") -> Config:
+def default_config(name: str = "victoria_park", overrides: Mapping[str, Any] | None = None) -> Config:
     """The built-in configuration ``name``: ``"victoria_park"``, ``"synthetic"`` or ``"synthetic_large"``.
+
+    ``overrides`` replace some of its settings, as in :func:`load_config`.
 
     ``synthetic_large`` is the benchmark scale (8 robots, 520 local maps).
 
@@ -756,7 +824,7 @@ def default_config(name: str = "victoria_park") -> Config:
     """
     resource = default_config_path(name)
     with resources.as_file(resource) as path:
-        return load_config(path)
+        return load_config(path, overrides)
 
 
 #: The defaults :func:`read_setting` gives for a missing section or key: the dataclasses' own.

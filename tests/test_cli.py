@@ -927,3 +927,16 @@ def test_web_port_without_serve_is_refused(capsys):
     assert main(["replay", "--web-port", "9091", "--steps", "1", "--quiet"]) == 2
     assert capsys.readouterr().err == ("mrslam: error: --web-port 9091: only --serve runs a web viewer; add --serve, "
                                        "or leave it out\n")
+
+
+def test_set_overrides_a_setting_for_one_run(tmp_path):
+    proc = mrslam("replay", "synthetic", "--set", "data.synthetic.robots=2", "--set", "protocol.maps_per_robot=[]",
+                  "--steps", "2", "--viewer", "none", "--json", "out.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((tmp_path / "out.json").read_text())
+    assert data["summary"]["robots"] == 2 and data["config"]["data"]["synthetic"]["robots"] == 2
+    line = _one_line_error(mrslam("replay", "--set", "fusion.confdence=0.9", "-q", cwd=tmp_path), "--set")
+    assert "[fusion]: unknown key 'confdence'; valid keys: " in line, line
+    line = _one_line_error(mrslam("replay", "--set", "fusion", "-q", cwd=tmp_path))
+    assert line == ("mrslam replay: error: argument --set: expected SECTION.KEY=VALUE, e.g. fusion.confidence=0.99 "
+                    "(see 'mrslam replay --help')"), line

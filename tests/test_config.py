@@ -417,3 +417,36 @@ def test_a_missing_config_names_the_built_in_ones(tmp_path):
     with pytest.raises(ConfigError, match=r"nope\.toml: configuration file not found; built-in configurations: "
                                           r"victoria_park, synthetic, synthetic_large$"):
         load_config(tmp_path / "nope.toml")
+
+
+def test_overrides_replace_settings_and_are_checked_like_the_file(tmp_path, monkeypatch):
+    from mrslam.config import parse_override
+
+    assert parse_override("fusion.confidence=0.99") == ("fusion.confidence", 0.99)
+    assert parse_override(" protocol.maps_per_robot = [3, 2] ") == ("protocol.maps_per_robot", [3, 2])
+    assert parse_override("data.source=synthetic") == ("data.source", "synthetic")  # a bare word is text
+    assert parse_override('name="my run"') == ("name", "my run")
+    for bad in ("fusion.confidence", "=3", "fusion..confidence=1", "fusion. confidence=1"):
+        with pytest.raises(ConfigError, match="expected SECTION.KEY=VALUE"):
+            parse_override(bad)
+    cfg = default_config("synthetic", {"data.synthetic.robots": 2, "fusion.confidence": 0.99})
+    assert (cfg.data.synthetic.robots, cfg.fusion.confidence) == (2, 0.99)
+    assert default_config("synthetic").data.synthetic.robots == 4  # the built-in copy is as it was
+    path = _write(tmp_path, "[regional]\nhops = 3\n")
+    assert load_config(path, {"regional.hops": 1}).regional.hops == 1 and load_config(path).regional.hops == 3
+    with pytest.raises(ConfigError, match=r"bad\.toml \(with --set regional\.hopz=1\) \[regional\]: unknown key 'hopz'"):
+        load_config(path, {"regional.hopz": 1})
+    with pytest.raises(ConfigError, match=r"\[regional\]: hops: must be >= 0, got -1"):
+        load_config(path, {"regional.hops": -1})
+    with pytest.raises(ConfigError, match=r"--set regional: regional is a section; set one of its keys$"):
+        load_config(path, {"regional": 1})
+    with pytest.raises(ConfigError, match=r"--set regional\.hops\.x: regional\.hops is a setting, not a section$"):
+        load_config(path, {"regional.hops.x": 1})
+    with pytest.raises(ConfigError, match=r"\(with --set name\.x=1\): name: expected a string, got table"):
+        load_config(path, {"name.x": 1})
+    # a data path given on the command line is the user's, from the current folder (the file's are from its own)
+    (tmp_path / "sub").mkdir()
+    cfg_path = _write(tmp_path / "sub", '[data]\npath = "in_sub.txt"\n')
+    monkeypatch.chdir(tmp_path)
+    assert load_config(cfg_path).data.path == str(tmp_path / "sub" / "in_sub.txt")
+    assert load_config(cfg_path, {"data.path": "here.txt"}).data.path == str(tmp_path / "here.txt")
