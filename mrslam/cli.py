@@ -179,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--web-port", type=_port, default=None, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
     replay.add_argument("--json", type=_path, metavar="FILE", help="write the summary and every step report as JSON")
+    replay.add_argument("--g2o", type=_path, metavar="FILE.g2o",
+                        help="write the final pose graph in g2o's format (VERTEX_SE2 / EDGE_SE2; gtsam.readG2o reads it)")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
     replay.set_defaults(run=_cmd_replay)
 
@@ -264,13 +266,19 @@ def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
         return False
 
 
+#: The file outputs a command may have (``replay`` has all three, ``region`` the first two).
+_OUTPUTS = ("json", "save", "g2o")
+
+
 def _check_distinct_outputs(args, config=None) -> None:
-    """Refuse ``--json`` and ``--save`` naming one file, or an output that is an input
-    (the config file, the data file it names)."""
-    outputs: list[tuple[str, Any]] = [(opt, getattr(args, opt, None)) for opt in ("json", "save")]
+    """Refuse two outputs (``--json``, ``--save``, ``--g2o``) naming one file, or an output
+    that is an input (the config file, the data file it names)."""
+    outputs: list[tuple[str, Any]] = [(opt, getattr(args, opt, None)) for opt in _OUTPUTS]
     outputs = [(opt, path) for opt, path in outputs if path]
-    if len(outputs) == 2 and _same_file(outputs[0][1], outputs[1][1]):
-        raise MrslamError(f"--json {outputs[0][1]} and --save {outputs[1][1]} are the same file; give two names")
+    for i, (opt_a, path_a) in enumerate(outputs):
+        for opt_b, path_b in outputs[i + 1:]:
+            if _same_file(path_a, path_b):
+                raise MrslamError(f"--{opt_a} {path_a} and --{opt_b} {path_b} are the same file; give two names")
     inputs = []
     name = getattr(args, "config", None)
     if name and Path(name).is_file():
@@ -289,7 +297,7 @@ def _check_writable(args, config=None) -> None:
     (:func:`_check_distinct_outputs`) or cannot be written
     (:func:`mrslam.argtypes.output_problem`)."""
     _check_distinct_outputs(args, config)
-    for opt in ("json", "save"):
+    for opt in _OUTPUTS:
         path = getattr(args, opt, None)
         problem = path and output_problem(path, f"--{opt}")
         if problem:
@@ -561,7 +569,11 @@ def _cmd_replay(args, out: _Out) -> int:
     config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     _check_viewer(args)
-    with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
+    with (
+        _StagedSave(args.save) as staged,
+        _StagedSave(args.json, "--json", ".json") as staged_json,
+        _StagedSave(args.g2o, "--g2o", ".g2o") as staged_g2o,
+    ):
         viewer, sinks = _open_viewer(args, out, config, save_to=staged.path)
         result = _replay_config(
             _config_origin(args.config),
@@ -574,8 +586,14 @@ def _cmd_replay(args, out: _Out) -> int:
             record = {"config": config, "summary": summary, "steps": list(result.steps),
                       "map": result.manager.global_map()}
             _write_json(staged_json.path or args.json, record, shown=args.json)
-        staged.commit()  # both written: only now replace what was there
+        if args.g2o:
+            try:
+                result.manager.export_g2o(staged_g2o.path or args.g2o)
+            except OSError as exc:
+                raise MrslamError(f"cannot write --g2o {args.g2o}: {exc.strerror or exc}") from exc
+        staged.commit()  # all written: only now replace what was there
         staged_json.commit()
+        staged_g2o.commit()
     if not out.quiet:
         out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
     if args.save:

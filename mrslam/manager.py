@@ -40,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
@@ -382,6 +383,35 @@ class MapManager:
         if u not in self._adjacent or v not in self._adjacent[u]:
             raise UnknownKeyError(f"no basis edge {u}–{v}")
         return tuple(self._factors[i] for i in sorted(self._adjacent[u][v]))
+
+    def export_g2o(self, path: str | os.PathLike) -> tuple[int, int]:
+        """Write the pose graph to ``path`` in g2o's format; returns ``(vertices, edges)``.
+
+        One ``VERTEX_SE2`` per map (its current estimate, in its graph's frame;
+        id ``robot * 1,000,000 + index``, :func:`mrslam.backend.g2o.vertex_id`)
+        and one ``EDGE_SE2`` per factor but the graphs' priors (branches,
+        fusions, loop closures, with their covariances as information
+        matrices). ``gtsam.readG2o`` and g2o's tools read it. Graphs that have
+        not fused are in their own frames, with no edge between them.
+
+        Raises
+        ------
+        OSError
+            The file cannot be written.
+
+        Examples
+        --------
+        >>> import os, tempfile
+        >>> from mrslam.runner import demo_run
+        >>> manager, _ = demo_run()
+        >>> manager.export_g2o(os.path.join(tempfile.mkdtemp(), "demo.g2o"))  # 6 maps, 15 factors but the prior
+        (6, 14)
+        """
+        from .backend.g2o import write_g2o
+
+        poses = {k: self.estimate(k) for k in self._maps}
+        edges = [(f.a, f.b, f.measured, f.covariance) for f in self._factors.values() if f.kind != "prior"]
+        return write_g2o(path, poses, edges)
 
     def global_map(self) -> GlobalMap:
         """Every reference pose (frame of its graph's root) and every tree (information-weighted mean).

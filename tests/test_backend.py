@@ -604,3 +604,60 @@ def test_fundamental_cycles_refuses_branches_that_span_no_tree():
     g[1][2]["kind"] = "edge"
     with pytest.raises(ValueError, match="^fundamental_cycles: edge 1–2 has kind 'edge'; expected 'branch' or 'chord'"):
         fundamental_cycles(g)
+
+
+def test_export_g2o_is_read_back_by_gtsam_and_solves_to_the_same_map(tmp_path):
+    # the pose graph in g2o's format: gtsam.readG2o reads it, every number as it was, and a batch
+    # solve of the file (one prior on the root) gives the manager's map back
+    import mrslam
+    from mrslam.backend.g2o import vertex_id
+
+    manager = mrslam.replay(mrslam.default_config("synthetic"), max_steps=4).manager
+    path = tmp_path / "map.g2o"
+    vertices, edges = manager.export_g2o(path)
+    between = [f for f in manager.factors.values() if f.kind != "prior"]
+    assert (vertices, edges) == (len(manager.maps), len(between))
+    graph, values = gtsam.readG2o(str(path))
+    assert (values.size(), graph.size()) == (vertices, edges)
+    for key in manager.maps:
+        est, read = manager.estimate(key), values.atPose2(vertex_id(key))
+        # no digits lost (a Pose2 keeps cos and sin of theta: its theta() can differ in the last bit)
+        assert (read.x(), read.y()) == (est.x(), est.y()) and abs(read.theta() - est.theta()) < 1e-15
+    for i, f in enumerate(between):
+        g = graph.at(i)
+        assert (g.keys()[0], g.keys()[1]) == (vertex_id(f.a), vertex_id(f.b))
+        z = g.measured()
+        assert np.allclose([z.x(), z.y(), z.theta()], f.measured, rtol=1e-15, atol=0)
+        assert np.allclose(g.noiseModel().covariance(), f.covariance, rtol=1e-9, atol=0)
+    assert len(manager.graphs()) == 2  # two graphs, each in its own frame, with no edge between them
+    for root in map(vertex_id, manager.graphs()):
+        graph.add(gtsam.PriorFactorPose2(root, values.atPose2(root), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6)))
+    solved = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
+    # the manager's own factors (its priors too) solved in batch: the same optimum as the file's
+    from mrslam.backend.solver import batch_solve
+
+    batch, _ = batch_solve(manager.factors.values(), {k: manager.estimate(k) for k in manager.maps})
+    worst = max(np.abs(gtsam.Pose2.Logmap(batch[k].between(solved.atPose2(vertex_id(k))))).max() for k in manager.maps)
+    assert worst < 1e-6, worst
+    near = max(np.abs(gtsam.Pose2.Logmap(values.atPose2(vertex_id(k)).between(solved.atPose2(vertex_id(k))))).max()
+               for k in manager.maps)
+    assert near < 0.01, near  # and iSAM2's estimate (the file's vertices) is close to it
+
+
+def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
+    from mrslam.backend.g2o import write_g2o
+    from mrslam.keys import MapKey
+
+    a, b = MapKey(1, 0), MapKey(1, 1)
+    poses, cov = {a: (0, 0, 0), b: (1, 0, 0)}, np.eye(3)
+    path = tmp_path / "x.g2o"
+    for edges, poses_, message in [
+        ([(a, MapKey(2, 0), (1, 0, 0), cov)], poses, "r2:0 is no vertex"),
+        ([(a, b, (1, 0, np.nan), cov)], poses, "three finite numbers"),
+        ([(a, b, (1, 0, 0), -cov)], poses, "not positive definite"),
+        ([(a, b, (1, 0, 0), np.triu(np.ones((3, 3))))], poses, "symmetric"),
+        ([], {MapKey(1, 10**6): (0, 0, 0)}, "has no vertex id"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            write_g2o(path, poses_, edges)
+        assert not path.exists()

@@ -109,7 +109,7 @@ def test_bad_options(argv, needles, capsys):
 
 
 def test_unwritable_outputs_are_refused_before_the_replay(tmp_path, capsys):
-    for opt in ("--json", "--save"):
+    for opt in ("--json", "--save", "--g2o"):
         assert main(["replay", "--viewer", "none", opt, str(tmp_path / "no" / "such" / "out")]) == 2
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and opt in err and "no such directory" in err, err
@@ -232,7 +232,7 @@ def test_interrupt_still_interrupts(monkeypatch, capsys):
     assert "interrupted" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("opt", ["--json", "--save"])
+@pytest.mark.parametrize("opt", ["--json", "--save", "--g2o"])
 def test_outputs_that_are_directories_are_refused_before_the_replay(tmp_path, monkeypatch, capsys, opt):
     import mrslam.cli as cli
 
@@ -436,7 +436,8 @@ def test_default_viewer_on_a_headless_machine_says_so_once(elsewhere):
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("short")
-    proc = mrslam("replay", "--viewer", "none", "--steps", "3", "--save", "short.rrd", "--json", "short.json", cwd=d)
+    proc = mrslam("replay", "--viewer", "none", "--steps", "3", "--save", "short.rrd", "--json", "short.json",
+                  "--g2o", "short.g2o", cwd=d)
     assert proc.returncode == 0, proc.stderr
     return d, proc, json.loads((d / "short.json").read_text())
 
@@ -451,6 +452,26 @@ def test_replay_json_records_the_config_and_the_final_map(short_run):
     assert set(poses) == {s["key"] for s in data["steps"]}
     assert poses["r1:0"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)  # the root: the origin of its graph's frame
     assert set(data["map"]["graph_of"]) == set(poses) and data["map"]["landmarks"]
+
+
+def test_replay_g2o_is_the_final_pose_graph(short_run):
+    import gtsam
+
+    d, _, data = short_run
+    graph, values = gtsam.readG2o(str(d / "short.g2o"))
+    assert values.size() == len(data["map"]["poses"]) == 18
+    x, y, theta = data["map"]["poses"]["r2:1"]
+    pose = values.atPose2(2_000_001)  # robot * 1,000,000 + index
+    assert (pose.x(), pose.y()) == (x, y) and abs(pose.theta() - theta) < 1e-15
+    assert graph.size() >= 18 - len(set(data["map"]["graph_of"].values()))  # at least a branch chain per graph
+    assert not list(d.glob(".mrslam-*"))  # no staging file left
+
+
+def test_two_outputs_naming_one_file_are_refused(tmp_path, capsys):
+    out = str(tmp_path / "same")
+    for a, b in (("--json", "--g2o"), ("--save", "--g2o"), ("--json", "--save")):
+        assert main(["replay", "--viewer", "none", a, out, b, out]) == 2
+        assert capsys.readouterr().err == f"mrslam: error: {a} {out} and {b} {out} are the same file; give two names\n"
 
 
 def test_steps_stops_early(short_run):
