@@ -3,7 +3,8 @@
 Pure parts (numpy / networkx): :mod:`~mrslam.backend.alignment` (weighted
 least-squares tree alignment), :mod:`~mrslam.backend.chi2` (χ² quantiles),
 :mod:`~mrslam.backend.factors` (factor records), :mod:`~mrslam.backend.regions`
-(which basis cycles a regional map uses). The gtsam adapter is
+(which basis cycles a regional map uses), :mod:`~mrslam.backend.g2o` (the pose
+graph in g2o's text format). The gtsam adapter is
 :mod:`~mrslam.backend.solver` (iSAM2 over hashable keys); it is imported only
 when one of its names is used, so the pure parts load without gtsam.
 """

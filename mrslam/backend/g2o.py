@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..checks import is_integer
+from ..checks import is_integer, symmetric
 
 __all__ = ["MAX_INDEX", "vertex_id", "write_g2o"]
 
@@ -117,7 +117,7 @@ def _three(value: Any, what: str) -> tuple[float, float, float]:
 
 def _information(covariance: Any, what: str) -> np.ndarray:
     c = np.asarray(covariance, dtype=float)
-    if c.shape != (3, 3) or not np.isfinite(c).all() or not np.allclose(c, c.T, rtol=1e-9, atol=0.0):
+    if c.shape != (3, 3) or not np.isfinite(c).all() or not symmetric(c[None])[0]:
         raise ValueError(f"g2o: {what}: the covariance must be a finite symmetric 3x3 matrix")
     try:
         np.linalg.cholesky(c)
