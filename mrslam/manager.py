@@ -1227,11 +1227,9 @@ class MapManager:
             cycles = fundamental_cycles(graph.subgraph(nx.node_connected_component(graph, node)))
         else:
             cycles = [tuple(c.nodes) for c in self._basis.cycles()]
-        if cycle_basis == "all":  # every edge among the region's nodes, as a two-node "cycle"
-            region = select_region(graph, cycles + list(graph.subgraph(nodes).edges()), node, nodes)
-            region = dataclasses.replace(region, cycles=tuple(c for c in region.cycles if len(c) > 2))
-        else:
-            region = select_region(graph, cycles, node, nodes)
+        # "all": every edge among the region's nodes too
+        extra = graph.subgraph(nodes).edges() if cycle_basis == "all" else ()
+        region = select_region(graph, cycles, node, nodes, extra)
         fids: set[int] = set()
         for u, v in cast("tuple[tuple[MapKey, MapKey], ...]", region.edges):  # basis nodes are map keys
             fids |= self._adjacent[u][v]

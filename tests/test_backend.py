@@ -16,7 +16,8 @@ from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_cdf, chi2_quantile
 from mrslam.backend.factors import PoseFactor, check_covariance
 from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
-from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve
+from mrslam.backend.se2 import rot
+from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve, pose2
 
 
 @pytest.mark.parametrize("module", [alignment, chi2, factors, regions, se2, solver])
@@ -661,3 +662,122 @@ def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
         with pytest.raises(ValueError, match=message):
             write_g2o(path, poses_, edges)
         assert not path.exists()
+
+
+
+# --- behaviour the mutation run found unguarded (each test kills a surviving mutant) ---
+
+_PRIOR = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
+
+
+def _chain():
+    cov_ab = np.array([[0.04, 0.01, 0.002], [0.01, 0.09, -0.003], [0.002, -0.003, 0.01]])
+    cov_bc = np.array([[0.02, -0.004, 0.001], [-0.004, 0.05, 0.002], [0.001, 0.002, 0.004]])
+    z_ab, z_bc = np.array([2.0, 1.0, 0.7]), np.array([3.0, -1.0, -0.4])
+    wb = pose2(z_ab)
+    wc = wb.compose(pose2(z_bc))
+    s = IncrementalSolver()
+    s.update(
+        {0: _PRIOR, 1: PoseFactor("branch", "a", "b", z_ab, cov_ab), 2: PoseFactor("branch", "b", "c", z_bc, cov_bc)},
+        {"a": gtsam.Pose2(), "b": wb, "c": wc},
+    )
+    return s, cov_ab, cov_bc
+
+
+def test_relative_covariance_of_chain_neighbours_is_their_branch_covariance():
+    # kills S2 (sign of -Ad(bTa) in relative_covariance) and S1 (bTa vs aTb)
+    s, cov_ab, cov_bc = _chain()
+    _, c_bc = s.relative("b", "c")
+    np.testing.assert_allclose(c_bc, cov_bc, rtol=1e-6, atol=1e-10)
+    _, c_ab = s.relative("a", "b")  # a carries the tight prior: nearly the branch covariance too
+    np.testing.assert_allclose(c_ab, cov_ab, rtol=1e-3, atol=1e-6)
+
+
+def test_joint_covariance_refuses_a_repeated_key():
+    # kills S8
+    s, _, _ = _chain()
+    with pytest.raises(ValueError, match="repeated key"):
+        s.joint_covariance(["b", "c", "b"])
+
+
+def _biased_loop(n=8):
+    cov = np.diag([0.01, 0.01, 0.001])
+    step = np.array([5.0, 0.0, 2 * np.pi / n])
+    fs = {0: PoseFactor("prior", 0, None, np.zeros(3), np.eye(3) * 1e-6)}
+    init, p = {0: gtsam.Pose2()}, gtsam.Pose2()
+    for i in range(1, n):
+        fs[i] = PoseFactor("branch", i - 1, i, step, cov)
+        p = p.compose(gtsam.Pose2(5.0, 0.0, 2 * np.pi / n + 0.08))  # biased initial guess
+        init[i] = p
+    loop = PoseFactor("loop", n - 1, 0, step + [0.0, 1.5, 0.5], cov)  # strongly disagrees with the chain
+    return fs, init, loop
+
+
+def test_a_loop_closing_update_converges_to_the_batch_solution():
+    # kills S3 (closes_loop never set: no extra iterations after a loop closure)
+    fs, init, loop = _biased_loop()
+    s = IncrementalSolver()
+    s.update(fs, init)
+    s.update({100: loop})
+    ref, _ = batch_solve([*fs.values(), loop], init)
+    err = max(np.abs(as_xyt(s.estimate(k)) - as_xyt(ref[k])).max() for k in ref)
+    assert err < 5e-3  # 3 extra iterations: 3e-4 (relinearize_threshold 0.01); none: 8e-2
+
+
+def test_a_pose_factor_leaves_the_callers_arrays_alone():
+    # kills F5 (np.asarray instead of np.array in _frozen: the caller's array frozen and shared)
+    z, cov = np.array([1.0, 2.0, 0.3]), np.eye(3) * 0.01
+    f = PoseFactor("loop", "a", "b", z, cov)
+    assert z.flags.writeable and cov.flags.writeable
+    z[0], cov[0, 0] = 99.0, 5.0
+    assert f.measured[0] == 1.0 and f.covariance[0, 0] == 0.01
+
+
+def test_alignment_chi2_is_the_weighted_squared_residual_at_its_pose():
+    # kills A4 (chi2 scaled)
+    rng = np.random.default_rng(1)
+    k = 6
+    pb = rng.uniform(-10, 10, (k, 2))
+    ca = np.tile(np.diag([0.02, 0.05]), (k, 1, 1))
+    cb = np.tile(np.array([[0.03, 0.01], [0.01, 0.04]]), (k, 1, 1))
+    pa = pb @ rot(0.4).T + [3.0, -2.0] + rng.normal(0, 0.2, (k, 2))
+    a = align_trees(pa, ca, pb, cb)
+    R = rot(a.pose[2])
+    r = pa - (pb @ R.T + a.pose[:2])
+    W = np.linalg.inv(ca + R @ cb @ R.T)
+    assert a.chi2 == pytest.approx(float(np.einsum("ki,kij,kj->", r, W, r)), rel=1e-9)
+
+
+def test_alignment_is_calibrated_chi2_mean_and_covariance():
+    # kills A4, and A1-like covariance errors, with a Monte Carlo check
+    rng = np.random.default_rng(7)
+    k, n = 5, 1500
+    pb0 = np.array([[1.0, 0.0], [0.0, 4.0], [5.0, 1.0], [3.0, -3.0], [-2.0, 2.0]])
+    ca = np.tile(np.diag([0.04, 0.01]), (k, 1, 1))
+    cb = np.tile(np.diag([0.01, 0.09]), (k, 1, 1))  # anisotropic: R cb R^T != cb
+    truth = np.array([2.0, -1.0, 0.9])
+    La, Lb = np.linalg.cholesky(ca[0]), np.linalg.cholesky(cb[0])
+    chi2s, errs, covs = [], [], []
+    for _ in range(n):
+        pb = pb0 + rng.normal(size=(k, 2)) @ Lb.T
+        pa = pb0 @ rot(truth[2]).T + truth[:2] + rng.normal(size=(k, 2)) @ La.T
+        a = align_trees(pa, ca, pb, cb)
+        chi2s.append(a.chi2)
+        d = gtsam.Pose2.Logmap(pose2(truth).between(pose2(a.pose)))  # right tangent error
+        errs.append(d)
+        covs.append(a.covariance)
+    assert np.mean(chi2s) == pytest.approx(2 * k - 3, rel=0.08)
+    emp = np.cov(np.array(errs).T)
+    pred = np.mean(covs, axis=0)
+    np.testing.assert_allclose(np.sqrt(np.diag(emp)), np.sqrt(np.diag(pred)), rtol=0.1)
+
+
+def test_a_region_lists_only_the_cycles_connected_to_its_centre():
+    # kills R8 (kept_cycles not restricted to the centre's component)
+    g = nx.Graph()
+    g.add_edges_from([(0, 1), (1, 5), (5, 2), (2, 3), (3, 4)], kind="branch")
+    g.add_edge(4, 2, kind="chord")
+    r = select_region(g, [(2, 3, 4)], 0, {0, 1, 2, 3, 4})  # 5 left out (e.g. beyond a radius)
+    assert r.nodes == (0, 1)
+    assert r.cycles == ()
+    assert all(set(c) <= set(r.nodes) for c in r.cycles)

@@ -959,3 +959,18 @@ def test_an_ill_conditioned_alignment_rejects_its_candidate_not_the_map(vp_strea
     assert report.candidates and all(c.decision == "rejected" for c in report.candidates)
     assert all(c.reason.startswith("alignment failed: the alignment's covariance") for c in report.candidates)
     assert mgr.submissions == 13
+
+
+def test_regional_map_with_every_basis_edge_runs_and_keeps_only_real_cycles():
+    # cycle_basis="all" had no test; it broke when select_region began to refuse the two-node
+    # "cycles" the manager passed for its extra edges (it takes them as edges now)
+    from mrslam.runner import demo_run
+
+    mgr, _ = demo_run()
+    every = mgr.regional_map("r2:2", hops=1, cycle_basis="all")
+    mcb = mgr.regional_map("r2:2", hops=1)
+    assert set(every.nodes) == set(mcb.nodes) and set(every.poses) == set(mcb.poses)
+    assert every.cycles and all(len(c) >= 3 for c in every.cycles)
+    for k in mcb.poses:
+        d = every.poses[k].between(mcb.poses[k])
+        assert np.hypot(d.x(), d.y()) < 1.0

@@ -320,3 +320,21 @@ def test_victoria_park_remainder_as_an_extra_robot():
     assert {r: len(ms) for r, ms in s.maps_by_robot.items()} == {**dict(zip(range(1, 7), PAPER_COUNTS)), 7: 1}
     assert s.maps_by_robot[7][0].distance == pytest.approx(36.57, abs=0.01)
     assert s.order[6][1].key == MapKey(7, 0)  # step 0: robots 1..7 in turn
+
+
+def _two_robot_synthetic():
+    base = dataclasses.asdict(default_config("synthetic"))
+    base["data"]["synthetic"].update(robots=2, distance=130.0)
+    base["protocol"]["maps_per_robot"] = []
+    return base
+
+
+def test_synthetic_counts_may_ask_for_exactly_what_a_run_gives_and_no_more():
+    # kills Q4 (c > have off by one)
+    base = _two_robot_synthetic()
+    have = {r: len(ms) for r, ms in load_stream(config_from_dict(base)).maps_by_robot.items()}
+    base["protocol"]["maps_per_robot"] = [have[1], have[2]]
+    assert {r: len(ms) for r, ms in load_stream(config_from_dict(base)).maps_by_robot.items()} == have
+    base["protocol"]["maps_per_robot"] = [have[1], have[2] + 1]
+    with pytest.raises(ConfigError, match=f"robot 2 needs {have[2] + 1} maps, its run gives {have[2]}"):
+        load_stream(config_from_dict(base))

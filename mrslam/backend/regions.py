@@ -110,6 +110,7 @@ def select_region(
     cycles: Iterable[Sequence[Hashable]],
     center: Hashable,
     nodes: Iterable[Hashable],
+    edges: Iterable[tuple[Hashable, Hashable]] = (),
 ) -> Region:
     """The edges of the cycles inside ``nodes`` plus the branches among them, connected to ``center``.
 
@@ -123,6 +124,9 @@ def select_region(
         Must be in ``nodes``.
     nodes : iterable
         Candidate region nodes (see :func:`region_nodes`).
+    edges : iterable of node pairs, optional
+        More edges of ``graph`` to take where both ends are in ``nodes``
+        (e.g. every edge among them, the most a region of those nodes can know).
 
     Raises
     ------
@@ -147,7 +151,7 @@ def select_region(
     if center not in nodes:
         raise ValueError(f"select_region: centre {center!r} is not among the region nodes")
     used = []
-    edges: set[tuple[Hashable, Hashable]] = set()
+    chosen: set[tuple[Hashable, Hashable]] = set()
     for cyc in cycles:
         cyc = tuple(cyc)
         if set(cyc) <= nodes:
@@ -158,15 +162,20 @@ def select_region(
                 if not graph.has_edge(u, v):
                     raise ValueError(f"select_region: cycle {cyc!r} is not a cycle of the graph: no edge {u!r}–{v!r}")
             used.append(cyc)
-            edges.update(_canon(u, v) for u, v in ring)
+            chosen.update(_canon(u, v) for u, v in ring)
     for u, v, kind in graph.subgraph(nodes).edges(data="kind"):
         if kind == "branch":
-            edges.add(_canon(u, v))
+            chosen.add(_canon(u, v))
+    for u, v in edges:
+        if u in nodes and v in nodes:
+            if not graph.has_edge(u, v):
+                raise ValueError(f"select_region: edge {u!r}–{v!r} is not in the graph")
+            chosen.add(_canon(u, v))
     sub = nx.Graph()
     sub.add_node(center)
-    sub.add_edges_from(edges)
+    sub.add_edges_from(chosen)
     keep = nx.node_connected_component(sub, center)
-    kept_edges = tuple(sorted((e for e in edges if e[0] in keep), key=repr))
+    kept_edges = tuple(sorted((e for e in chosen if e[0] in keep), key=repr))
     kept_cycles = tuple(c for c in used if c[0] in keep)
     return Region(center=center, nodes=tuple(sorted(keep, key=repr)), edges=kept_edges, cycles=kept_cycles)
 
