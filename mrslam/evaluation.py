@@ -92,9 +92,9 @@ def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
 
 
 def map_accuracy(
-    poses: Mapping[Hashable, Any],
-    truth: Mapping[Hashable, Any],
-    graph_of: Mapping[Hashable, Hashable] | None = None,
+    poses: Mapping[Any, Any],
+    truth: Mapping[Any, Any],
+    graph_of: Mapping[Any, Any] | None = None,
 ) -> MapAccuracy:
     """Position and heading errors of ``poses`` against ``truth``, each graph aligned on its own.
 

@@ -61,3 +61,15 @@ def configs() -> None:
     cfg: Config = mrslam.default_config("synthetic")
     back_end(mrslam.load_config("configs/synthetic.toml"))
     back_end(cfg)
+
+
+def evaluation_and_export(manager: MapManager, truth: dict[MapKey, np.ndarray]) -> None:
+    from mrslam.evaluation import MapAccuracy, map_accuracy
+
+    poses: dict[MapKey, gtsam.Pose2] = {k: manager.estimate(k) for k in manager.maps}
+    graph_of: dict[MapKey, MapKey] = {k: manager.root_of(k) for k in poses}
+    accuracy: MapAccuracy = map_accuracy(poses, truth, graph_of)
+    vertices, edges = manager.export_g2o("map.g2o")
+    overridden: Config = mrslam.default_config("synthetic", {"fusion.confidence": 0.99})
+    print(accuracy.rmse + vertices + edges, overridden.name)
+
