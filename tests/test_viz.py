@@ -683,3 +683,19 @@ def test_a_display_that_does_not_answer_is_no_display(monkeypatch):
         monkeypatch.setenv("DISPLAY", f":{free}")
         monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
         assert spawn.can_spawn() == (False, spawn.x_display_problem(f":{free}"))
+
+
+def test_a_tls_viewer_url_is_checked_for_tcp_only():
+    # rerun reads rerun:// as rerun+https:// (TLS): the plain-text gRPC probe refused a live TLS viewer there
+    import socket
+
+    from mrslam.viz.spawn import viewer_listening
+
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen()
+        port = listener.getsockname()[1]
+        for scheme in ("rerun", "rerun+https"):
+            assert viewer_listening(f"{scheme}://127.0.0.1:{port}/proxy") == (True, ""), scheme
+        ok, why = viewer_listening(f"rerun+http://127.0.0.1:{port}/proxy", timeout=0.3)
+        assert not ok and "gives no gRPC answer within 0.3 s" in why, why

@@ -106,9 +106,10 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
     and drops the data; and when something that is not a gRPC server accepts
     the connection (a web viewer's port, another service), rerun waits for it
     forever at ``disconnect`` and at interpreter exit. This asks first: the
-    port must accept a TCP connection and, for ``http`` and ``rerun`` URLs,
-    answer the HTTP/2 preface with a SETTINGS frame, as every gRPC server
-    does (an ``https`` URL is only checked for TCP). It cannot tell a rerun
+    port must accept a TCP connection and, for ``rerun+http`` (and ``http``)
+    URLs, answer the HTTP/2 preface with a SETTINGS frame, as every gRPC
+    server does. A TLS URL (``rerun+https``, and ``rerun``, which rerun reads
+    as ``rerun+https``) is only checked for TCP. It cannot tell a rerun
     viewer from another gRPC server.
 
     Parameters
@@ -139,7 +140,7 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
         return False, f"no viewer at {host}:{port} (no answer within {timeout:g} s)"
     except OSError as exc:
         return False, f"no viewer at {host}:{port} ({exc.strerror or exc})"
-    if scheme == "https":
+    if scheme in ("https", "rerun"):  # TLS (rerun:// is rerun's alias of rerun+https://): TCP is all we ask
         conn.close()
         return True, ""
     answer = b""
