@@ -32,7 +32,9 @@ class MapAccuracy:
     maps : int
         Poses compared.
     graphs : int
-        Graphs aligned, each by its own rigid motion.
+        Graphs aligned, each by its own rigid motion. A graph of one map is
+        left out (its frame is arbitrary, and fitting it leaves no error to
+        measure).
     rmse, max : float
         Root mean square and largest position error, metres.
     heading_rmse : float
@@ -114,8 +116,9 @@ def map_accuracy(
     Raises
     ------
     ValueError
-        No key is in both, a pose is not three finite numbers, or a key of
-        ``poses`` has no graph in ``graph_of``.
+        No graph has two poses with true poses to compare (a single map's
+        frame fits it exactly), a pose is not three finite numbers, or a key
+        of ``poses`` has no graph in ``graph_of``.
 
     Examples
     --------
@@ -133,6 +136,9 @@ def map_accuracy(
         if graph_of is not None and k not in graph_of:
             raise ValueError(f"map_accuracy: pose {k} has no graph in graph_of")
         groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
+    groups = {g: members for g, members in groups.items() if len(members) >= 2}
+    if not groups:
+        raise ValueError("map_accuracy: no graph has two poses with true poses (one map's frame fits it exactly)")
     squared, worst, heading = 0.0, 0.0, 0.0
     for members in groups.values():
         est = np.array([_xyt(poses[k], k) for k in members])
@@ -145,7 +151,7 @@ def map_accuracy(
         squared += float(np.sum(err**2))
         worst = max(worst, float(err.max()))
         heading += float(np.sum(dth**2))
-    n = len(keys)
+    n = sum(len(members) for members in groups.values())
     return MapAccuracy(maps=n, graphs=len(groups), rmse=math.sqrt(squared / n), max=worst,
                        heading_rmse=math.sqrt(heading / n))
 

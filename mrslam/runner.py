@@ -214,7 +214,8 @@ def replay(
         - with ground truth (the synthetic park; ``stream.truth``): ``map_error_rmse``
           and ``map_error_max`` (metres) and ``map_heading_rmse`` (radians), the
           errors of the maps' reference poses after aligning each graph to the
-          truth rigidly (:func:`mrslam.evaluation.map_accuracy`).
+          truth rigidly (:func:`mrslam.evaluation.map_accuracy`; graphs of one map
+          are left out, and the keys too while every graph has one map).
 
     Raises
     ------
@@ -314,9 +315,10 @@ def _accuracy(manager: Any, truth: Any) -> dict[str, float]:
     from .evaluation import map_accuracy
 
     keys = [k for k in manager.maps if k in truth]
-    if not keys:
-        return {}
-    acc = map_accuracy({k: manager.estimate(k) for k in keys}, truth, {k: manager.root_of(k) for k in keys})
+    graph_of = {k: manager.root_of(k) for k in keys}
+    if len(graph_of) == len(set(graph_of.values())):
+        return {}  # no graph of two maps yet: nothing to measure
+    acc = map_accuracy({k: manager.estimate(k) for k in keys}, truth, graph_of)
     return {"map_error_rmse": acc.rmse, "map_error_max": acc.max, "map_heading_rmse": acc.heading_rmse}
 
 

@@ -69,8 +69,19 @@ def test_each_graph_is_aligned_in_its_own_frame():
 
 
 def test_headings_wrap():
-    acc = map_accuracy({0: (0.0, 0.0, math.pi - 0.01)}, {0: (0.0, 0.0, -math.pi + 0.01)})
-    assert acc.heading_rmse == pytest.approx(0.02, abs=1e-9) and acc.maps == 1 and acc.max == 0.0
+    acc = map_accuracy({0: (0.0, 0.0, math.pi - 0.01), 1: (1.0, 0.0, 0.0)},
+                       {0: (0.0, 0.0, -math.pi + 0.01), 1: (1.0, 0.0, 0.0)})
+    assert acc.heading_rmse == pytest.approx(0.02 / math.sqrt(2), abs=1e-9) and acc.maps == 2 and acc.max == 0.0
+
+
+def test_a_graph_of_one_map_is_left_out():
+    # its frame is arbitrary: with the rotation fixed at 0 its "heading error" was the robot's true start heading
+    truth = {"a": (5.0, 5.0, 1.2), "b": (0.0, 0.0, 0.0), "c": (3.0, 0.0, 0.0)}
+    seen = {"a": (0.0, 0.0, 0.0), "b": (0.0, 0.0, 0.0), "c": (3.0, 0.0, 0.0)}
+    graph = {"a": 1, "b": 2, "c": 2}
+    assert map_accuracy(seen, truth, graph) == MapAccuracy(maps=2, graphs=1, rmse=0.0, max=0.0, heading_rmse=0.0)
+    with pytest.raises(ValueError, match="no graph has two poses"):
+        map_accuracy({"a": seen["a"]}, truth, graph)
 
 
 def test_gtsam_poses_are_read():
@@ -82,8 +93,8 @@ def test_gtsam_poses_are_read():
 
 @pytest.mark.parametrize("poses, truth, graph_of, message", [
     ({0: (0, 0, 0)}, {1: (0, 0, 0)}, None, "no pose has a true pose"),
-    ({0: (0, 0)}, {0: (0, 0, 0)}, None, "the pose of 0 must be three finite numbers"),
-    ({0: (0, 0, float("nan"))}, {0: (0, 0, 0)}, None, "three finite numbers"),
+    ({0: (0, 0), 1: (1, 0, 0)}, {0: (0, 0, 0), 1: (1, 0, 0)}, None, "the pose of 0 must be three finite numbers"),
+    ({0: (0, 0, float("nan")), 1: (1, 0, 0)}, {0: (0, 0, 0), 1: (1, 0, 0)}, None, "three finite numbers"),
     ({0: (0, 0, 0)}, {0: (0, 0, 0)}, {}, "pose 0 has no graph in graph_of"),
 ])
 def test_bad_input_is_named(poses, truth, graph_of, message):
@@ -115,6 +126,9 @@ def test_a_synthetic_replay_reports_its_error_against_the_truth():
             poses[m.key], graph[m.key] = x.copy(), robot
             x = compose(x, np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()]))
     assert map_accuracy(poses, stream.truth, graph).rmse > 3 * s["map_error_rmse"]
+    # after one step every robot's graph is one map: nothing to measure, no keys (it said 1.18 rad)
+    one = mrslam.replay(config, stream=stream, max_steps=1).summary
+    assert not any(k.startswith(("map_error", "map_heading")) for k in one)
     # Victoria Park has no ground truth: no such keys
     vp = mrslam.replay(mrslam.default_config("victoria_park"), max_steps=1).summary
     assert not any(k.startswith(("map_error", "map_heading")) for k in vp)
