@@ -618,11 +618,12 @@ class MapManager:
         timings["solve"] += time.perf_counter() - ts  # mostly the iSAM2 update of the new branch
 
         tm = time.perf_counter()
-        overlaps = self._overlaps(m)
         solve_basis_before = timings["solve"] + timings["basis"]
-        for other, shared, ratio in overlaps:
-            st.candidates.append(self._consider(other, key, shared, ratio, st))
-        timings["match"] = time.perf_counter() - tm - (timings["solve"] + timings["basis"] - solve_basis_before)
+        try:  # a round undone by _Unsolvable raises in here: its matching counts too
+            for other, shared, ratio in self._overlaps(m):
+                st.candidates.append(self._consider(other, key, shared, ratio, st))
+        finally:
+            timings["match"] = time.perf_counter() - tm - (timings["solve"] + timings["basis"] - solve_basis_before)
 
         self._submissions += 1
         self.counters["maps"] += 1

@@ -546,11 +546,23 @@ def test_a_gtsam_failure_in_a_later_isam2_update_rejects_that_candidate(vp_strea
             raise RuntimeError("\nIndeterminate linear system detected while working near variable\n1 (Symbol: 1).")
 
     monkeypatch.setattr(IncrementalSolver, "update", update)
+    considered = []
+    consider = MapManager._consider
+
+    def slow_consider(self, *args):
+        considered.append(1)
+        if len(considered) == 1:  # the first round's first candidate: matching that the undo throws away
+            time.sleep(0.25)
+        return consider(self, *args)
+
+    monkeypatch.setattr(MapManager, "_consider", slow_consider)
     report = mgr.submit(vp_stream.order[n][1])
     monkeypatch.undo()
     assert len(calls) > 2  # the failed round's two updates, then the redo's
-    # the report's phases count the undone round too (they covered the last round only)
-    assert report.timings["solve"] >= 0.25 and report.timings["total"] >= report.timings["solve"]
+    # the report's phases count the undone round too (they covered the last round only; then its matching
+    # was still lost, the candidate loop raising before "match" was set)
+    assert report.timings["solve"] >= 0.25 and report.timings["match"] >= 0.25
+    assert report.timings["total"] >= report.timings["solve"] + report.timings["match"]
     rejected = [c for c in report.candidates if c.reason.startswith("the solver could not apply it")]
     assert len(rejected) == 1 and rejected[0].decision == "rejected"
     assert rejected[0].reason.endswith("RuntimeError: Indeterminate linear system detected while working near variable 1 (Symbol: 1).")
