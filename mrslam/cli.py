@@ -11,8 +11,9 @@ missing config file and a bad option become one line on stderr and exit code 2;
 so do the data and numeric failures that can still escape the API (a gtsam
 ``RuntimeError`` such as an indeterminate system, an ``OverflowError``, a
 ``UnicodeDecodeError``): they come from the input, not from a bug. ``--debug``
-shows the traceback instead. Outputs (``--save``, ``--json``) and a
-``--connect`` viewer are checked before the replay starts.
+shows the traceback instead (with the same exit code). Outputs (``--save``,
+``--json``, ``--g2o``) and a ``--connect`` viewer are checked before the replay
+starts; ``--set KEY=VALUE`` replaces a config setting.
 
 Examples
 --------
@@ -178,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
     replay.add_argument("--web-port", type=_port, default=None, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
-    replay.add_argument("--json", type=_path, metavar="FILE", help="write the summary and every step report as JSON")
+    replay.add_argument("--json", type=_path, metavar="FILE", help="write the config, the summary, every step report and the final map as JSON")
     replay.add_argument("--g2o", type=_path, metavar="FILE.g2o",
                         help="write the final pose graph in g2o's format (VERTEX_SE2 / EDGE_SE2; gtsam.readG2o reads it)")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
@@ -591,6 +592,8 @@ def _cmd_replay(args, out: _Out) -> int:
                 result.manager.export_g2o(staged_g2o.path or args.g2o)
             except OSError as exc:
                 raise MrslamError(f"cannot write --g2o {args.g2o}: {exc.strerror or exc}") from exc
+            except ValueError as exc:  # a map the format cannot name (an index of 1,000,000 or more)
+                raise MrslamError(f"cannot write --g2o {args.g2o}: {exc}") from exc
         staged.commit()  # all written: only now replace what was there
         staged_json.commit()
         staged_g2o.commit()
@@ -641,7 +644,7 @@ def _cmd_region(args, out: _Out) -> int:
         raise MrslamError(f"--center {args.center}: the config has robots {robots[0]}..{robots[-1]}, no robot {args.center.robot}")
     counts = tuple(config.protocol.maps_per_robot)
     # so is the number of maps, when the config fixes it (the last robot's grows with remainder = "last_robot")
-    fixed = len(counts) if config.protocol.remainder == "drop" else len(counts) - 1
+    fixed = len(counts) - 1 if config.protocol.remainder == "last_robot" else len(counts)
     if 1 <= args.center.robot <= fixed:
         robot, count = args.center.robot, int(counts[args.center.robot - 1])
         limit = count if args.steps is None else min(count, args.steps)
@@ -668,8 +671,9 @@ def _cmd_region(args, out: _Out) -> int:
             from .reports import to_jsonable
 
             hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
-            _write_json(staged_json.path or args.json, {"asked": str(args.center), "hops": hops, "radius": args.radius,
-                                                    **to_jsonable(region)}, shown=args.json)
+            record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius,
+                      **to_jsonable(region)}
+            _write_json(staged_json.path or args.json, record, shown=args.json)
         if args.save:
             args.viewer = "none"  # region writes a file; it opens no live viewer
             viewer, _ = _open_viewer(args, out, config, save_to=staged.path, regional=False)

@@ -672,7 +672,9 @@ def parse_override(text: str) -> tuple[str, Any]:
     """``"SECTION.KEY=VALUE"`` (a command line's ``--set``) as ``(dotted key, value)``.
 
     The value is read as a TOML value (``3``, ``0.5``, ``true``, ``[21, 14]``,
-    ``"text"``); anything that is not one is taken as text (``synthetic``).
+    ``"text"``); anything that is not one is taken as text (``synthetic``), and
+    a setting that is text takes the value as written (``name=2024`` is the
+    name "2024", not a number).
 
     Raises
     ------
@@ -687,6 +689,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     ('protocol.maps_per_robot', [10, 10])
     >>> parse_override("data.source=synthetic")
     ('data.source', 'synthetic')
+    >>> parse_override("name=2024")
+    ('name', '2024')
     """
     key, sep, value = str(text).partition("=")
     key, value = key.strip(), value.strip()
@@ -696,7 +700,19 @@ def parse_override(text: str) -> tuple[str, Any]:
         parsed = tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value  # a bare word: text
+    if _setting_type(key) is str and not isinstance(parsed, str):
+        parsed = value  # text that reads as a number, a boolean or a date is still text here
     return key, parsed
+
+
+def _setting_type(dotted: str) -> Any:
+    """The type of the setting ``dotted`` names (``"fusion.confidence"`` -> float), or None if there is none."""
+    cls: Any = Config
+    for part in dotted.split("."):
+        if not dataclasses.is_dataclass(cls) or part not in {f.name for f in dataclasses.fields(cls)}:
+            return None
+        cls = typing.get_type_hints(cls)[part]
+    return cls
 
 
 def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
@@ -751,7 +767,11 @@ def load_config(path: str | os.PathLike, overrides: Mapping[str, Any] | None = N
     >>> load_config(default_config_path("synthetic"), {"data.synthetic.robots": 2}).data.synthetic.robots
     2
     """
-    path = Path(path)
+    return _load(Path(path), overrides, str(path))
+
+
+def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config:
+    """:func:`load_config` of ``path``, its messages naming it ``shown`` (a built-in config: its name)."""
     try:
         with path.open("rb") as f:
             table = tomllib.load(f)
@@ -765,14 +785,18 @@ def load_config(path: str | os.PathLike, overrides: Mapping[str, Any] | None = N
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    source = str(path)
+    source = shown
     if overrides:
         overrides = dict(overrides)
         given = overrides.get("data.path")
-        if isinstance(given, str) and given and not Path(given).expanduser().is_absolute():
-            overrides["data.path"] = str(Path.cwd() / Path(given).expanduser())  # as the user typed it, here
+        if isinstance(given, str) and given:
+            try:
+                expanded = Path(given).expanduser()
+            except RuntimeError as exc:  # ~nosuchuser
+                raise ConfigError(f"{shown} --set data.path: cannot expand {given!r} ({exc})") from None
+            overrides["data.path"] = str(Path.cwd() / expanded)  # as the user typed it, from here
         table = _apply_overrides(table, overrides, source)
-        source = f"{path} (with --set {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
+        source = f"{shown} (with --set {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
     config = config_from_dict({"name": path.stem, **table}, source)
     return _data_path_from(config, path)
 
@@ -824,7 +848,7 @@ def default_config(name: str = "victoria_park", overrides: Mapping[str, Any] | N
     """
     resource = default_config_path(name)
     with resources.as_file(resource) as path:
-        return load_config(path, overrides)
+        return _load(Path(path), overrides, name)
 
 
 #: The defaults :func:`read_setting` gives for a missing section or key: the dataclasses' own.

@@ -554,6 +554,7 @@ def test_region_command(tmp_path):
     region = json.loads((tmp_path / "region.json").read_text())
     assert "r1:5" in region["poses"] and region["center"] in region["nodes"]  # the centre node holds r1:5
     assert (region["asked"], region["hops"], region["radius"]) == ("r1:5", 1, None)  # what was asked for
+    assert region["config"]["name"] == "victoria_park"  # and what was run (the README says --json records it)
     assert "r1:5" in proc.stdout and "regional map" in proc.stdout
     entities = {c["entity"] for c in rrd_chunks(tmp_path / "region.rrd")}
     assert any("regional" in e for e in entities)

@@ -206,8 +206,9 @@ def test_synthetic_size_limits_are_accepted_up_to_the_bound(tmp_path):
                                        "observe_every = 9223372036854775807\n"))
     assert (cfg.data.synthetic.robots, cfg.data.synthetic.trees) == (MAX_ROBOTS, MAX_TREES)
     cfg = load_config(_write(tmp_path, f"[data.synthetic]\nrobots = 2\ndistance = {MAX_POSES - 1}.0\n"
-                                       "step_length = 1.0\n"))
-    assert cfg.data.synthetic.robots * MAX_POSES == MAX_TOTAL_POSES
+                                       "step_length = 1.0\n"))  # two runs of MAX_POSES: MAX_TOTAL_POSES in all
+    assert (cfg.data.synthetic.robots, cfg.data.synthetic.distance) == (2, MAX_POSES - 1)
+    assert 2 * MAX_POSES == MAX_TOTAL_POSES  # (so the file above is exactly at the bound)
     cfg = load_config(_write(tmp_path, "[data.synthetic]\ndistance = 1e300\nstep_length = 1e297\n"))
     assert cfg.data.synthetic.distance == 1e300  # 1,001 poses: only the ratio counts
 
@@ -450,3 +451,19 @@ def test_overrides_replace_settings_and_are_checked_like_the_file(tmp_path, monk
     monkeypatch.chdir(tmp_path)
     assert load_config(cfg_path).data.path == str(tmp_path / "sub" / "in_sub.txt")
     assert load_config(cfg_path, {"data.path": "here.txt"}).data.path == str(tmp_path / "here.txt")
+
+
+def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():
+    # the messages showed the package's internal path (site-packages/.../synthetic.toml) for a built-in config
+    with pytest.raises(ConfigError, match=r"^synthetic \(with --set fusion\.confidence=2\) \[fusion\]: confidence: "):
+        default_config("synthetic", {"fusion.confidence": 2})
+    # a setting that is text takes the value as written: name=2024 was the integer 2024 (refused)
+    from mrslam.config import parse_override
+
+    for text, value in [("name=2024", "2024"), ("name=true", "true"), ("data.source=synthetic", "synthetic"),
+                        ('name="quoted"', "quoted"), ("fusion.confidence=0.9", 0.9), ("regional.hops=2", 2)]:
+        assert parse_override(text) == (text.partition("=")[0], value), text
+    assert default_config(overrides=dict([parse_override("name=2024")])).name == "2024"
+    # ~nosuchuser in a data.path override is a ConfigError like the file's (it was gtsam's "the solver failed")
+    with pytest.raises(ConfigError, match=r"^victoria_park --set data\.path: cannot expand '~nosuchuser-mrslam/x"):
+        default_config(overrides={"data.path": "~nosuchuser-mrslam/x.txt"})
