@@ -986,3 +986,54 @@ def test_regional_map_with_every_basis_edge_runs_and_keeps_only_real_cycles():
     for k in mcb.poses:
         d = every.poses[k].between(mcb.poses[k])
         assert np.hypot(d.x(), d.y()) < 1.0
+
+
+def test_a_manager_pickles_and_goes_on_as_the_original(vp_stream):
+    # "cannot pickle 'gtsam.gtsam.ISAM2' object": a run could not be saved and resumed
+    import pickle
+
+    n = len(vp_stream.order) // 2
+    mgr = _manager_after(vp_stream, n)
+    mgr.regional_map("r1:3", hops=2)  # a cached regional solver goes with it
+    again = pickle.loads(pickle.dumps(mgr))
+    assert snapshot(again) == snapshot(mgr)  # reads are exactly the saved ones
+    assert again.regional_map("r1:3", hops=2).poses.keys() == mgr.regional_map("r1:3", hops=2).poses.keys()
+    again.basis.check()
+    for _, m in vp_stream.order[n:]:
+        a, b = mgr.submit(m), again.submit(m)
+        assert (a.fusions, a.loop_closures, a.graph_fusions) == (b.fusions, b.loop_closures, b.graph_fusions)
+    assert again.counters == mgr.counters and again.graphs() == mgr.graphs()
+    worst = max(np.abs(gtsam.Pose2.Logmap(mgr.estimate(k).between(again.estimate(k)))).max() for k in mgr.maps)
+    assert worst < 1e-6, worst  # iSAM2 was rebuilt from the factors: the last digits may differ
+
+
+def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
+    import pickle
+
+    from mrslam.backend.factors import PoseFactor
+    from mrslam.backend.solver import IncrementalSolver
+
+    s = IncrementalSolver(relinearize_threshold=0.05, relinearize_skip=3, extra_iterations=1)
+    prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
+    step = PoseFactor("branch", "a", "b", np.array([1.0, 0.0, 0.1]), np.eye(3) * 0.01)
+    s.update({0: prior, 1: step}, {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0.0, 0.0)})
+    t = pickle.loads(pickle.dumps(s))
+    assert t._settings == (0.05, 3, 1) and sorted(t.factors) == [0, 1] and t.keys() == s.keys()
+    assert t.estimate("b").equals(s.estimate("b"), 0.0)
+    # its covariances are linearized at the saved estimates (the original's iSAM2 still at the first guess,
+    # theta 0 instead of 0.1): as gtsam's batch Marginals there give them
+    from mrslam.backend.solver import gtsam_factor
+
+    index = {"a": 0, "b": 1}
+    graph = gtsam.NonlinearFactorGraph()
+    for f in (prior, step):
+        graph.add(gtsam_factor(f, index))
+    values = gtsam.Values()
+    for k, i in index.items():
+        values.insert(i, s.estimate(k))
+    batch = gtsam.Marginals(graph, values).marginalCovariance(1)
+    assert np.allclose(t.marginal_covariance("b"), batch, rtol=1e-6, atol=1e-12)
+    assert pickle.loads(pickle.dumps(IncrementalSolver())).keys() == []
+    s._failure = "injected"
+    with pytest.raises(RuntimeError, match=r"IncrementalSolver\.pickle: this solver is unusable"):
+        pickle.dumps(s)
