@@ -136,6 +136,8 @@ def map_accuracy(
         if graph_of is not None and k not in graph_of:
             raise ValueError(f"map_accuracy: pose {k} has no graph in graph_of")
         groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
+    for k in keys:  # every pose is checked, also those of the graphs left out below
+        _xyt(poses[k], k), _xyt(truth[k], k)
     groups = {g: members for g, members in groups.items() if len(members) >= 2}
     if not groups:
         raise ValueError("map_accuracy: no graph has two poses with true poses (one map's frame fits it exactly)")

@@ -82,6 +82,8 @@ def test_a_graph_of_one_map_is_left_out():
     assert map_accuracy(seen, truth, graph) == MapAccuracy(maps=2, graphs=1, rmse=0.0, max=0.0, heading_rmse=0.0)
     with pytest.raises(ValueError, match="no graph has two poses"):
         map_accuracy({"a": seen["a"]}, truth, graph)
+    with pytest.raises(ValueError, match="the pose of a must be three finite numbers"):  # checked all the same
+        map_accuracy({**seen, "a": (math.nan, 0.0, 0.0)}, truth, graph)
 
 
 def test_gtsam_poses_are_read():

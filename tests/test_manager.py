@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import doctest
 import re
@@ -997,6 +998,12 @@ def test_a_manager_pickles_and_goes_on_as_the_original(vp_stream):
     mgr.regional_map("r1:3", hops=2)  # a cached regional solver goes with it
     again = pickle.loads(pickle.dumps(mgr))
     assert snapshot(again) == snapshot(mgr)  # reads are exactly the saved ones
+    for root, solver in mgr._solvers.items():  # iSAM2 rebuilt at the same linearization point: same covariances
+        keys = solver.keys()[:6]
+        a, b = solver.joint_covariance(keys), again._solvers[root].joint_covariance(keys)
+        assert np.abs(a - b).max() <= 1e-10 * np.abs(a).max()
+    deep = copy.deepcopy(mgr)  # through IncrementalSolver.copy: exact
+    assert snapshot(deep) == snapshot(mgr)
     assert again.regional_map("r1:3", hops=2).poses.keys() == mgr.regional_map("r1:3", hops=2).poses.keys()
     again.basis.check()
     for _, m in vp_stream.order[n:]:
@@ -1004,7 +1011,7 @@ def test_a_manager_pickles_and_goes_on_as_the_original(vp_stream):
         assert (a.fusions, a.loop_closures, a.graph_fusions) == (b.fusions, b.loop_closures, b.graph_fusions)
     assert again.counters == mgr.counters and again.graphs() == mgr.graphs()
     worst = max(np.abs(gtsam.Pose2.Logmap(mgr.estimate(k).between(again.estimate(k)))).max() for k in mgr.maps)
-    assert worst < 1e-6, worst  # iSAM2 was rebuilt from the factors: the last digits may differ
+    assert worst < 1e-5, worst  # iSAM2's Bayes tree was built afresh: the last digits may differ
 
 
 def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
@@ -1020,19 +1027,10 @@ def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
     t = pickle.loads(pickle.dumps(s))
     assert t._settings == (0.05, 3, 1) and sorted(t.factors) == [0, 1] and t.keys() == s.keys()
     assert t.estimate("b").equals(s.estimate("b"), 0.0)
-    # its covariances are linearized at the saved estimates (the original's iSAM2 still at the first guess,
-    # theta 0 instead of 0.1): as gtsam's batch Marginals there give them
-    from mrslam.backend.solver import gtsam_factor
-
-    index = {"a": 0, "b": 1}
-    graph = gtsam.NonlinearFactorGraph()
-    for f in (prior, step):
-        graph.add(gtsam_factor(f, index))
-    values = gtsam.Values()
-    for k, i in index.items():
-        values.insert(i, s.estimate(k))
-    batch = gtsam.Marginals(graph, values).marginalCovariance(1)
-    assert np.allclose(t.marginal_covariance("b"), batch, rtol=1e-6, atol=1e-12)
+    # linearized where the original is (still at the first guess, theta 0, not the estimate's 0.1)
+    assert np.allclose(t.marginal_covariance("b"), s.marginal_covariance("b"), rtol=1e-12, atol=1e-15)
+    u = copy.deepcopy(s)
+    assert np.array_equal(u.marginal_covariance("b"), s.marginal_covariance("b"))
     assert pickle.loads(pickle.dumps(IncrementalSolver())).keys() == []
     s._failure = "injected"
     with pytest.raises(RuntimeError, match=r"IncrementalSolver\.pickle: this solver is unusable"):

@@ -272,17 +272,20 @@ class IncrementalSolver:
         return new
 
     def __reduce__(self):
-        """Pickle as settings, factors and estimates: gtsam's ISAM2 cannot be pickled, so the copy
-        rebuilds one from them (one batch update from the saved estimates, with the extra
-        iterations). The copy has the same factors and keys and reads the saved estimates
-        exactly. Its covariances are linearized at those estimates (the original's iSAM2
-        may still be linearized at an earlier point: it relinearizes a variable only when
-        it moved by more than ``relinearize_threshold``), and its next update goes on from
-        the rebuilt Bayes tree, so later results can differ from the original's in the last
-        digits (Victoria Park pickled half-way: estimates 3.7e-8 apart at the end, the
-        same fusions and loop closures)."""
+        """Pickle as settings, factors, estimates and iSAM2's linearization point: gtsam's ISAM2
+        cannot be pickled, so the copy rebuilds one from them (one batch factorization at
+        that point, no iterations). The copy has the same factors and keys, reads the saved
+        estimates exactly and gives the same covariances (to about 1e-12: the same
+        linearization); its Bayes tree is built afresh, so later updates can differ from the
+        original's in their last digits (iSAM2's partial updates are not a batch solve).
+        ``copy.deepcopy`` uses :meth:`copy`, which is exact."""
         self._check_usable("pickle")
-        return (_rebuilt_solver, (self._settings, dict(self._factors), dict(self._estimate)))
+        point = self._isam.getLinearizationPoint()
+        linearized = {k: gtsam.Pose2(point.atPose2(i)) for k, i in self._index.items()}
+        return (_rebuilt_solver, (self._settings, dict(self._factors), dict(self._estimate), linearized))
+
+    def __deepcopy__(self, memo: dict) -> "IncrementalSolver":
+        return self.copy()  # exact (iSAM2's copy constructor), unlike a round trip through pickle
 
     def _check_usable(self, method: str) -> None:
         if self._failure is not None:
@@ -447,13 +450,16 @@ class IncrementalSolver:
 
 
 def _rebuilt_solver(
-    settings: tuple[float, int, int], factors: Mapping[int, PoseFactor], estimates: Mapping[Any, gtsam.Pose2]
+    settings: tuple[float, int, int],
+    factors: Mapping[int, PoseFactor],
+    estimates: Mapping[Any, gtsam.Pose2],
+    linearized: Mapping[Any, gtsam.Pose2],
 ) -> IncrementalSolver:
-    """An :class:`IncrementalSolver` with these factors, started from these estimates (pickle's way back)."""
+    """An :class:`IncrementalSolver` with these factors, linearized where the pickled one was
+    (pickle's way back); its reads give the pickled estimates."""
     solver = IncrementalSolver(*settings)
     if factors:
-        solver.update(factors, estimates, iterate=True)
-        # reads give what was saved; the next update goes on from the rebuilt iSAM2
+        solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
     return solver
 
