@@ -156,7 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="show tracebacks instead of one-line errors")
     common.add_argument("--quiet", "-q", action="store_true", help="no progress bar, no tables")
     common.add_argument("--set", dest="overrides", action="append", type=_override, default=[], metavar="KEY=VALUE",
-                        help="replace a config setting, e.g. --set fusion.confidence=0.99 (repeatable; the value is "
+                        help="replace a config setting, e.g. --set fusion.confidence=0.95 (repeatable; the value is "
                              "TOML: 3, 0.5, true, [10, 10], or plain text)")
 
     parser = _Parser(prog=PROG, description="Multi-robot hierarchical SLAM with an incremental minimum cycle basis.")
