@@ -50,11 +50,13 @@ class LocalMap:
     to_next : gtsam.Pose2
         Pose of the next map's reference in this map's reference (``aTb``).
     to_next_covariance : numpy.ndarray, shape (3, 3)
-        Covariance of ``to_next`` in gtsam's Pose2 tangent order (x, y, theta).
+        Covariance of ``to_next`` in gtsam's Pose2 tangent order (x, y, theta),
+        right perturbation ``to_next * Exp(d)``: x and y in the frame of the next
+        map's reference (as gtsam's ``Marginals`` give it for the segment's last pose).
     trees : numpy.ndarray, shape (k, 2)
         Tree positions in this map's frame.
     tree_covariances : numpy.ndarray, shape (k, 2, 2)
-        Marginal covariance of each tree position.
+        Marginal covariance of each tree position, in this map's frame.
     tree_ids : numpy.ndarray, shape (k,), int
         Data-set ids of the trees (known data association).
     trajectory : numpy.ndarray, shape (p, 3)
