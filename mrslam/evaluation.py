@@ -39,6 +39,12 @@ class MapAccuracy:
         Root mean square and largest position error, metres.
     heading_rmse : float
         Root mean square heading error, radians (wrapped to [-pi, pi]).
+
+    Examples
+    --------
+    >>> acc = map_accuracy({1: (0.0, 0.0, 0.0), 2: (4.0, 0.0, 0.0)}, {1: (1.0, 1.0, 0.0), 2: (5.0, 1.0, 0.0)})
+    >>> acc.maps, acc.graphs, acc.rmse < 1e-12
+    (2, 1, True)
     """
 
     maps: int

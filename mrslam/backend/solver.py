@@ -217,6 +217,7 @@ class IncrementalSolver:
         return key in self._index
 
     def keys(self) -> list[Hashable]:
+        """The keys (map references) the solver has, in the order they came."""
         return list(self._index)
 
     @property
@@ -224,12 +225,15 @@ class IncrementalSolver:
         return dict(self._factors)
 
     def estimate(self, key: Hashable) -> gtsam.Pose2:
+        """The current estimate of ``key`` (KeyError if the solver has no such key)."""
         return self._estimate[key]
 
     def estimates(self) -> dict[Any, gtsam.Pose2]:
+        """Every key's current estimate (a new dict)."""
         return dict(self._estimate)
 
     def marginal_covariance(self, key: Hashable) -> np.ndarray:
+        """The 3x3 marginal covariance of ``key`` (iSAM2's, gtsam's tangent order x, y, theta)."""
         self._check_usable("marginal_covariance")
         return np.asarray(self._isam.marginalCovariance(self._index[key]))
 

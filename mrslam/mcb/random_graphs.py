@@ -74,6 +74,7 @@ class SlamWorld:
         self.heading[r] = self.rng.uniform(-math.pi, math.pi)
 
     def dist(self, a: Hashable, b: Hashable) -> float:
+        """Euclidean distance of two places, at least 0.05 (an edge weight must be positive)."""
         (x1, y1), (x2, y2) = self.pos[a], self.pos[b]
         return max(math.hypot(x1 - x2, y1 - y2), 0.05)
 
