@@ -179,7 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
     replay.add_argument("--web-port", type=_port, default=None, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
-    replay.add_argument("--json", type=_path, metavar="FILE", help="write the config, the summary, every step report and the final map as JSON")
+    replay.add_argument("--json", type=_path, metavar="FILE", help="write the config, the summary, every step report and the final map as JSON (- for stdout)")
     replay.add_argument("--g2o", type=_path, metavar="FILE.g2o",
                         help="write the final pose graph in g2o's format (VERTEX_SE2 / EDGE_SE2; gtsam.readG2o reads it)")
     replay.add_argument("--steps", type=_positive_int, metavar="N", help="stop after N protocol steps")
@@ -197,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="graph hops from the centre (default: the config's, unless --radius is given)")
     region.add_argument("--radius", type=non_negative_float, metavar="M",
                         help="metres from the centre (0: the centre's node); with --hops, nodes within both")
-    region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON")
+    region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON (- for stdout)")
     region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
     region.set_defaults(run=_cmd_region)
@@ -407,14 +407,30 @@ def _check_viewer(args) -> None:
             raise MrslamError(f"--connect {url}: {why}")
 
 
-def _write_json(path: str, data: Any, shown: str | None = None) -> None:
-    """Write ``data`` as JSON to ``path`` (a staged file: errors name ``shown``, the user's path)."""
+#: ``--json -``: the JSON goes to stdout (once the command has succeeded), its tables to stderr.
+STDOUT = "-"
+
+
+def _json_text(data: Any) -> str:
     from .reports import to_jsonable
 
+    return json.dumps(to_jsonable(data), indent=1, allow_nan=False)  # valid JSON, always
+
+
+def _write_json(path: str, data: Any, shown: str | None = None) -> None:
+    """Write ``data`` as JSON to ``path`` (a staged file: errors name ``shown``, the user's path)."""
     try:
-        Path(path).write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False))  # valid JSON, always
+        Path(path).write_text(_json_text(data))
     except OSError as exc:
         raise MrslamError(f"cannot write --json {shown or path}: {exc.strerror or exc}") from exc
+
+
+def _file_outputs(args) -> None:
+    """``--json -`` is stdout, not a file: the file checks and staging leave it alone, and the
+    command's tables go to stderr so that stdout is the JSON alone."""
+    args.json_stdout = getattr(args, "json", None) == STDOUT
+    if args.json_stdout:
+        args.json = None
 
 
 # --- shared steps -------------------------------------------------------------------
@@ -567,6 +583,9 @@ def _serve_forever(out: _Out, sinks) -> None:
 
 
 def _cmd_replay(args, out: _Out) -> int:
+    _file_outputs(args)
+    if args.json_stdout:
+        out.console = out.err
     config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     _check_viewer(args)
@@ -583,9 +602,11 @@ def _cmd_replay(args, out: _Out) -> int:
         if viewer is not None:  # finish the .rrd (its footer) before it is moved into place; keep serving
             viewer.close(disconnect=not sinks.serving)
         summary = _summary(result, viewer)
-        if args.json:  # what was run, what it did, and the map it made
+        record = None
+        if args.json or args.json_stdout:  # what was run, what it did, and the map it made
             record = {"config": config, "summary": summary, "steps": list(result.steps),
                       "map": result.manager.global_map()}
+        if args.json:
             _write_json(staged_json.path or args.json, record, shown=args.json)
         if args.g2o:
             try:
@@ -597,6 +618,9 @@ def _cmd_replay(args, out: _Out) -> int:
         staged.commit()  # all written: only now replace what was there
         staged_json.commit()
         staged_g2o.commit()
+    if args.json_stdout:
+        sys.stdout.write(_json_text(record) + "\n")
+        sys.stdout.flush()
     if not out.quiet:
         out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
     if args.save:
@@ -637,6 +661,9 @@ def regional_table(region, asked=None):
 
 
 def _cmd_region(args, out: _Out) -> int:
+    _file_outputs(args)
+    if args.json_stdout:
+        out.console = out.err
     config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     robots = _config_robots(config)
@@ -666,13 +693,13 @@ def _cmd_region(args, out: _Out) -> int:
         raise MrslamError(f"--center {args.center}: not submitted {where}; {has}")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
     region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
-    with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
-        if args.json:  # the region, and what was asked for (the key given, the extent taken)
-            from .reports import to_jsonable
+    from .reports import to_jsonable
 
-            hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
-            record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius,
-                      **to_jsonable(region)}
+    # the region, and what was asked for (the key given, the extent taken) and what was run
+    hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
+    record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius, **to_jsonable(region)}
+    with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
+        if args.json:
             _write_json(staged_json.path or args.json, record, shown=args.json)
         if args.save:
             args.viewer = "none"  # region writes a file; it opens no live viewer
@@ -683,6 +710,9 @@ def _cmd_region(args, out: _Out) -> int:
             viewer.close(disconnect=True)
         staged.commit()  # both written: only now replace what was there
         staged_json.commit()
+    if args.json_stdout:
+        sys.stdout.write(_json_text(record) + "\n")
+        sys.stdout.flush()
     if args.save:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:

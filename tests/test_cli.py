@@ -962,3 +962,17 @@ def test_set_overrides_a_setting_for_one_run(tmp_path):
     line = _one_line_error(mrslam("replay", "--set", "fusion", "-q", cwd=tmp_path))
     assert line == ("mrslam replay: error: argument --set: expected SECTION.KEY=VALUE, e.g. fusion.confidence=0.99 "
                     "(see 'mrslam replay --help')"), line
+
+
+@pytest.mark.parametrize("argv", [["replay", "synthetic", "--steps", "2", "--viewer", "none"],
+                                  ["region", "synthetic", "--center", "r1:1", "--steps", "2"]])
+def test_json_dash_is_stdout_and_the_tables_go_to_stderr(argv, tmp_path):
+    # "--json -" wrote a file named "-": no way to pipe the JSON on
+    proc = mrslam(*argv, "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)  # stdout is the JSON alone
+    assert data["config"]["name"] == "synthetic"
+    assert ("summary" in data) == (argv[0] == "replay") and ("asked" in data) == (argv[0] == "region")
+    assert "┘" in proc.stderr and not (tmp_path / "-").exists()  # the table, on stderr
+    failed = mrslam("replay", "synthetic", "--set", "regional.hops=-1", "--json", "-", cwd=tmp_path)
+    assert failed.returncode == 2 and failed.stdout == ""  # nothing half-written on stdout
