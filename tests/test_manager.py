@@ -1035,3 +1035,29 @@ def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
     s._failure = "injected"
     with pytest.raises(RuntimeError, match=r"IncrementalSolver\.pickle: this solver is unusable"):
         pickle.dumps(s)
+
+
+def test_to_next_covariance_is_in_the_next_references_frame():
+    # pins the convention README and LocalMap state: right perturbation to_next * Exp(d), so x and y of
+    # to_next_covariance are along the next reference's axes (here turned by 90 degrees)
+    from mrslam.localmap import LocalMap
+
+    trees = np.array([[3.0, 4.0], [-6.0, 2.0], [5.0, -5.0], [0.0, 8.0], [12.0, 6.0]])
+    cov = np.diag([1.0, 1e-4, 1e-6])  # 1 m^2 along the next reference's own x axis
+    to_next = gtsam.Pose2(10.0, 0.0, np.pi / 2)
+
+    def local_map(index, wTr):
+        local = np.array([wTr.transformTo(t) for t in trees])
+        return LocalMap(robot=1, index=index, key=MapKey(1, index), to_next=to_next, to_next_covariance=cov,
+                        trees=local, tree_covariances=np.tile(np.eye(2) * 0.01, (len(trees), 1, 1)),
+                        tree_ids=np.arange(len(trees)), trajectory=np.zeros((1, 3)), distance=10.0)
+
+    mgr = MapManager(default_config("synthetic"), robots=[1])
+    mgr.submit(local_map(0, gtsam.Pose2()))
+    mgr.submit(local_map(1, to_next))
+    region = mgr.regional_map("r1:0", hops=1)  # anchored at r1:0 (its anchor adds ~1e-6 rad^2 on theta)
+    got = region.covariances[MapKey(1, 1)]
+    assert np.allclose(got, cov, rtol=0.02, atol=1e-6), got  # in r1:1's tangent, as given
+    R = region.poses[MapKey(1, 1)].rotation().matrix()
+    in_root = R @ got[:2, :2] @ R.T  # the same uncertainty in r1:0's frame: along its y axis
+    assert np.allclose(in_root, np.diag([1e-4, 1.0]), rtol=0.02, atol=1e-6), in_root
