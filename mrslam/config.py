@@ -278,8 +278,13 @@ class SyntheticConfig:
             longer = self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
             raise _Invalid("distance" if longer else "step_length", too_long)
         too_many = poses_problem(self.distance, self.step_length, self.robots)
-        if too_many:  # each run can be built, not all of them at once
-            raise _Invalid("robots", too_many)
+        if too_many:  # each run can be built, not all at once: named by what grew most from its default
+            more_robots = self.robots / SyntheticConfig.robots
+            longer_runs = (self.distance / self.step_length) / (SyntheticConfig.distance / SyntheticConfig.step_length)
+            name = "robots" if more_robots >= longer_runs else (
+                "distance" if self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
+                else "step_length")
+            raise _Invalid(name, too_many)
         _require_within(self.odometry_sigmas, SIGMA_RANGE, "odometry_sigmas", "standard deviations")
         for k in ("bearing_sigma", "range_sigma"):
             _require_within(getattr(self, k), SIGMA_RANGE, k, "a standard deviation")

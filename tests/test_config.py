@@ -401,12 +401,15 @@ def test_read_setting_defaults_are_the_default_config():
 
 def test_synthetic_runs_that_are_too_many_together_are_refused(tmp_path):
     # regression: each setting was bounded alone, so 1,000 robots of 2,000,000 poses (about 1.5 TB) were accepted
-    with pytest.raises(ConfigError, match=r"\[data\.synthetic\]: robots: robots = 1000 runs of 2,000,000 poses "
-                                          r"\(distance = 1999999 m at step_length = 1 m\) give 2,000,000,000 poses, "
+    with pytest.raises(ConfigError, match=r"\[data\.synthetic\]: robots: robots = 1000 runs of 10,001 poses "
+                                          r"\(distance = 10000 m at step_length = 1 m\) give 10,001,000 poses, "
                                           r"more than the 4,000,000 allowed in all \(MAX_TOTAL_POSES\); give fewer"):
-        load_config(_write(tmp_path, "[data.synthetic]\nrobots = 1000\ndistance = 1999999.0\nstep_length = 1.0\n"))
-    with pytest.raises(ConfigError, match=r"robots: robots = 3 runs of 2,000,000 poses"):  # one run more than fits
+        load_config(_write(tmp_path, "[data.synthetic]\nrobots = 1000\ndistance = 10000.0\nstep_length = 1.0\n"))
+    # named by the setting that grew most from its default (it always said robots)
+    with pytest.raises(ConfigError, match=r"distance: robots = 3 runs of 2,000,000 poses"):  # the runs grew most
         load_config(_write(tmp_path, "[data.synthetic]\nrobots = 3\ndistance = 1999999.0\nstep_length = 1.0\n"))
+    with pytest.raises(ConfigError, match=r"step_length: robots = 4 runs of 1,000,001 poses"):
+        load_config(_write(tmp_path, "[data.synthetic]\ndistance = 620.0\nstep_length = 0.00062\n"))
 
 
 def test_a_missing_config_names_the_built_in_ones(tmp_path):
