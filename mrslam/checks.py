@@ -21,7 +21,7 @@ from typing import TypeGuard
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric"]
+__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt"]
 
 
 def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -132,3 +132,28 @@ def symmetric(matrices: object) -> np.ndarray:
     cT = np.swapaxes(c, -1, -2)
     scale = np.maximum(1e-300, np.abs(c).reshape(k, n * n).max(axis=1, initial=0.0))[:, None, None]
     return (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, n * n).all(axis=1)
+
+
+def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
+    """``(x, y, theta)`` of a pose: a gtsam ``Pose2`` (read through its methods) or three numbers.
+
+    Raises ``ValueError`` (``"WHAT must be three finite numbers (x, y, theta), got ..."``)
+    for anything else.
+
+    Examples
+    --------
+    >>> finite_xyt([1, 2, 0.5], "the pose")
+    (1.0, 2.0, 0.5)
+    >>> finite_xyt((1.0, float("nan"), 0.0), "the pose of r1:0")
+    Traceback (most recent call last):
+    ...
+    ValueError: the pose of r1:0 must be three finite numbers (x, y, theta), got (1.0, nan, 0.0)
+    """
+    theta = getattr(value, "theta", None)
+    if callable(theta):  # a gtsam Pose2 (duck-typed: this module does not import gtsam)
+        value = (value.x(), value.y(), theta())  # type: ignore[attr-defined]
+    a = np.asarray(value, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.isfinite(a).all():
+        raise ValueError(f"{what} must be three finite numbers (x, y, theta), got {value!r}")
+    return float(a[0]), float(a[1]), float(a[2])
+

@@ -20,6 +20,8 @@ from typing import Any, Hashable, Mapping
 
 import numpy as np
 
+from .checks import finite_xyt
+
 __all__ = ["MapAccuracy", "align_se2", "map_accuracy"]
 
 
@@ -138,19 +140,20 @@ def map_accuracy(
     if not keys:
         raise ValueError("map_accuracy: no pose has a true pose to compare with")
     groups: dict[Hashable, list[Hashable]] = {}
+    est_of, true_of = {}, {}  # every pose read (and checked) once, also those of graphs left out below
     for k in keys:
         if graph_of is not None and k not in graph_of:
             raise ValueError(f"map_accuracy: pose {k} has no graph in graph_of")
         groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
-    for k in keys:  # every pose is checked, also those of the graphs left out below
-        _xyt(poses[k], k), _xyt(truth[k], k)
+        what = f"map_accuracy: the pose of {k}"
+        est_of[k], true_of[k] = finite_xyt(poses[k], what), finite_xyt(truth[k], what)
     groups = {g: members for g, members in groups.items() if len(members) >= 2}
     if not groups:
         raise ValueError("map_accuracy: no graph has two poses with true poses (one map's frame fits it exactly)")
     squared, worst, heading = 0.0, 0.0, 0.0
     for members in groups.values():
-        est = np.array([_xyt(poses[k], k) for k in members])
-        tru = np.array([_xyt(truth[k], k) for k in members])
+        est = np.array([est_of[k] for k in members])
+        tru = np.array([true_of[k] for k in members])
         theta, t = align_se2(est[:, :2], tru[:, :2])
         c, s = math.cos(theta), math.sin(theta)
         moved = est[:, :2] @ np.array([[c, s], [-s, c]]) + t
@@ -163,12 +166,3 @@ def map_accuracy(
     return MapAccuracy(maps=n, graphs=len(groups), rmse=math.sqrt(squared / n), max=worst,
                        heading_rmse=math.sqrt(heading / n))
 
-
-def _xyt(pose: Any, key: Hashable) -> tuple[float, float, float]:
-    if hasattr(pose, "theta") and callable(pose.theta):  # a gtsam Pose2
-        value = (pose.x(), pose.y(), pose.theta())
-    else:
-        value = tuple(np.asarray(pose, dtype=float).reshape(-1))
-    if len(value) != 3 or not all(math.isfinite(v) for v in value):
-        raise ValueError(f"map_accuracy: the pose of {key} must be three finite numbers (x, y, theta), got {value}")
-    return float(value[0]), float(value[1]), float(value[2])

@@ -22,7 +22,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..checks import is_integer, symmetric
+from ..checks import finite_xyt, is_integer, symmetric
 
 __all__ = ["MAX_INDEX", "vertex_id", "write_g2o"]
 
@@ -86,7 +86,7 @@ def write_g2o(
     """
     lines = []
     for key, pose in poses.items():
-        x, y, th = _three(pose, f"the pose of {key}")
+        x, y, th = finite_xyt(pose, f"g2o: the pose of {key}")
         lines.append(f"VERTEX_SE2 {vertex_id(key)} {_num(x)} {_num(y)} {_num(th)}")
     vertices = len(lines)
     count = 0
@@ -94,7 +94,7 @@ def write_g2o(
         for end in (a, b):
             if end not in poses:
                 raise ValueError(f"g2o: edge {a}–{b}: {end} is no vertex")
-        z = _three(measured, f"the measurement of edge {a}–{b}")
+        z = finite_xyt(measured, f"g2o: the measurement of edge {a}–{b}")
         info = _information(covariance, f"edge {a}–{b}")
         upper = (info[0, 0], info[0, 1], info[0, 2], info[1, 1], info[1, 2], info[2, 2])
         lines.append(
@@ -104,15 +104,6 @@ def write_g2o(
     with open(path, "w", encoding="ascii") as f:
         f.write("\n".join(lines) + ("\n" if lines else ""))
     return vertices, count
-
-
-def _three(value: Any, what: str) -> tuple[float, float, float]:
-    if hasattr(value, "theta") and callable(value.theta):  # a gtsam Pose2
-        value = (value.x(), value.y(), value.theta())
-    a = np.asarray(value, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.isfinite(a).all():
-        raise ValueError(f"g2o: {what} must be three finite numbers (x, y, theta), got {value!r}")
-    return float(a[0]), float(a[1]), float(a[2])
 
 
 def _information(covariance: Any, what: str) -> np.ndarray:
