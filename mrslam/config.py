@@ -273,18 +273,17 @@ class SyntheticConfig:
         )
         for k in ("distance", "step_length", "sensor_range", "field_of_view", "bearing_sigma", "range_sigma"):
             _require(getattr(self, k) > 0, k, f"must be > 0, got {getattr(self, k)!r}")
+        # a size refused is named by the setting that grew most from its default
+        longer = self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
+        run_setting = "distance" if longer else "step_length"
         too_long = poses_problem(self.distance, self.step_length)
-        if too_long:  # named by the one of the two further from its default, the way that lengthens runs
-            longer = self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
-            raise _Invalid("distance" if longer else "step_length", too_long)
+        if too_long:
+            raise _Invalid(run_setting, too_long)
         too_many = poses_problem(self.distance, self.step_length, self.robots)
-        if too_many:  # each run can be built, not all at once: named by what grew most from its default
+        if too_many:  # each run can be built, not all at once
             more_robots = self.robots / SyntheticConfig.robots
             longer_runs = (self.distance / self.step_length) / (SyntheticConfig.distance / SyntheticConfig.step_length)
-            name = "robots" if more_robots >= longer_runs else (
-                "distance" if self.distance / SyntheticConfig.distance >= SyntheticConfig.step_length / self.step_length
-                else "step_length")
-            raise _Invalid(name, too_many)
+            raise _Invalid("robots" if more_robots >= longer_runs else run_setting, too_many)
         _require_within(self.odometry_sigmas, SIGMA_RANGE, "odometry_sigmas", "standard deviations")
         for k in ("bearing_sigma", "range_sigma"):
             _require_within(getattr(self, k), SIGMA_RANGE, k, "a standard deviation")
@@ -794,12 +793,8 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
     if overrides:
         overrides = dict(overrides)
         given = overrides.get("data.path")
-        if isinstance(given, str) and given:
-            try:
-                expanded = Path(given).expanduser()
-            except RuntimeError as exc:  # ~nosuchuser
-                raise ConfigError(f"{shown} --set data.path: cannot expand {given!r} ({exc})") from None
-            overrides["data.path"] = str(Path.cwd() / expanded)  # as the user typed it, from here
+        if isinstance(given, str) and given:  # as the user typed it: from the current folder
+            overrides["data.path"] = _resolved_path(given, Path.cwd(), f"{shown} --set data.path")
         table = _apply_overrides(table, overrides, source)
         source = f"{shown} (with --set {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
     config = config_from_dict({"name": path.stem, **table}, source)
@@ -814,13 +809,17 @@ def _data_path_from(config: Config, config_path: Path) -> Config:
     given = config.data.path
     if not given:
         return config
+    data_path = _resolved_path(given, config_path.parent, f"{config_path} [data]: path")
+    return dataclasses.replace(config, data=dataclasses.replace(config.data, path=data_path))
+
+
+def _resolved_path(given: str, folder: Path, where: str) -> str:
+    """``given`` with ``~`` expanded, taken from ``folder`` when relative (joined, not normalised)."""
     try:
-        data_path = Path(given).expanduser()
+        path = Path(given).expanduser()
     except RuntimeError as exc:  # ~nosuchuser
-        raise ConfigError(f"{config_path} [data]: path: cannot expand {given!r} ({exc})") from None
-    if not data_path.is_absolute():
-        data_path = config_path.parent / data_path
-    return dataclasses.replace(config, data=dataclasses.replace(config.data, path=str(data_path)))
+        raise ConfigError(f"{where}: cannot expand {given!r} ({exc})") from None
+    return str(path if path.is_absolute() else folder / path)
 
 
 def default_config_path(name: str = "victoria_park"):
