@@ -204,8 +204,8 @@ class IncrementalSolver:
         params.setRelinearizeThreshold(threshold)
         params.relinearizeSkip = skip
         self._isam = gtsam.ISAM2(params)
-        self._settings = (float(threshold), int(skip), int(extra_iterations))  # for pickle (iSAM2 itself cannot)
-        self._extra = int(extra_iterations)
+        # (relinearize_threshold, relinearize_skip, extra_iterations): kept for pickle (iSAM2 cannot be)
+        self._settings = (float(threshold), int(skip), int(extra_iterations))
         self._index: dict[Hashable, int] = {}
         self._slot: dict[int, int] = {}  # factor id -> iSAM2 factor index
         self._factors: dict[int, PoseFactor] = {}
@@ -267,7 +267,6 @@ class IncrementalSolver:
         new = IncrementalSolver.__new__(IncrementalSolver)
         new._isam = gtsam.ISAM2(self._isam)
         new._settings = self._settings
-        new._extra = self._extra
         new._index = dict(self._index)
         new._slot = dict(self._slot)
         new._factors = dict(self._factors)
@@ -421,7 +420,7 @@ class IncrementalSolver:
             del self._factors[fid]
         try:
             if iterate or (iterate is None and (closes_loop or remove)):
-                for _ in range(self._extra):
+                for _ in range(self._settings[2]):  # extra_iterations
                     self._isam.update()
             self._refresh()
         except BaseException as e:
