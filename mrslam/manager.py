@@ -122,6 +122,17 @@ def _blamed_on(a: MapKey, b: MapKey) -> Iterator[None]:
         raise _Unsolvable((a, b), _cause(e)) from e
 
 
+@contextlib.contextmanager
+def _timed(timings: dict[str, float], phase: str) -> Iterator[None]:
+    """Add the block's wall time to ``timings[phase]``, also when it raises (a round of a
+    submission undone by _Unsolvable reports its time in the redone round's report)."""
+    t = time.perf_counter()
+    try:
+        yield
+    finally:
+        timings[phase] += time.perf_counter() - t
+
+
 class _Unsolvable(Exception):
     """gtsam could not apply candidate ``pair`` (e.g. an indeterminate system): submit redoes
     the submission without it, as a rejected candidate."""
@@ -613,9 +624,8 @@ class MapManager:
         key = m.key
         cycles_before = self._cycle_set()
 
-        ts = time.perf_counter()
-        self._add_node(m, st.stats)
-        timings["solve"] += time.perf_counter() - ts  # mostly the iSAM2 update of the new branch
+        with _timed(timings, "solve"):  # mostly the iSAM2 update of the new branch
+            self._add_node(m, st.stats)
 
         tm = time.perf_counter()
         solve_basis_before = timings["solve"] + timings["basis"]
@@ -963,14 +973,11 @@ class MapManager:
     def _add_pair_factor(self, kind: Literal["fusion", "loop"], a, b, z, cov, st: _Step) -> int:
         """A ``kind`` ("fusion" or "loop") BetweenFactorPose2 ``z`` between maps a and b, into
         their graph's iSAM2; returns its factor id."""
-        ts = time.perf_counter()
-        try:  # a failed update counts too: submit redoes the submission and reports both rounds
+        with _timed(st.timings, "solve"):
             solver = self._writable(self._graph_of[a])
             fid = self._new_fid()
             f = PoseFactor(kind, a, b, np.asarray(z, float), np.asarray(cov, float))
             solver.update({fid: f})
-        finally:
-            st.timings["solve"] += time.perf_counter() - ts
         self._factors[fid] = f
         return fid
 
@@ -990,9 +997,8 @@ class MapManager:
             self._adjacent[na][nb].add(fid)
             self._adjacent[nb][na].add(fid)
             return False
-        tb = time.perf_counter()
-        self._basis.add_edge(na, nb, self._edge_weight([fid]))
-        st.timings["basis"] += time.perf_counter() - tb
+        with _timed(st.timings, "basis"):
+            self._basis.add_edge(na, nb, self._edge_weight([fid]))
         st.stats.update(self._basis.stats)
         self._adjacent[na][nb] = {fid}
         self._adjacent[nb][na] = {fid}
@@ -1012,9 +1018,8 @@ class MapManager:
                 else:
                     neighbours.setdefault(x, set()).update(fids)
         weights = {x: self._edge_weight(fids) for x, fids in neighbours.items()}
-        tb = time.perf_counter()
-        survivor = cast(MapKey, self._basis.fuse(na, nb, weights=weights))
-        st.timings["basis"] += time.perf_counter() - tb
+        with _timed(st.timings, "basis"):
+            survivor = cast(MapKey, self._basis.fuse(na, nb, weights=weights))
         st.stats.update(self._basis.stats)
         gone = nb if survivor == na else na
         for x in neighbours:
@@ -1054,54 +1059,49 @@ class MapManager:
         reaches ``fuse_overlap`` and loop closures below it. Returns the
         joining pair and each pair's action, by ``id(pair)``.
         """
-        ts = time.perf_counter()
-        roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
-        kept = min(roots, key=lambda r: (r.robot, r.index))  # robot 1 has the highest priority
-        (absorbed,) = roots - {kept}
-        overlaps = [self.node_overlap(p.a, p.b) for p in group]
-        order = sorted(range(len(group)), key=lambda i: (-overlaps[i], -group[i].ratio, i))
-        # decide every pair's kind up front, following the node fusions the earlier pairs make
-        trees: dict[MapKey, frozenset[int]] = {}
-        node = dict(self._node_of)
-        plan = []  # (pair in the group, pair oriented kept -> absorbed, fuse?)
-        for j, i in enumerate(order):
-            p = group[i]
-            q = p if self._graph_of[p.a] == kept else p.flipped(self._inverse_cov(p))
-            na, nb = node[q.a], node[q.b]
-            ta, tb = trees.get(na, self._node_trees[na]), trees.get(nb, self._node_trees[nb])
-            fuse = na == nb or j == 0 or len(ta & tb) / max(1, len(ta | tb)) >= self.fuse_overlap
-            if fuse and na != nb:
-                trees[na] = trees[nb] = ta | tb
-                for k, n in node.items():
-                    if n == nb:
-                        node[k] = na
-            plan.append((p, q, fuse))
-        first = plan[0][1]
-        sk, sa = self._writable(kept), self._solvers[absorbed]
-        # kTa: the absorbed graph's frame in the kept graph's frame, from the joining pair
-        kTa = sk.estimate(first.a).compose(pose2(first.measured)).compose(sa.estimate(first.b).inverse())
-        moved = {fid: f for fid, f in sa.factors.items() if f.kind != "prior"}
-        values = {k: kTa.compose(p) for k, p in sa.estimates().items()}
-        for fid in [i for i, f in sa.factors.items() if f.kind == "prior"]:
-            del self._factors[fid]
-            for s in self._internal.values():
-                s.discard(fid)
-        new = {}
-        for _, q, fuse in plan:
-            kind: Literal["fusion", "loop"] = "fusion" if fuse else "loop"
-            new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
-        try:
+        with _timed(st.timings, "solve"):
+            roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
+            kept = min(roots, key=lambda r: (r.robot, r.index))  # robot 1 has the highest priority
+            (absorbed,) = roots - {kept}
+            overlaps = [self.node_overlap(p.a, p.b) for p in group]
+            order = sorted(range(len(group)), key=lambda i: (-overlaps[i], -group[i].ratio, i))
+            # decide every pair's kind up front, following the node fusions the earlier pairs make
+            trees: dict[MapKey, frozenset[int]] = {}
+            node = dict(self._node_of)
+            plan = []  # (pair in the group, pair oriented kept -> absorbed, fuse?)
+            for j, i in enumerate(order):
+                p = group[i]
+                q = p if self._graph_of[p.a] == kept else p.flipped(self._inverse_cov(p))
+                na, nb = node[q.a], node[q.b]
+                ta, tb = trees.get(na, self._node_trees[na]), trees.get(nb, self._node_trees[nb])
+                fuse = na == nb or j == 0 or len(ta & tb) / max(1, len(ta | tb)) >= self.fuse_overlap
+                if fuse and na != nb:
+                    trees[na] = trees[nb] = ta | tb
+                    for k, n in node.items():
+                        if n == nb:
+                            node[k] = na
+                plan.append((p, q, fuse))
+            first = plan[0][1]
+            sk, sa = self._writable(kept), self._solvers[absorbed]
+            # kTa: the absorbed graph's frame in the kept graph's frame, from the joining pair
+            kTa = sk.estimate(first.a).compose(pose2(first.measured)).compose(sa.estimate(first.b).inverse())
+            moved = {fid: f for fid, f in sa.factors.items() if f.kind != "prior"}
+            values = {k: kTa.compose(p) for k, p in sa.estimates().items()}
+            for fid in [i for i, f in sa.factors.items() if f.kind == "prior"]:
+                del self._factors[fid]
+                for s in self._internal.values():
+                    s.discard(fid)
+            new = {}
+            for _, q, fuse in plan:
+                kind: Literal["fusion", "loop"] = "fusion" if fuse else "loop"
+                new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
             sk.update({**moved, **new}, values, iterate=True)
-        except BaseException:  # counted too, as in _add_pair_factor
-            st.timings["solve"] += time.perf_counter() - ts
-            raise
-        self._factors.update(new)
-        for k, r in self._graph_of.items():
-            if r == absorbed:
-                self._graph_of[k] = kept
-        del self._solvers[absorbed]
-        self._pending = [q for q in self._pending if q not in group]
-        st.timings["solve"] += time.perf_counter() - ts
+            self._factors.update(new)
+            for k, r in self._graph_of.items():
+                if r == absorbed:
+                    self._graph_of[k] = kept
+            del self._solvers[absorbed]
+            self._pending = [q for q in self._pending if q not in group]
         actions: dict[int, Literal["fusion", "loop closure"]] = {}
         for (fid, f), (p, q, fuse) in zip(new.items(), plan):
             actions[id(p)] = "fusion" if fuse else "loop closure"
