@@ -425,12 +425,13 @@ def _write_json(path: str, data: Any, shown: str | None = None) -> None:
         raise MrslamError(f"cannot write --json {shown or path}: {exc.strerror or exc}") from exc
 
 
-def _file_outputs(args) -> None:
+def _file_outputs(args, out: _Out) -> None:
     """``--json -`` is stdout, not a file: the file checks and staging leave it alone, and the
     command's tables go to stderr so that stdout is the JSON alone."""
     args.json_stdout = getattr(args, "json", None) == STDOUT
     if args.json_stdout:
         args.json = None
+        out.console = out.err
 
 
 # --- shared steps -------------------------------------------------------------------
@@ -583,9 +584,7 @@ def _serve_forever(out: _Out, sinks) -> None:
 
 
 def _cmd_replay(args, out: _Out) -> int:
-    _file_outputs(args)
-    if args.json_stdout:
-        out.console = out.err
+    _file_outputs(args, out)
     config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     _check_viewer(args)
@@ -661,9 +660,7 @@ def regional_table(region, asked=None):
 
 
 def _cmd_region(args, out: _Out) -> int:
-    _file_outputs(args)
-    if args.json_stdout:
-        out.console = out.err
+    _file_outputs(args, out)
     config = _load_config(args.config, args.overrides)
     _check_writable(args, config)
     robots = _config_robots(config)
