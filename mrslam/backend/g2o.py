@@ -22,7 +22,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..checks import finite_xyt, is_integer, symmetric
+from ..checks import finite_xyt, is_integer
+from .factors import check_covariance
 
 __all__ = ["MAX_INDEX", "vertex_id", "write_g2o"]
 
@@ -107,13 +108,7 @@ def write_g2o(
 
 
 def _information(covariance: Any, what: str) -> np.ndarray:
-    c = np.asarray(covariance, dtype=float)
-    if c.shape != (3, 3) or not np.isfinite(c).all() or not symmetric(c[None])[0]:
-        raise ValueError(f"g2o: {what}: the covariance must be a finite symmetric 3x3 matrix")
-    try:
-        np.linalg.cholesky(c)
-    except np.linalg.LinAlgError:
-        raise ValueError(f"g2o: {what}: the covariance is not positive definite") from None
+    c = check_covariance(covariance, (3, 3), f"g2o: {what}: the covariance")  # the factors' own rule
     info = np.linalg.inv(c)
     return 0.5 * (info + info.T)
 
