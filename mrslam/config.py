@@ -48,6 +48,7 @@ Example file (every key optional; these are the defaults)::
     relinearize_threshold = 0.01
     relinearize_skip = 1
     root_prior_sigmas = [0.001, 0.001, 0.0001]
+    factorization = "auto"       # Cholesky, rebuilt with QR where gtsam finds it indeterminate; or "cholesky", "qr"
 
 ``name`` left out is the file's stem (``my_run.toml`` -> ``"my_run"``); in
 :func:`config_from_dict` it is the data source. It titles the CLI's summary.
@@ -104,6 +105,7 @@ __all__ = [
     "DEFAULT_CONFIG_NAMES",
     "DATA_SOURCES",
     "REMAINDER_POLICIES",
+    "FACTORIZATIONS",
     "dealt_robots",
     "SIGMA_RANGE",
     "ROOT_PRIOR_SIGMA_RANGE",
@@ -124,6 +126,10 @@ DATA_SOURCES = ("victoria_park", "synthetic")
 #: ``drop`` discards them (the paper uses 99 maps), ``last_robot`` gives them to the
 #: last robot, ``extra_robot`` makes them one more robot's run.
 REMAINDER_POLICIES = ("drop", "last_robot", "extra_robot")
+#: Values of ``[solver] factorization`` (the same as ``mrslam.backend.FACTORIZATIONS``):
+#: ``"auto"`` factors with Cholesky and rebuilds a solver with QR when gtsam finds its
+#: Cholesky system indeterminate; ``"cholesky"`` and ``"qr"`` keep to one.
+FACTORIZATIONS = ("auto", "cholesky", "qr")
 
 
 def dealt_robots(protocol: typing.Any) -> int | None:
@@ -436,7 +442,11 @@ class SolverConfig:
     Examples
     --------
     >>> default_config().solver
-    SolverConfig(relinearize_threshold=0.01, relinearize_skip=1, root_prior_sigmas=(0.001, 0.001, 0.0001))
+    SolverConfig(relinearize_threshold=0.01, relinearize_skip=1, root_prior_sigmas=(0.001, 0.001, 0.0001), factorization='auto')
+    >>> config_from_dict({"solver": {"factorization": "LU"}})
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.ConfigError: <dict> [solver]: factorization: must be one of ['auto', 'cholesky', 'qr'], got 'LU'
     >>> config_from_dict({"solver": {"root_prior_sigmas": [0.001, 0.001]}})
     Traceback (most recent call last):
     ...
@@ -446,9 +456,16 @@ class SolverConfig:
     relinearize_threshold: float = 0.01
     relinearize_skip: int = 1
     root_prior_sigmas: tuple[float, float, float] = (0.001, 0.001, 0.0001)
+    #: iSAM2's factorization (:data:`FACTORIZATIONS`); see ``mrslam.backend.IncrementalSolver``.
+    factorization: str = "auto"
 
     def _validate(self) -> None:
         _check_rules(self, "solver")
+        _require(
+            self.factorization in FACTORIZATIONS,
+            "factorization",
+            f"must be one of {list(FACTORIZATIONS)}, got {self.factorization!r}",
+        )
         _require(
             len(self.root_prior_sigmas) == 3 and min(self.root_prior_sigmas) > 0,
             "root_prior_sigmas",

@@ -56,7 +56,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import is_finite_real, is_integer, robot_numbers
-from .config import ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
+from .config import FACTORIZATIONS, ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
@@ -209,7 +209,7 @@ class MapManager:
         Reads ``config.fusion`` (``min_shared_trees``, ``min_shared_ratio``,
         ``fuse_overlap``, ``confidence``, ``min_paired_nodes``), ``config.regional.hops`` and
         ``config.solver`` (``relinearize_threshold``, ``relinearize_skip``,
-        ``root_prior_sigmas``). Missing keys take the paper's defaults.
+        ``root_prior_sigmas``, ``factorization``). Missing keys take the paper's defaults.
     robots : iterable of int, optional
         The robots allowed to submit (default: from ``config.protocol``;
         if the config does not say, any robot).
@@ -266,6 +266,11 @@ class MapManager:
             )
         sig = np.array(items, dtype=float)
         self.root_prior_covariance = np.diag(sig**2)
+        self.factorization = _cfg(solver, "factorization", SolverConfig.factorization)
+        if not isinstance(self.factorization, str) or self.factorization not in FACTORIZATIONS:
+            raise ConfigError(
+                f"[solver] factorization must be one of {list(FACTORIZATIONS)}, got {self.factorization!r}"
+            )
         self.threshold = chi2_quantile(self.confidence, 3)
         if not (alignment_inflation == "trees" if isinstance(alignment_inflation, str)
                 else is_finite_real(alignment_inflation) and alignment_inflation >= 1.0):
@@ -759,7 +764,7 @@ class MapManager:
         return self._fid_counter - 1
 
     def _solver(self) -> IncrementalSolver:
-        return IncrementalSolver(self.relinearize_threshold, int(self.relinearize_skip))
+        return IncrementalSolver(self.relinearize_threshold, int(self.relinearize_skip), factorization=self.factorization)
 
     def _add_node(self, m: LocalMap, stats: Counter) -> None:
         key = m.key

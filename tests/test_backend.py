@@ -292,7 +292,9 @@ _COV = np.diag([0.01, 0.01, 0.001])
      ({"relinearize_threshold": "0.1"}, TypeError, "relinearize_threshold"),
      ({"extra_iterations": -2}, ValueError, "extra_iterations must be >= 0"),
      ({"extra_iterations": 2.7}, TypeError, "extra_iterations must be an integer"),
-     ({"extra_iterations": True}, TypeError, "extra_iterations")],
+     ({"extra_iterations": True}, TypeError, "extra_iterations"),
+     ({"factorization": "QR"}, ValueError, "factorization must be one of \\['auto', 'cholesky', 'qr'\\], got 'QR'"),
+     ({"factorization": None}, TypeError, "factorization must be one of .*, got None")],
 )
 def test_solver_refuses_bad_settings(kwargs, error, match):
     with pytest.raises(error, match=f"IncrementalSolver: {match}"):
@@ -328,8 +330,8 @@ def _solver_state(s):
             s._isam.getFactorsUnsafe().size(), s._isam.getLinearizationPoint().size(), getattr(s, "_failure", None))
 
 
-def _two_pose_solver():
-    s = IncrementalSolver()
+def _two_pose_solver(factorization="auto"):
+    s = IncrementalSolver(factorization=factorization)
     s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6),
               1: PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)},
              {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0, 0)})
@@ -393,7 +395,7 @@ class _FailingISAM2:
 
 
 def test_an_isam2_failure_says_so_and_the_solver_refuses_to_go_on():
-    s = _two_pose_solver()
+    s = _two_pose_solver("cholesky")  # "auto" would rebuild itself with QR (next tests)
     undo = s.copy()
     estimates = {k: as_xyt(p).tolist() for k, p in s.estimates().items()}
     s._isam = _FailingISAM2(s._isam)
@@ -413,12 +415,12 @@ def test_an_isam2_failure_says_so_and_the_solver_refuses_to_go_on():
 
 
 def test_a_valid_update_gtsam_cannot_solve_leaves_an_unusable_solver_that_says_so():
-    # a covariance check_conditioning accepts, far from the root prior's scale: iSAM2 finds the
-    # next system indeterminate (not predictable from one factor)
+    # a covariance check_conditioning accepts, far from the root prior's scale: iSAM2 with
+    # Cholesky finds the next system indeterminate (not predictable from one factor)
     cov = np.diag([1e11, 1e11, 1e11])
     if not factors.well_conditioned(cov):
         pytest.skip("the variance bounds now refuse this covariance")
-    s = IncrementalSolver()
+    s = IncrementalSolver(factorization="cholesky")
     s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)}, {"a": gtsam.Pose2()})
     s.update({1: _step("a", "b", cov)}, {"b": gtsam.Pose2(1, 0, 0)})
     undo = s.copy()
@@ -427,6 +429,61 @@ def test_a_valid_update_gtsam_cannot_solve_leaves_an_unusable_solver_that_says_s
     with pytest.raises(RuntimeError, match="unusable"):
         s.update({3: _step("a", "d")}, {"d": gtsam.Pose2()})
     assert sorted(undo.keys()) == ["a", "b"]
+
+
+@pytest.mark.parametrize("factorization", ["auto", "qr"])
+def test_where_cholesky_fails_qr_solves_and_auto_switches_to_it(factorization):
+    # the update of the test above: under Cholesky the solver was unusable, and in the manager
+    # such a to_next covariance made the robot's next map unsolvable at every try (40 % of random
+    # accepted covariances did, scripts/study_covariance_bounds.py)
+    import pickle
+
+    s = IncrementalSolver(factorization=factorization)
+    s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)}, {"a": gtsam.Pose2()})
+    s.update({1: _step("a", "b", np.diag([1e11, 1e11, 1e11]))}, {"b": gtsam.Pose2(1, 0, 0)})
+    assert s.factorization == ("qr" if factorization == "qr" else "cholesky")
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2.1, 0.1, 0)})
+    assert s.factorization == "qr" and s.keys() == ["a", "b", "c"] and sorted(s.factors) == [0, 1, 2]
+    s.update({3: _step("c", "d")}, {"d": gtsam.Pose2(3, 0, 0)})  # it goes on, with QR
+    s.update({4: _step("a", "d", z=(3.5, 0, 0), kind="loop")})  # a loop closure: extra iterations
+    batch, _ = batch_solve(s.factors.values(), s.estimates())
+    for k in "abcd":
+        assert np.allclose(as_xyt(s.estimate(k)), as_xyt(batch[k]), atol=1e-6), k
+    assert s.estimate("d").x() == pytest.approx(3.5, abs=1e-3)  # the loop's measurement wins over b's
+    assert np.all(np.linalg.eigvalsh(s.marginal_covariance("c")) > 0)
+    assert s.copy().factorization == "qr"
+    twin = pickle.loads(pickle.dumps(s))
+    assert twin.factorization == "qr" and twin._settings == s._settings
+    assert np.allclose(twin.marginal_covariance("c"), s.marginal_covariance("c"), rtol=1e-6)
+
+
+def test_auto_rebuilds_with_qr_after_a_cholesky_failure_half_way_through_an_update():
+    s = _two_pose_solver()
+    s._isam = _FailingISAM2(s._isam)  # Cholesky takes part of the update, then throws
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2.2, 0, 0)})
+    assert s.factorization == "qr" and s.keys() == ["a", "b", "c"] and sorted(s.factors) == [0, 1, 2]
+    assert s.estimate("c").x() == pytest.approx(2.0)
+    reference = _two_pose_solver("qr")
+    reference.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2.2, 0, 0)})
+    for k in "abc":
+        assert np.allclose(as_xyt(s.estimate(k)), as_xyt(reference.estimate(k)), atol=1e-9)
+    s.update({3: _step("a", "c", z=(2.0, 0, 0), kind="loop")}, remove=[2])  # it goes on, with QR
+    assert sorted(s.factors) == [0, 1, 3] and s.estimate("c").x() == pytest.approx(2.0)
+
+
+def test_when_qr_fails_too_the_solver_says_both_and_refuses_to_go_on(monkeypatch):
+    s = _two_pose_solver()
+    s._isam = _FailingISAM2(s._isam)
+    built = solver._new_isam
+    monkeypatch.setattr(solver, "_new_isam", lambda *args: _FailingISAM2(built(*args)))
+    with pytest.raises(RuntimeError) as info:
+        s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    msg = str(info.value)
+    assert msg.startswith("IncrementalSolver.update: iSAM2 failed with Cholesky, then with QR after a rebuild: "
+                          "Indeterminate linear system detected while working near variable 2 (Symbol: 2), key 'c';"), msg
+    assert "unusable" in msg and s.keys() == ["a", "b"] and sorted(s.factors) == [0, 1]
+    with pytest.raises(RuntimeError, match="unusable since an update failed"):
+        s.copy()
 
 
 @pytest.mark.parametrize(

@@ -46,6 +46,7 @@ def test_fixed_sections_have_the_agreed_defaults():
         assert cfg.regional.hops == 2
         assert cfg.solver.relinearize_threshold == 0.01 and cfg.solver.relinearize_skip == 1
         assert cfg.solver.root_prior_sigmas == (0.001, 0.001, 0.0001)
+        assert cfg.solver.factorization == "auto"
         assert isinstance(cfg.fusion.min_shared_ratio, float) and isinstance(cfg.fusion.min_shared_trees, int)
 
 
@@ -117,6 +118,8 @@ def _write(tmp_path, text: str) -> Path:
         ("[local_maps]\nkeep_remainder = 1\n", ["[local_maps]", "keep_remainder", "expected a boolean"]),
         ("[solver]\nroot_prior_sigmas = [0.1, 0.1]\n", ["[solver]", "root_prior_sigmas", "3 numbers, got 2"]),
         ("[solver]\nroot_prior_sigmas = 0.1\n", ["root_prior_sigmas", "expected an array, got float"]),
+        ("[solver]\nfactorization = \"LLT\"\n", ["[solver]", "factorization", "must be one of ['auto', 'cholesky', 'qr']"]),
+        ("[solver]\nfactorization = 1\n", ["[solver]", "factorization", "expected a string, got integer"]),
         ("[protocol]\nmaps_per_robot = [21, 'x']\n", ["[protocol]", "maps_per_robot[1]", "integer"]),
         ("fusion = 3\n", ["[fusion]", "expected a table"]),
         ("[fusion]\nconfidence = 1.0\n", ["[fusion]", "confidence", "(0, 1)", "1.0"]),

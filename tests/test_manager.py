@@ -725,6 +725,8 @@ def test_a_config_built_in_python_is_checked_before_it_reaches_isam2(config, nee
         ("solver", {"root_prior_sigmas": (1e6, 1e6, 1e6)}, "root_prior_sigmas must be three numbers in"),
         ("solver", {"root_prior_sigmas": (True, True, True)}, "root_prior_sigmas must be three numbers in"),
         ("solver", {"root_prior_sigmas": ("0.001",) * 3}, "root_prior_sigmas must be three numbers in"),
+        ("solver", {"factorization": "QR"}, "factorization must be one of ['auto', 'cholesky', 'qr'], got 'QR'"),
+        ("solver", {"factorization": None}, "factorization must be one of"),
         ("fusion", {"confidence": 10**400}, "confidence must be a finite real number"),
         ("regional", {"hops": 1.5}, "hops must be an integer"),
     ],
@@ -898,12 +900,12 @@ def test_the_poses_a_manager_hands_out_are_copies(vp_stream):
     assert snapshot(mgr) == snapshot(ref)
 
 
-def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
-    # a to_next covariance at the edge of what check_conditioning accepts (sigma_theta 1e-6)
-    # made the graph fusion of r2's next map indeterminate in iSAM2: that map was refused at
-    # every try (so robot 2 could never go on), blamed on 'variable 0'
-    stream = load_stream(default_config("synthetic"), max_steps=4)
-    mgr = MapManager(default_config("synthetic"))
+def _submit_with_a_poor_covariance(factorization):
+    """The synthetic stream's first 4 steps, r2:0's to_next covariance at the edge of what
+    check_conditioning accepts (sigma_theta 1e-6): (manager, candidates gtsam could not apply)."""
+    config = default_config("synthetic", {"solver.factorization": factorization})
+    stream = load_stream(config, max_steps=4)
+    mgr = MapManager(config)
     unsolvable = []
     for step, m in stream.order:
         if m.key == MapKey(2, 0):
@@ -911,10 +913,27 @@ def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
         report = mgr.submit(m, step=step)
         unsolvable += [c for c in report.candidates if "the solver could not apply it" in c.reason]
     assert len(mgr.maps) == len(stream.order)  # every map accepted
-    assert unsolvable and all(c.decision == "rejected" for c in unsolvable)
-    assert "Indeterminate linear system" in unsolvable[0].reason
     mgr.basis.check()
     assert verify_basis(mgr) == (True, True)
+    return mgr, unsolvable
+
+
+def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
+    # with Cholesky, that covariance made the graph fusion of r2's next map indeterminate in
+    # iSAM2: that map was refused at every try (so robot 2 could never go on), blamed on 'variable 0'
+    mgr, unsolvable = _submit_with_a_poor_covariance("cholesky")
+    assert unsolvable and all(c.decision == "rejected" for c in unsolvable)
+    assert "Indeterminate linear system" in unsolvable[0].reason
+    assert {s.factorization for s in mgr._solvers.values()} == {"cholesky"}
+
+
+def test_under_auto_the_candidate_cholesky_cannot_solve_is_applied_with_qr():
+    mgr, unsolvable = _submit_with_a_poor_covariance("auto")
+    assert unsolvable == []
+    cholesky, _ = _submit_with_a_poor_covariance("cholesky")
+    assert mgr.counters["fusions_accepted"] > cholesky.counters["fusions_accepted"]
+    assert mgr.counters.get("fusions_rejected", 0) == 0
+    assert "qr" in {s.factorization for s in mgr._solvers.values()}
 
 
 def test_a_waiting_pair_gtsam_cannot_solve_is_rejected_itself(vp_stream, monkeypatch):
@@ -1020,12 +1039,12 @@ def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
     from mrslam.backend.factors import PoseFactor
     from mrslam.backend.solver import IncrementalSolver
 
-    s = IncrementalSolver(relinearize_threshold=0.05, relinearize_skip=3, extra_iterations=1)
+    s = IncrementalSolver(relinearize_threshold=0.05, relinearize_skip=3, extra_iterations=1, factorization="cholesky")
     prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
     step = PoseFactor("branch", "a", "b", np.array([1.0, 0.0, 0.1]), np.eye(3) * 0.01)
     s.update({0: prior, 1: step}, {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0.0, 0.0)})
     t = pickle.loads(pickle.dumps(s))
-    assert t._settings == (0.05, 3, 1) and sorted(t.factors) == [0, 1] and t.keys() == s.keys()
+    assert t._settings == (0.05, 3, 1, "cholesky") and sorted(t.factors) == [0, 1] and t.keys() == s.keys()
     assert t.estimate("b").equals(s.estimate("b"), 0.0)
     # linearized where the original is (still at the first guess, theta 0, not the estimate's 0.1)
     assert np.allclose(t.marginal_covariance("b"), s.marginal_covariance("b"), rtol=1e-12, atol=1e-15)

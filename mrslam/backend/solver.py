@@ -21,7 +21,7 @@ import gtsam
 import numpy as np
 
 from ..checks import is_integer, shown
-from ..config import _SETTING_RULES
+from ..config import _SETTING_RULES, FACTORIZATIONS
 from ..errors import first_paragraph
 from .factors import PoseFactor, _symmetric_part
 
@@ -30,6 +30,7 @@ __all__ = [
     "as_xyt",
     "relative_covariance",
     "IncrementalSolver",
+    "FACTORIZATIONS",
     "batch_solve",
     "gtsam_factor",
 ]
@@ -91,6 +92,15 @@ def gtsam_factor(f: PoseFactor, index: Mapping[Any, int]) -> gtsam.NonlinearFact
     if f.kind == "prior":
         return gtsam.PriorFactorPose2(index[f.a], pose2(f.measured), noise)
     return gtsam.BetweenFactorPose2(index[f.a], index[f.b], pose2(f.measured), noise)
+
+
+def _new_isam(threshold: float, skip: int, qr: bool) -> gtsam.ISAM2:
+    """A new ``gtsam.ISAM2`` with these relinearization settings, factoring by QR or Cholesky."""
+    params = gtsam.ISAM2Params()
+    params.setRelinearizeThreshold(threshold)
+    params.relinearizeSkip = skip
+    params.setFactorization("QR" if qr else "CHOLESKY")
+    return gtsam.ISAM2(params)
 
 
 def _solver_setting(value: object, name: str) -> Any:
@@ -166,6 +176,18 @@ class IncrementalSolver:
     extra_iterations : int
         Extra ``update()`` calls (no new factors) after an update that added a
         loop-closing factor, to let iSAM2 converge (one Gauss–Newton step per call); >= 0.
+    factorization : {"auto", "cholesky", "qr"}
+        How iSAM2 factors the linear system (``ISAM2Params.factorization``).
+        Cholesky (gtsam's default) is faster; QR works on the square-root
+        system, so it copes with a much larger spread of information. Under
+        ``"auto"`` (the default) the solver factors with Cholesky until gtsam
+        finds an update's system indeterminate, then rebuilds itself with QR
+        from its factors, relinearized at its last estimate (one batch
+        factorization), applies the update there and keeps QR from then on
+        (:attr:`factorization` says which one is in use). With covariances
+        that ``check_conditioning`` accepts but spread far from the rest of the
+        graph, Cholesky failed on 40 % of random trials and QR on none
+        (``scripts/study_covariance_bounds.py``).
 
     Raises
     ------
@@ -187,25 +209,36 @@ class IncrementalSolver:
     Traceback (most recent call last):
     ...
     ValueError: IncrementalSolver.update: key 'b' would be left without any factor (removing factors [1])
+    >>> s.factorization
+    'cholesky'
     >>> IncrementalSolver(relinearize_skip=0)
     Traceback (most recent call last):
     ...
     ValueError: IncrementalSolver: relinearize_skip must be in [1, 2147483647] (iSAM2 takes a C int), got 0
     """
 
-    def __init__(self, relinearize_threshold: float = 0.01, relinearize_skip: int = 1, extra_iterations: int = 3):
+    def __init__(
+        self,
+        relinearize_threshold: float = 0.01,
+        relinearize_skip: int = 1,
+        extra_iterations: int = 3,
+        factorization: str = "auto",
+    ):
         threshold = _solver_setting(relinearize_threshold, "relinearize_threshold")
         skip = _solver_setting(relinearize_skip, "relinearize_skip")
         if not is_integer(extra_iterations):
             raise TypeError(f"IncrementalSolver: extra_iterations must be an integer, got {shown(extra_iterations)}")
         if extra_iterations < 0:
             raise ValueError(f"IncrementalSolver: extra_iterations must be >= 0, got {extra_iterations!r}")
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(threshold)
-        params.relinearizeSkip = skip
-        self._isam = gtsam.ISAM2(params)
-        # (relinearize_threshold, relinearize_skip, extra_iterations): kept for pickle (iSAM2 cannot be)
-        self._settings = (float(threshold), int(skip), int(extra_iterations))
+        if not isinstance(factorization, str):
+            raise TypeError(f"IncrementalSolver: factorization must be one of {list(FACTORIZATIONS)}, got {shown(factorization)}")
+        if factorization not in FACTORIZATIONS:
+            raise ValueError(f"IncrementalSolver: factorization must be one of {list(FACTORIZATIONS)}, got {factorization!r}")
+        # (relinearize_threshold, relinearize_skip, extra_iterations, factorization): kept for pickle
+        # (iSAM2 cannot be) and for a rebuild with QR
+        self._settings = (float(threshold), int(skip), int(extra_iterations), factorization)
+        self._qr = factorization == "qr"  # the factorization in use ("auto" may switch to QR)
+        self._isam = _new_isam(self._settings[0], self._settings[1], self._qr)
         self._index: dict[Hashable, int] = {}
         self._slot: dict[int, int] = {}  # factor id -> iSAM2 factor index
         self._factors: dict[int, PoseFactor] = {}
@@ -213,6 +246,12 @@ class IncrementalSolver:
         self._failure: str | None = None  # why iSAM2 is unusable (an update threw inside it)
 
     # -- reads -----------------------------------------------------------
+    @property
+    def factorization(self) -> str:
+        """The factorization iSAM2 uses now: ``"cholesky"`` or ``"qr"`` (``"auto"`` starts
+        with Cholesky and switches to QR for good when a Cholesky update fails)."""
+        return "qr" if self._qr else "cholesky"
+
     def __contains__(self, key: Hashable) -> bool:
         return key in self._index
 
@@ -267,6 +306,7 @@ class IncrementalSolver:
         new = IncrementalSolver.__new__(IncrementalSolver)
         new._isam = gtsam.ISAM2(self._isam)
         new._settings = self._settings
+        new._qr = self._qr
         new._index = dict(self._index)
         new._slot = dict(self._slot)
         new._factors = dict(self._factors)
@@ -285,7 +325,7 @@ class IncrementalSolver:
         self._check_usable("pickle")
         point = self._isam.getLinearizationPoint()
         linearized = {k: gtsam.Pose2(point.atPose2(i)) for k, i in self._index.items()}
-        return (_rebuilt_solver, (self._settings, dict(self._factors), dict(self._estimate), linearized))
+        return (_rebuilt_solver, (self._settings, dict(self._factors), dict(self._estimate), linearized, self._qr))
 
     def __deepcopy__(self, memo: dict) -> "IncrementalSolver":
         return self.copy()  # exact (iSAM2's copy constructor), unlike a round trip through pickle
@@ -334,7 +374,9 @@ class IncrementalSolver:
         RuntimeError
             iSAM2 itself failed, on an update valid by all the checks above
             (e.g. "Indeterminate linear system" from a numerically poor
-            system). iSAM2 has then taken part of the update and cannot be
+            system), with the factorization in use; under ``"auto"`` Cholesky's
+            failure is not raised but repaired by a rebuild with QR (see the
+            class), so this means QR failed too. iSAM2 has then taken part of the update and cannot be
             repaired: the message says so (and which key gtsam named), and this
             solver refuses every later update, copy and covariance (its keys,
             factors and estimates stay those from before the update). A caller
@@ -407,10 +449,13 @@ class IncrementalSolver:
         graph = gtsam.NonlinearFactorGraph()
         for f in factors.values():
             graph.add(gtsam_factor(f, index))
+        extra = bool(iterate or (iterate is None and (closes_loop or remove)))
         try:
             result = self._isam.update(graph, values, [self._slot[fid] for fid in remove])
         except BaseException as e:  # KeyboardInterrupt too: iSAM2 may be half-way
-            self._failed(e, index)
+            staying = {fid: f for fid, f in self._factors.items() if fid not in removed}
+            self._rebuild_with_qr(e, index, {**staying, **factors}, initial, extra)
+            return
         self._index = index
         for fid, slot in zip(factors, result.getNewFactorsIndices()):
             self._slot[fid] = int(slot)
@@ -419,19 +464,46 @@ class IncrementalSolver:
             del self._slot[fid]
             del self._factors[fid]
         try:
-            if iterate or (iterate is None and (closes_loop or remove)):
+            if extra:
                 for _ in range(self._settings[2]):  # extra_iterations
                     self._isam.update()
             self._refresh()
         except BaseException as e:
-            self._failed(e, index)
+            self._rebuild_with_qr(e, index, dict(self._factors), initial, extra)
 
-    def _failed(self, e: BaseException, index: Mapping[Hashable, int]) -> NoReturn:
+    def _rebuild_with_qr(
+        self,
+        e: BaseException,
+        index: Mapping[Hashable, int],
+        factors: Mapping[int, PoseFactor],
+        initial: Mapping[Any, gtsam.Pose2],
+        iterate: bool,
+    ) -> None:
+        """After iSAM2 threw ``e`` in an update that would leave the solver with ``factors``.
+
+        Under ``factorization="auto"`` with Cholesky, gtsam's failure (a plain
+        RuntimeError) rebuilds this solver with QR: every factor, linearized at
+        the last estimate and ``initial`` (the update's new keys), one batch
+        factorization, then the update's extra iterations if it had them.
+        Otherwise, or when QR fails too, :meth:`_failed`.
+        """
+        if type(e) is not RuntimeError or self._qr or self._settings[3] != "auto":
+            self._failed(e, index)
+        qr = IncrementalSolver(*self._settings[:3], factorization="qr")
+        try:
+            qr.update(factors, {**self._estimate, **initial}, iterate=iterate)
+        except BaseException as again:  # qr's own _failed wrapped gtsam's error: report that one
+            cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
+            self._failed(cause, index, "with Cholesky, then with QR after a rebuild")
+        self._isam, self._index, self._slot = qr._isam, qr._index, qr._slot
+        self._factors, self._estimate, self._qr = qr._factors, qr._estimate, True
+
+    def _failed(self, e: BaseException, index: Mapping[Hashable, int], how: str = "") -> NoReturn:
         """Mark this solver unusable after iSAM2 threw ``e`` (during an update), and raise.
 
         gtsam's failures (a plain RuntimeError) become a RuntimeError that says
-        so, names the key gtsam means by "variable n" and how to undo; anything
-        else is raised as it is.
+        so (and ``how``: which factorizations were tried), names the key gtsam
+        means by "variable n" and how to undo; anything else is raised as it is.
         """
         reason = first_paragraph(e)
         self._failure = reason
@@ -443,7 +515,7 @@ class IncrementalSolver:
         if m and int(m.group(1)) in names:
             text += f", key {names[int(m.group(1))]!r}"
         raise RuntimeError(
-            f"IncrementalSolver.update: iSAM2 failed: {text}; it took part of the update, so this solver"
+            f"IncrementalSolver.update: iSAM2 failed{' ' + how if how else ''}: {text}; it took part of the update, so this solver"
             " is unusable now (undo with a copy() taken before the update)"
         ) from e
 
@@ -453,14 +525,17 @@ class IncrementalSolver:
 
 
 def _rebuilt_solver(
-    settings: tuple[float, int, int],
+    settings: tuple[float, int, int, str],
     factors: Mapping[int, PoseFactor],
     estimates: Mapping[Any, gtsam.Pose2],
     linearized: Mapping[Any, gtsam.Pose2],
+    qr: bool,
 ) -> IncrementalSolver:
     """An :class:`IncrementalSolver` with these factors, linearized where the pickled one was
-    (pickle's way back); its reads give the pickled estimates."""
-    solver = IncrementalSolver(*settings)
+    (pickle's way back), factoring as it did (``qr``: it used QR); its reads give the pickled
+    estimates."""
+    solver = IncrementalSolver(*settings[:3], factorization="qr" if qr else settings[3])
+    solver._settings = settings
     if factors:
         solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
