@@ -19,7 +19,7 @@ import pytest
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
 from mrslam.errors import ConfigError, MrslamError
 
-from test_viz import rrd_chunks, rrd_column
+from test_viz import free_ports, rrd_chunks, rrd_column
 
 #: Headless, whatever the machine: the default --viewer must fall back to none.
 _ENV = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
@@ -580,11 +580,7 @@ def test_region_unknown_center_is_one_line(tmp_path):
 
 
 def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_ports(1)[0]
 
 
 def test_serve_prints_the_address_and_connect_sends_to_it(tmp_path):
@@ -592,7 +588,7 @@ def test_serve_prints_the_address_and_connect_sends_to_it(tmp_path):
     import time
     import urllib.request
 
-    grpc, web = _free_port(), _free_port()
+    grpc, web = free_ports(2)
     server = subprocess.Popen(
         [sys.executable, "-m", "mrslam", "replay", "--serve", "--steps", "1", "--quiet",
          "--grpc-port", str(grpc), "--web-port", str(web)],
@@ -703,8 +699,8 @@ def test_a_viewer_that_cannot_open_is_not_called_a_solver_failure(monkeypatch, c
         raise RuntimeError("Failed to create server: Address already in use")
 
     monkeypatch.setattr(viz, "open_recording", refuse)
-    assert main(["replay", "--serve", "--steps", "1", "--quiet",
-                 "--grpc-port", str(_free_port()), "--web-port", str(_free_port())]) == 2
+    grpc, web = free_ports(2)
+    assert main(["replay", "--serve", "--steps", "1", "--quiet", "--grpc-port", str(grpc), "--web-port", str(web)]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot open the viewer: Failed to create server" in err and "solver" not in err, err
 

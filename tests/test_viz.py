@@ -376,12 +376,23 @@ def test_regional_scene_closes_its_cycles():
     log_regional_map(rec, scene)  # no sink: must simply work
 
 
-def _free_port() -> int:
+def free_ports(n: int) -> list[int]:
+    """``n`` different TCP ports free on 127.0.0.1 just now (all held open until each is
+    chosen, so two calls' worth cannot be the same port; another process may still take one)."""
     import socket
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _free_port() -> int:
+    return free_ports(1)[0]
 
 
 def test_a_spawned_viewer_receives_the_recording(tmp_path, monkeypatch):
