@@ -61,10 +61,16 @@ ill-conditioned to factor) is refused when the file is read:
   ``odometry_sigmas``, ``bearing_sigma``, ``range_sigma``): :data:`SIGMA_RANGE`,
   1e-4 .. 1e3 (at 1e-6 its local maps, or iSAM2's system, are indeterminate);
 - ``[solver] root_prior_sigmas``: :data:`ROOT_PRIOR_SIGMA_RANGE`, 1e-9 .. 10
-  (it anchors a graph; above about 300 iSAM2 finds Victoria Park's system
-  indeterminate);
+  (it anchors a graph; above about 300 iSAM2 with Cholesky finds Victoria
+  Park's system indeterminate);
 - ``[local_maps] odometry_sigma_scale``: :data:`SIGMA_SCALE_RANGE`, 0.01 .. 1e3
-  (at 1e-3 iSAM2 finds Victoria Park's system indeterminate).
+  (at 1e-3 iSAM2 with Cholesky finds Victoria Park's system indeterminate).
+
+Under ``[solver] factorization = "auto"`` (the default) those two cases run
+(measured: root prior sigmas of 1000, and a scale of 1e-3, replay Victoria
+Park to the end: a solver Cholesky fails on is rebuilt with QR), but the
+ranges stay: beyond them the values mean nothing physical, and
+``factorization = "cholesky"`` would fail on them.
 
 Sizes are bounded too, so a park that could only fail (or fill the memory)
 while it is generated is refused when the file is read: ``[data.synthetic]
