@@ -57,6 +57,7 @@ SUMMARY_ROWS: tuple[tuple[str, str], ...] = (
     ("pairs_pending", "cross-graph pairs pending"),
     ("graph_fusions", "graph fusions"),
     ("graphs", "graphs left"),
+    ("graphs_qr", "  of which solved with QR"),
     ("nodes", "basis nodes"),
     ("cycles", "basis cycles"),
     ("basis_weight", "basis weight [m]"),

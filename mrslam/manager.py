@@ -388,6 +388,12 @@ class MapManager:
         """Roots of the current graphs, highest priority first."""
         return tuple(sorted(self._solvers, key=lambda r: (r.robot, r.index)))
 
+    def factorizations(self) -> dict[MapKey, str]:
+        """The factorization each graph's iSAM2 uses now, by root (``graphs()`` order):
+        ``"cholesky"`` or ``"qr"``. Under ``[solver] factorization = "auto"`` a graph is
+        ``"qr"`` once Cholesky failed on it (``IncrementalSolver.factorization``)."""
+        return {root: self._solvers[root].factorization for root in self.graphs()}
+
     def estimate(self, key: MapKey) -> gtsam.Pose2:
         """Current iSAM2 estimate of a map's reference, in its graph's frame (a copy)."""
         key = self._known(key)

@@ -199,7 +199,9 @@ def replay(
           whose maps were already one node; ``pairs_pending``: cross-graph
           pairs still waiting for partners at the end (``len(manager.pending)``;
           ``manager.counters["pairs_queued"]`` counts every pair that ever waited);
-        - ``graph_fusions``, ``graphs`` (left), ``nodes``, ``cycles``,
+        - ``graph_fusions``, ``graphs`` (left), ``graphs_qr`` (of those, the ones
+          whose iSAM2 factors with QR: ``[solver] factorization = "qr"``, or
+          ``"auto"`` after Cholesky failed on them), ``nodes``, ``cycles``,
           ``basis_weight``;
         - ``verify_checks``, ``verify_mismatches`` (basis weight differs from
           de Pina's, or ``CycleBasis.check`` fails: :func:`verify_basis`),
@@ -290,6 +292,7 @@ def replay(
         "pairs_pending": len(manager.pending),
         "graph_fusions": int(c["graph_fusions"]),
         "graphs": len(manager.graphs()),
+        "graphs_qr": sum(f == "qr" for f in manager.factorizations().values()),
         "nodes": len(manager.basis.graph()),
         "cycles": len(manager.basis.cycles()),
         "basis_weight": float(manager.basis.weight()),

@@ -88,6 +88,7 @@ def main() -> None:
                     help="time spent on each set of bounds (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random covariances (default: %(default)s)")
     args = ap.parse_args()
+    args.factorizations = list(dict.fromkeys(args.factorizations))  # each once: a repeat would count twice
     bounds = args.bounds or [[MIN_VARIANCE, MAX_VARIANCE, MAX_CONDITION], [1e-8, 1e3, 1e6]]
     print(f"{'low':>8} {'high':>8} {'cond':>8} {'factorization':>13} | {'trials':>7} {'accepted':>9} {'refused':>8} "
           f"{'stuck':>7} {'stuck %':>8}")

@@ -471,6 +471,42 @@ def test_auto_rebuilds_with_qr_after_a_cholesky_failure_half_way_through_an_upda
     assert sorted(s.factors) == [0, 1, 3] and s.estimate("c").x() == pytest.approx(2.0)
 
 
+def test_a_solver_pickled_before_factorization_existed_loads_as_auto():
+    # review: such a pickle's _rebuilt_solver call had three settings and no qr flag: a TypeError
+    prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
+    s = solver._rebuilt_solver((0.05, 2, 1), {0: prior}, {"a": gtsam.Pose2(0.1, 0, 0)}, {"a": gtsam.Pose2()})
+    assert s._settings == (0.05, 2, 1, "auto") and s.factorization == "cholesky"
+    assert s.estimate("a").x() == 0.1 and sorted(s.factors) == [0]
+
+
+class _FailingIteration:
+    """An iSAM2 that takes an update with factors, then throws at the first extra iteration."""
+
+    def __init__(self, isam):
+        self.isam = isam
+
+    def update(self, *args):
+        if not args:
+            raise RuntimeError("Indeterminate linear system detected while working near variable 1 (Symbol: 1).")
+        return self.isam.update(*args)
+
+
+@pytest.mark.parametrize("factorization", ["cholesky", "auto"])
+def test_a_failure_at_an_extra_iteration_leaves_the_tables_from_before_the_update(factorization, monkeypatch):
+    # review: a failure after iSAM2 took the update (at its extra iterations) left keys and factors of
+    # the new state next to the old estimates: keys() had 'd' and estimate('d') was a KeyError
+    s = _two_pose_solver(factorization)
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    before = (s.keys(), dict(s.factors), dict(s._slot), s.estimates())
+    s._isam = _FailingIteration(s._isam)
+    built = solver._new_isam
+    monkeypatch.setattr(solver, "_new_isam", lambda *args: _FailingIteration(built(*args)))  # QR fails too
+    with pytest.raises(RuntimeError, match="unusable"):
+        s.update({3: _step("a", "d", z=(2.0, 0, 0), kind="loop"), 4: _step("c", "d", z=(0.0, 0, 0))},
+                 {"d": gtsam.Pose2(2, 0, 0)}, remove=[2])
+    assert (s.keys(), dict(s.factors), dict(s._slot), s.estimates()) == before
+
+
 def test_when_qr_fails_too_the_solver_says_both_and_refuses_to_go_on(monkeypatch):
     s = _two_pose_solver()
     s._isam = _FailingISAM2(s._isam)

@@ -924,7 +924,7 @@ def test_a_candidate_gtsam_cannot_solve_is_rejected_and_the_robot_goes_on():
     mgr, unsolvable = _submit_with_a_poor_covariance("cholesky")
     assert unsolvable and all(c.decision == "rejected" for c in unsolvable)
     assert "Indeterminate linear system" in unsolvable[0].reason
-    assert {s.factorization for s in mgr._solvers.values()} == {"cholesky"}
+    assert set(mgr.factorizations().values()) == {"cholesky"}
 
 
 def test_under_auto_the_candidate_cholesky_cannot_solve_is_applied_with_qr():
@@ -933,7 +933,11 @@ def test_under_auto_the_candidate_cholesky_cannot_solve_is_applied_with_qr():
     cholesky, _ = _submit_with_a_poor_covariance("cholesky")
     assert mgr.counters["fusions_accepted"] > cholesky.counters["fusions_accepted"]
     assert mgr.counters.get("fusions_rejected", 0) == 0
-    assert "qr" in {s.factorization for s in mgr._solvers.values()}
+    assert "qr" in mgr.factorizations().values()
+    config = default_config("synthetic", {"solver.factorization": "qr"})
+    qr = MapManager(config)
+    qr.submit(load_stream(config, max_steps=1).order[0][1])
+    assert list(qr.factorizations().values()) == ["qr"]
 
 
 def test_a_waiting_pair_gtsam_cannot_solve_is_rejected_itself(vp_stream, monkeypatch):

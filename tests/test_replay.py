@@ -31,6 +31,7 @@ def test_victoria_park_six_robots_fuse_into_one_graph(vp):
     assert SUMMARY_KEYS <= set(s)
     assert (s["maps"], s["robots"], s["steps"]) == (99, 6, 21)
     assert s["graph_fusions"] == 5 and s["graphs"] == 1
+    assert s["graphs_qr"] == 0 and res.manager.factorizations() == {MapKey(1, 0): "cholesky"}  # Cholesky never failed
     assert s["fusions_accepted"] >= 5
     assert len(calls) == 99 and calls == list(res.steps)
     fusions = [g for r in res.steps for g in r.graph_fusions]

@@ -15,6 +15,7 @@ from .alignment import Alignment, align_trees
 from .chi2 import chi2_cdf, chi2_quantile
 from .factors import PoseFactor, check_conditioning, check_covariance
 from .regions import Region, fundamental_cycles, region_nodes, select_region
+from ..config import FACTORIZATIONS
 
 __all__ = [
     "Alignment",
@@ -29,6 +30,7 @@ __all__ = [
     "select_region",
     "fundamental_cycles",
     "IncrementalSolver",
+    "FACTORIZATIONS",
     "batch_solve",
     "pose2",
     "as_xyt",

@@ -32,13 +32,14 @@ FactorKind = Literal["branch", "fusion", "loop", "prior"]
 FACTOR_KINDS: tuple[FactorKind, ...] = ("branch", "fusion", "loop", "prior")
 
 #: Smallest eigenvalue a submitted covariance may have (m² or rad²: σ ≥ 1 µm, 1 µrad).
-#: Below it iSAM2's elimination meets "Indeterminate linear system" beside the
-#: root prior (σ 1 mm, 0.1 mrad); real local maps stay above 1e-5.
+#: Below it iSAM2's Cholesky elimination meets "Indeterminate linear system" beside the
+#: root prior (σ 1 mm, 0.1 mrad); QR (``[solver] factorization``) copes, but no sensor
+#: is that sure; real local maps stay above 1e-5.
 MIN_VARIANCE = 1e-12
 #: Largest eigenvalue (σ ≤ 1,000 km): beyond it the covariance says nothing.
 MAX_VARIANCE = 1e12
 #: Largest condition number (largest / smallest eigenvalue). ``diag(1, 1, 1e-16)``
-#: (1e16) breaks the next iSAM2 update; real local maps stay below 1e4.
+#: (1e16) breaks the next iSAM2 update with Cholesky (QR copes); real local maps stay below 1e4.
 MAX_CONDITION = 1e10
 
 

@@ -181,7 +181,8 @@ class IncrementalSolver:
         Cholesky (gtsam's default) is faster; QR works on the square-root
         system, so it copes with a much larger spread of information. Under
         ``"auto"`` (the default) the solver factors with Cholesky until gtsam
-        finds an update's system indeterminate, then rebuilds itself with QR
+        fails on an update (a plain RuntimeError from iSAM2, typically
+        "Indeterminate linear system"), then rebuilds itself with QR
         from its factors, relinearized at its last estimate (one batch
         factorization), applies the update there and keeps QR from then on
         (:attr:`factorization` says which one is in use). With covariances
@@ -456,6 +457,8 @@ class IncrementalSolver:
             staying = {fid: f for fid, f in self._factors.items() if fid not in removed}
             self._rebuild_with_qr(e, index, {**staying, **factors}, initial, extra)
             return
+        before = self._index
+        gone = {fid: (self._slot[fid], self._factors[fid]) for fid in remove}
         self._index = index
         for fid, slot in zip(factors, result.getNewFactorsIndices()):
             self._slot[fid] = int(slot)
@@ -469,7 +472,16 @@ class IncrementalSolver:
                     self._isam.update()
             self._refresh()
         except BaseException as e:
-            self._rebuild_with_qr(e, index, dict(self._factors), initial, extra)
+            after = dict(self._factors)
+            # the tables from before the update again: a solver that stays unusable keeps those
+            self._index = before
+            for fid in factors:
+                del self._slot[fid]
+                del self._factors[fid]
+            for fid, (slot, f) in gone.items():
+                self._slot[fid] = slot
+                self._factors[fid] = f
+            self._rebuild_with_qr(e, index, after, initial, extra)
 
     def _rebuild_with_qr(
         self,
@@ -481,8 +493,8 @@ class IncrementalSolver:
     ) -> None:
         """After iSAM2 threw ``e`` in an update that would leave the solver with ``factors``.
 
-        Under ``factorization="auto"`` with Cholesky, gtsam's failure (a plain
-        RuntimeError) rebuilds this solver with QR: every factor, linearized at
+        Under ``factorization="auto"`` with Cholesky, gtsam's failure (any plain
+        RuntimeError, typically "Indeterminate linear system") rebuilds this solver with QR: every factor, linearized at
         the last estimate and ``initial`` (the update's new keys), one batch
         factorization, then the update's extra iterations if it had them.
         Otherwise, or when QR fails too, :meth:`_failed`.
@@ -525,17 +537,19 @@ class IncrementalSolver:
 
 
 def _rebuilt_solver(
-    settings: tuple[float, int, int, str],
+    settings: tuple,
     factors: Mapping[int, PoseFactor],
     estimates: Mapping[Any, gtsam.Pose2],
     linearized: Mapping[Any, gtsam.Pose2],
-    qr: bool,
+    qr: bool = False,
 ) -> IncrementalSolver:
     """An :class:`IncrementalSolver` with these factors, linearized where the pickled one was
     (pickle's way back), factoring as it did (``qr``: it used QR); its reads give the pickled
-    estimates."""
-    solver = IncrementalSolver(*settings[:3], factorization="qr" if qr else settings[3])
-    solver._settings = settings
+    estimates. A pickle from before ``factorization`` existed (three settings, no ``qr``) loads
+    as ``"auto"`` with Cholesky."""
+    threshold, skip, extra, factorization = (*settings, "auto")[:4]
+    solver = IncrementalSolver(threshold, skip, extra, factorization="qr" if qr else factorization)
+    solver._settings = (threshold, skip, extra, factorization)
     if factors:
         solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
