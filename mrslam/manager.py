@@ -63,13 +63,17 @@ from .localmap import LocalMap
 from .mcb import CycleBasis
 from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
 
-__all__ = ["MapManager", "MIN_EDGE_WEIGHT", "MAX_COORDINATE", "REGION_CACHE_SIZE"]
+__all__ = ["MapManager", "MIN_EDGE_WEIGHT", "MAX_COORDINATE", "ROTATION_TOL", "REGION_CACHE_SIZE"]
 
 #: Floor of basis edge weights (metres): fused maps can sit on the same spot.
 MIN_EDGE_WEIGHT = 1e-3
 #: Largest ``to_next`` translation and tree distance from a map's reference
 #: (metres) a submission may carry: local maps are tens of metres across.
 MAX_COORDINATE = 1e6
+#: How far from 1 the norm of a submitted ``to_next``'s rotation (cos, sin) may be. gtsam's own
+#: poses are within 1e-15; one read back by ``Pose2.deserialize`` can hold any pair, and one of
+#: (0, 0) or (1e200, 1e200) made every later map of its robot unsolvable.
+ROTATION_TOL = 1e-6
 #: How many regional iSAM2 problems :meth:`MapManager.regional_map` keeps (least recently used dropped).
 REGION_CACHE_SIZE = 32
 
@@ -453,12 +457,18 @@ class MapManager:
     # --------------------------------------------------------------- validation
     @staticmethod
     def _as_key(key: Any) -> Any:
-        """A ``"r1:5"`` string as the MapKey it names (every read takes both)."""
+        """A ``"r1:5"`` string as the MapKey it names (every read takes both); a MapKey of
+        numpy integers as one of ints. A key of other fields is refused: ``MapKey(True, 0.0)``
+        equals ``MapKey(1, 0)``, and kept as given it would reach the factors and the g2o ids."""
         if isinstance(key, str):
             return MapKey.parse(key)
         if not isinstance(key, MapKey):
             raise UnknownKeyError(f"{key!r} is not a map key (a MapKey, or a string such as 'r1:5')")
-        return key
+        if type(key.robot) is int and type(key.index) is int:
+            return key
+        if not (is_integer(key.robot) and is_integer(key.index)):
+            raise UnknownKeyError(f"{key!r} is not a map key: its robot and index must be integers")
+        return MapKey(int(key.robot), int(key.index))
 
     def _known(self, key: Any) -> MapKey:
         key = self._as_key(key)
@@ -494,10 +504,17 @@ class MapManager:
             raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")
         try:
             t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], dtype=np.float64)  # type: ignore[attr-defined]
+            rot = m.to_next.rotation()  # type: ignore[attr-defined]
+            cs = (float(rot.c()), float(rot.s()))
         except (AttributeError, TypeError, ValueError):
             raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
         if not np.isfinite(t).all():
             raise SubmitError(f"{where}: to_next has non-finite values {t.tolist()}")
+        if not abs(math.hypot(*cs) - 1.0) <= ROTATION_TOL:  # a Pose2 read back by deserialize() can hold any c, s
+            raise SubmitError(
+                f"{where}: to_next is not a rigid motion: its rotation has cos, sin = {cs[0]:.6g}, {cs[1]:.6g} "
+                f"(norm {math.hypot(*cs):.6g}, not 1)"
+            )
         if math.hypot(t[0], t[1]) > MAX_COORDINATE:
             raise SubmitError(
                 f"{where}: to_next translation {math.hypot(t[0], t[1]):.3g} m exceeds {MAX_COORDINATE:.0e} m"
