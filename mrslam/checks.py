@@ -21,7 +21,8 @@ from typing import TypeGuard
 
 import numpy as np
 
-__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt"]
+__all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt",
+           "apart"]
 
 
 def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -97,6 +98,24 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
         if r < 1:
             raise ValueError(f"{where}: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
     return frozenset(int(r) for r in items)
+
+
+def apart(value: float, bound: float) -> str:
+    """``value`` with 3 significant digits, or as many more as it takes not to print as ``bound``
+    does: a message says "1.0000001e+10 > 1e+10", never "1e+10 > 1e+10".
+
+    Examples
+    --------
+    >>> apart(0.00123456, 1e-12)
+    '0.00123'
+    >>> apart(9.9999e-13, 1e-12), apart(1.0000001e10, 1e10)
+    ('9.9999e-13', '1.0000001e+10')
+    """
+    for digits in range(3, 18):
+        text = f"{value:.{digits}g}"
+        if text != f"{bound:.{digits}g}" and text != f"{bound:g}":
+            return text
+    return repr(value)
 
 
 def shown(value: object) -> str:

@@ -542,7 +542,8 @@ class MapManager:
         bad = ~np.isfinite(trees).all(axis=1)
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
-            raise SubmitError(f"{where}: trees are not finite ({int(bad.sum())} rows, first row {i}: {trees[i].tolist()})")
+            n = int(bad.sum())
+            raise SubmitError(f"{where}: trees are not finite ({n} row{'s' * (n != 1)}, first row {i}: {trees[i].tolist()})")
         if k and float(np.hypot(trees[:, 0], trees[:, 1]).max()) > MAX_COORDINATE:
             raise SubmitError(f"{where}: a tree lies more than {MAX_COORDINATE:.0e} m from the map's reference")
         ids = fields["tree_ids"]

@@ -274,7 +274,7 @@ def _trees_nonfinite(draw, m, mgr, stream):
     trees = np.array(m.trees, float)
     i = _tree_row(draw, m)
     trees[i, draw(st.integers(0, 1))] = draw(_nonfinite())
-    return dataclasses.replace(m, trees=trees), rf"trees are not finite \(1 rows, first row {i}:"
+    return dataclasses.replace(m, trees=trees), rf"trees are not finite \(1 row, first row {i}:"
 
 
 def _trees_far(draw, m, mgr, stream):

@@ -15,7 +15,7 @@ from typing import Any, Hashable, Literal
 
 import numpy as np
 
-from ..checks import shown, symmetric
+from ..checks import apart, shown, symmetric
 
 __all__ = [
     "PoseFactor",
@@ -125,11 +125,11 @@ def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str =
     if not lo > 0:
         raise ValueError(f"{what} is not positive definite")
     if lo < MIN_VARIANCE:
-        raise ValueError(f"{what} is ill-conditioned: smallest eigenvalue {lo:.3g} < {MIN_VARIANCE:.3g}")
+        raise ValueError(f"{what} is ill-conditioned: smallest eigenvalue {apart(lo, MIN_VARIANCE)} < {MIN_VARIANCE:.3g}")
     if hi > MAX_VARIANCE:
-        raise ValueError(f"{what} is implausibly large: largest eigenvalue {hi:.3g} > {MAX_VARIANCE:.3g}")
+        raise ValueError(f"{what} is implausibly large: largest eigenvalue {apart(hi, MAX_VARIANCE)} > {MAX_VARIANCE:.3g}")
     if hi > MAX_CONDITION * lo:
-        raise ValueError(f"{what} is ill-conditioned: condition number {hi / lo:.3g} > {MAX_CONDITION:.3g}")
+        raise ValueError(f"{what} is ill-conditioned: condition number {apart(hi / lo, MAX_CONDITION)} > {MAX_CONDITION:.3g}")
     return c
 
 

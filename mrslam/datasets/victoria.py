@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checks import apart
 from ..errors import DataError
 from .dataset import MAX_ID, Dataset, make_observations
 
@@ -146,7 +147,7 @@ def _covariance_problem(eigenvalues: np.ndarray) -> str | None:
     if eigenvalues[-1] > MAX_CONDITION * eigenvalues[0]:
         return (
             f"is too ill-conditioned to solve with (condition number "
-            f"{eigenvalues[-1] / eigenvalues[0]:.3g} > {MAX_CONDITION:g})"
+            f"{apart(eigenvalues[-1] / eigenvalues[0], MAX_CONDITION)} > {MAX_CONDITION:g})"
         )
     return None
 
