@@ -579,10 +579,15 @@ class MapManager:
         if not ok:
             shown = f"an integer of {len(str(d))} digits" if isinstance(d, int) and d.bit_length() > 64 else repr(d)
             raise SubmitError(f"{where}: distance must be a finite number of metres >= 0, got {shown}")
+        ids_of_poses = m.pose_ids  # informational (first, last pose id of the run), but the copy must own it
+        if not (isinstance(ids_of_poses, (tuple, list, np.ndarray)) and len(ids_of_poses) == 2
+                and all(is_integer(x) for x in ids_of_poses)):
+            raise SubmitError(f"{where}: pose_ids must be two integers (first, last pose id), got {ids_of_poses!r}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
         to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
         key = MapKey(int(m.robot), int(m.index))  # the stored copy's key and numbers are plain ints
-        return dataclasses.replace(m, robot=key.robot, index=key.index, key=key, to_next=to_next, **fields)
+        return dataclasses.replace(m, robot=key.robot, index=key.index, key=key, to_next=to_next,
+                                   pose_ids=(int(ids_of_poses[0]), int(ids_of_poses[1])), **fields)
 
     # ------------------------------------------------------------------ submit
     def submit(self, local_map: LocalMap, *, step: int = -1) -> StepReport:

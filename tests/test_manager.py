@@ -621,6 +621,20 @@ def test_submit_keeps_its_own_read_only_copy_of_the_arrays():
     assert np.allclose(mgr.global_map().landmarks[0], [1, 2])
 
 
+def test_submit_keeps_its_own_pose_ids_and_refuses_malformed_ones():
+    # review: pose_ids was never checked and the caller's object was stored, so a list stayed shared
+    ids = [10, 20]
+    mgr = MapManager(SimpleNamespace(), robots=[1])
+    mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), pose_ids=ids))
+    ids[0] = 99
+    assert mgr.maps[MapKey(1, 0)].pose_ids == (10, 20) and type(mgr.maps[MapKey(1, 0)].pose_ids[0]) is int
+    before = snapshot(mgr)
+    for bad in ((1,), (1, 2, 3), ("1", "2"), (1.5, 2), None):
+        with pytest.raises(SubmitError, match=r"^local map r1:1: pose_ids must be two integers"):
+            mgr.submit(dataclasses.replace(_tiny_map(1, 1, [[1.0, 2.0]], 0.01), pose_ids=bad))
+        assert snapshot(mgr) == before
+
+
 # --------------------------------------------------------------------------- regional_map arguments and cache
 @pytest.mark.parametrize(
     "kwargs,name",
