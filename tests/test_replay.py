@@ -392,8 +392,10 @@ def test_a_key_of_anything_but_ints_does_not_print_as_the_key_it_is_not():
         with pytest.raises(ValueError, match="^not a map key: .*expected ROBOT:INDEX"):
             MapKey.parse(str(key))
     manager, _ = demo_run()
-    with pytest.raises(UnknownKeyError, match=r"map MapKey\(robot='1', index='2'\) has not been submitted"):
+    with pytest.raises(UnknownKeyError, match=r"MapKey\(robot='1', index='2'\) is not a map key: its robot and index"):
         manager.regional_map(MapKey("1", "2"))
+    with pytest.raises(UnknownKeyError, match=r"map MapKey\(robot=<int of 16610 bits>, index=0\) has not been submitted"):
+        manager.regional_map(MapKey(10**5000, 0))
 
 
 def test_a_key_string_takes_ascii_digits_only():
