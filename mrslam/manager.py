@@ -55,7 +55,7 @@ from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import is_finite_real, is_integer, robot_numbers
+from .checks import apart, is_finite_real, is_integer, robot_numbers
 from .config import FACTORIZATIONS, ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
@@ -242,6 +242,10 @@ class MapManager:
     >>> len(mgr.global_map().poses)
     1
     """
+
+    #: ``[solver] factorization`` of the solvers this manager creates; the class value is the default a
+    #: manager pickled before the setting existed reads (``__init__`` sets its own)
+    factorization: str = SolverConfig.factorization
 
     def __init__(
         self, config: Any, *, robots: Iterable[int] | None = None, alignment_inflation: float | str = "trees"
@@ -517,7 +521,7 @@ class MapManager:
             )
         if math.hypot(t[0], t[1]) > MAX_COORDINATE:
             raise SubmitError(
-                f"{where}: to_next translation {math.hypot(t[0], t[1]):.3g} m exceeds {MAX_COORDINATE:.0e} m"
+                f"{where}: to_next translation {apart(math.hypot(t[0], t[1]), MAX_COORDINATE)} m exceeds {MAX_COORDINATE:.0e} m"
             )
         fields: dict[str, Any] = {}
         for name in ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory"):

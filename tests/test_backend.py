@@ -480,14 +480,16 @@ def test_a_solver_pickled_before_factorization_existed_loads_as_auto():
 
 
 class _FailingIteration:
-    """An iSAM2 that takes an update with factors, then throws at the first extra iteration."""
+    """An iSAM2 that takes an update with factors, then throws at the first extra iteration,
+    naming gtsam's ``variable``."""
 
-    def __init__(self, isam):
-        self.isam = isam
+    def __init__(self, isam, variable=1):
+        self.isam, self.variable = isam, variable
 
     def update(self, *args):
         if not args:
-            raise RuntimeError("Indeterminate linear system detected while working near variable 1 (Symbol: 1).")
+            v = self.variable
+            raise RuntimeError(f"Indeterminate linear system detected while working near variable {v} (Symbol: {v}).")
         return self.isam.update(*args)
 
 
@@ -874,3 +876,131 @@ def test_a_region_lists_only_the_cycles_connected_to_its_centre():
     assert r.nodes == (0, 1)
     assert r.cycles == ()
     assert all(set(c) <= set(r.nodes) for c in r.cycles)
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+def _bent_chain(**settings):
+    """a..e, each step 1 m ahead and turning 0.5 rad, on a prior at a: a tree, so the estimate is exact."""
+    s = IncrementalSolver(**settings)
+    s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)}, {"a": gtsam.Pose2()})
+    prev = "a"
+    for i, k in enumerate("bcde"):
+        s.update({i + 1: _step(prev, k, z=(1.0, 0, 0.5))}, {k: s.estimate(prev).compose(gtsam.Pose2(1, 0, 0.5))})
+        prev = k
+    return s
+
+
+#: a loop closure far from the chain's own guess: one Gauss-Newton step is well off the optimum
+_BENDING_LOOP = {9: _step("a", "e", z=(0.5, 2.5, -0.5), kind="loop")}
+
+
+# kills solver.py:458 passing iterate=False to the rebuild (the loop's extra iterations skipped: off by 0.7 m)
+# and solver.py:504 rebuilding with the default settings (IncrementalSolver(factorization="qr"), or
+# *self._settings[:2]: extra_iterations 3 instead of the solver's 0, relinearize_skip 1 instead of 3)
+@pytest.mark.parametrize("settings", [{}, {"extra_iterations": 0, "relinearize_skip": 3},
+                                      {"extra_iterations": 1, "relinearize_threshold": 0.5}])
+def test_a_rebuild_on_a_loop_closure_solves_as_qr_would_with_the_solvers_settings(settings):
+    # the class docstring: "rebuilds itself with QR from its factors ... applies the update there"; the
+    # rebuild's update is the failed one, extra iterations included, under the solver's own settings
+    s = _bent_chain(**settings)
+    s._isam = _FailingISAM2(s._isam)  # Cholesky takes the loop closure, then throws
+    s.update(_BENDING_LOOP)
+    assert s.factorization == "qr" and sorted(s.factors) == [0, 1, 2, 3, 4, 9]
+    reference = _bent_chain(**settings, factorization="qr")
+    reference.update(_BENDING_LOOP)
+    for k in "abcde":
+        assert np.allclose(as_xyt(s.estimate(k)), as_xyt(reference.estimate(k)), atol=1e-9), k
+    params = s._isam.params()
+    assert params.getFactorization() == "QR"
+    assert params.relinearizeSkip == settings.get("relinearize_skip", 1)
+    assert s._settings == reference._settings[:3] + ("auto",)
+
+
+# kills solver.py:457 keeping the removed factors in the rebuild ({... for fid in self._factors} without
+# "if fid not in removed"): the rebuilt solver had factor 2 back, and the chain b-c it pulled
+def test_a_rebuild_after_an_update_that_removes_factors_leaves_them_out():
+    s = _two_pose_solver()
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    s._isam = _FailingISAM2(s._isam)
+    s.update({3: _step("a", "c", z=(3.0, 0, 0), kind="loop")}, remove=[2])
+    assert s.factorization == "qr" and sorted(s.factors) == [0, 1, 3] and sorted(s._slot) == [0, 1, 3]
+    assert s.estimate("c").x() == pytest.approx(3.0, abs=1e-6)  # factor 2 (c 1 m after b) is gone
+    reference = _two_pose_solver("qr")
+    reference.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    reference.update({3: _step("a", "c", z=(3.0, 0, 0), kind="loop")}, remove=[2])
+    for k in "abc":
+        assert np.allclose(as_xyt(s.estimate(k)), as_xyt(reference.estimate(k)), atol=1e-9), k
+    s.update({4: _step("c", "d")}, {"d": gtsam.Pose2(4, 0, 0)})  # and it goes on
+    assert s.estimate("d").x() == pytest.approx(4.0, abs=1e-6)
+
+
+class _Interrupted:
+    """An iSAM2 that takes the update, then raises ``exc`` (not gtsam's plain RuntimeError)."""
+
+    def __init__(self, isam, exc):
+        self.isam, self.exc = isam, exc
+
+    def update(self, *args):
+        self.isam.update(*args)
+        raise self.exc
+
+
+# kills solver.py:502 without "type(e) is not RuntimeError" (a Ctrl-C inside iSAM2 was swallowed: the solver
+# rebuilt itself with QR and the update returned normally) and with isinstance(e, RuntimeError) instead
+# (a RuntimeError subclass, not gtsam's failure, rebuilt too). Documented: "gtsam's failure (any plain
+# RuntimeError ...) rebuilds"; "anything else is raised as it is".
+@pytest.mark.parametrize("exc", [KeyboardInterrupt(), NotImplementedError("not gtsam")])
+def test_only_gtsams_plain_runtime_error_makes_auto_rebuild_with_qr(exc):
+    s = _two_pose_solver()
+    s._isam = _Interrupted(s._isam, exc)
+    with pytest.raises(type(exc)) as info:
+        s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    assert info.value is exc
+    assert s.factorization == "cholesky" and s.keys() == ["a", "b"] and sorted(s.factors) == [0, 1]
+    with pytest.raises(RuntimeError, match="unusable since an update failed"):
+        s.copy()
+
+
+# kills solver.py:502 without "self._qr or": a solver "auto" had already switched to QR rebuilt itself with QR
+# again on the next failure (and would have said "with Cholesky, then with QR" had that failed too).
+# Documented: a RuntimeError under "auto" "means QR failed too"; the solver "keeps QR from then on".
+def test_under_auto_a_failure_once_on_qr_is_not_rebuilt_again():
+    s = _two_pose_solver()
+    s._isam = _FailingISAM2(s._isam)
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})  # Cholesky failed: rebuilt with QR
+    assert s.factorization == "qr"
+    s._isam = _FailingISAM2(s._isam)  # now QR fails
+    with pytest.raises(RuntimeError) as info:
+        s.update({3: _step("c", "d")}, {"d": gtsam.Pose2(3, 0, 0)})
+    msg = str(info.value)
+    assert msg.startswith("IncrementalSolver.update: iSAM2 failed: Indeterminate linear system"), msg
+    assert "Cholesky" not in msg and "unusable" in msg
+    assert s.keys() == ["a", "b", "c"] and sorted(s.factors) == [0, 1, 2]
+    with pytest.raises(RuntimeError, match="unusable since an update failed"):
+        s.update({3: _step("c", "d")}, {"d": gtsam.Pose2(3, 0, 0)})
+
+
+# kills solver.py:484 naming gtsam's "variable n" from the tables from before the update (before) instead of
+# the update's own numbering (index): the message lost "key 'd'"
+def test_a_failure_at_an_extra_iteration_names_the_new_key_gtsam_meant():
+    s = _two_pose_solver("cholesky")
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2, 0, 0)})
+    s._isam = _FailingIteration(s._isam, variable=3)  # the key the failed update adds
+    with pytest.raises(RuntimeError, match=r"near variable 3 \(Symbol: 3\), key 'd'; it took part of the update"):
+        s.update({3: _step("a", "d", z=(2.0, 0, 0), kind="loop"), 4: _step("c", "d", z=(0.0, 0, 0))},
+                 {"d": gtsam.Pose2(2, 0, 0)}, iterate=True)
+    assert s.keys() == ["a", "b", "c"]
+
+
+# kills factors.py:128/130/132 printing the value with .3g again (check.apart unused): "smallest eigenvalue
+# 1e-12 < 1e-12", "largest eigenvalue 1e+12 > 1e+12", "condition number 1e+10 > 1e+10" (commit 3ca83c1)
+@pytest.mark.parametrize("cov,message", [
+    (np.diag([1.0, 1.0, 9.99999e-13]), "c is ill-conditioned: smallest eigenvalue 9.99999e-13 < 1e-12"),
+    (np.diag([1.0, 1.0, 1.000001e12]), "c is implausibly large: largest eigenvalue 1.000001e+12 > 1e+12"),
+    (np.diag([1e-2, 1e-2, 1.000001e8]), "c is ill-conditioned: condition number 1.000001e+10 > 1e+10"),
+    (np.diag([1.0, 1.0, 1e-16]), "c is ill-conditioned: smallest eigenvalue 1e-16 < 1e-12"),  # 3 digits when they do
+])
+def test_check_conditioning_prints_a_value_beside_its_bound_with_the_digits_that_differ(cov, message):
+    with pytest.raises(ValueError) as info:
+        factors.check_conditioning(cov, what="c")
+    assert str(info.value) == message

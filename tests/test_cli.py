@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
+from mrslam.config import default_config
 from mrslam.errors import ConfigError, MrslamError
 
 from test_viz import free_ports, rrd_chunks, rrd_column
@@ -972,3 +973,15 @@ def test_json_dash_is_stdout_and_the_tables_go_to_stderr(argv, tmp_path):
     assert "┘" in proc.stderr and not (tmp_path / "-").exists()  # the table, on stderr
     failed = mrslam("replay", "synthetic", "--set", "regional.hops=-1", "--json", "-", cwd=tmp_path)
     assert failed.returncode == 2 and failed.stdout == ""  # nothing half-written on stdout
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+# kills cli.py:60 dropping the graphs_qr row: its key then printed raw ("graphs qr") among the extra keys;
+# test_summary_table_lists_every_reported_key checks only the keys that have a row
+def test_every_summary_key_has_a_labelled_row():
+    from mrslam.cli import SUMMARY_ROWS
+
+    from mrslam.runner import replay
+
+    summary = replay(default_config("synthetic"), max_steps=2, verify=True).summary
+    assert set(summary) - {k for k, _ in SUMMARY_ROWS} == set()

@@ -652,3 +652,26 @@ def test_synthetic_park_memory_grows_with_sightings_not_poses_times_trees():
     finally:
         tracemalloc.stop()
     assert peak < 96e6, f"peak {peak / 1e6:.0f} MB"
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+# kills victoria.py:150 printing the condition number with .3g again ("condition number 1e+10 > 1e+10")
+def test_a_covariance_just_past_the_condition_bound_says_by_how_much(tmp_path):
+    path = _write(tmp_path, [*_GOOD[:2], "ODOMETRY 1 3 1.0 0.0 0.1 1.000001e-2 0 0 1e-2 0 1.000001e8"])
+    with pytest.raises(DataError) as info:
+        read_dataset(path)
+    assert str(info.value).endswith("(condition number 1.000001e+10 > 1e+10)"), str(info.value)
+
+
+# regression (found by the mutation run): the reader's range messages still printed the value as its bound
+# ("has eigenvalues 1e-12..0.0001, outside [1e-12, ...]"), after commit 3ca83c1 said they no longer did
+@pytest.mark.parametrize("line,value", [
+    ("ODOMETRY 1 3 1.0 0.0 0.1 9.9999e-13 0 0 1e-4 0 1e-4", "9.9999e-13"),  # 'has eigenvalues 1e-12..0.0001, outside [1e-12, ...'
+    ("LANDMARK 1 2 3.0 4.0 9.9999e-13 0 9.9999e-13", "9.9999e-13"),  # 'vxx = 1e-12 (...) is outside [1e-12, 1e+12]'
+    ("ODOMETRY 1 3 1.0 0.0 0.1 1.0001e12 0 0 1e3 0 1e3", "1.0001e+12"),  # '1e+03..1e+12, outside [1e-12, 1e+12]'
+])
+def test_a_victoria_variance_just_past_its_range_prints_apart_from_the_bound(tmp_path, line, value):
+    path = _write(tmp_path, [*_GOOD[:2], line])
+    with pytest.raises(DataError) as info:
+        read_dataset(path)
+    assert value in str(info.value), str(info.value)

@@ -1098,3 +1098,50 @@ def test_to_next_covariance_is_in_the_next_references_frame():
     R = region.poses[MapKey(1, 1)].rotation().matrix()
     in_root = R @ got[:2, :2] @ R.T  # the same uncertainty in r1:0's frame: along its y axis
     assert np.allclose(in_root, np.diag([1e-4, 1.0]), rtol=0.02, atol=1e-6), in_root
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+# kills manager.py:273 with another default than SolverConfig.factorization ("cholesky"): a config without
+# the setting (SimpleNamespace(), or a [solver] section without it) must give "auto", like default_config
+@pytest.mark.parametrize("config", [SimpleNamespace(), SimpleNamespace(solver=SimpleNamespace(relinearize_skip=1))])
+def test_a_config_that_does_not_say_gives_factorization_auto(config):
+    mgr = MapManager(config, robots=[1])
+    assert mgr.factorization == "auto"
+    mgr.submit(_tiny_map(1, 0, [[1.0, 2.0]], 0.01))
+    assert [s._settings[3] for s in mgr._solvers.values()] == ["auto"]
+
+
+# kills manager.py:399 ordering factorizations() by the solvers' creation instead of graphs() (documented:
+# "by root (graphs() order)"): robot 2's graph came first
+def test_factorizations_lists_the_graphs_in_graphs_order():
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])
+    mgr.submit(_tiny_map(2, 0, [[50.0, 50.0]], 0.01, ids=[7]))
+    mgr.submit(_tiny_map(1, 0, [[1.0, 2.0]], 0.01, ids=[3]))
+    assert mgr.graphs() == (MapKey(1, 0), MapKey(2, 0))
+    assert list(mgr.factorizations().items()) == [(MapKey(1, 0), "cholesky"), (MapKey(2, 0), "cholesky")]
+
+
+# kills manager.py:583 without np.ndarray among the accepted pose_ids types, and manager.py:590 storing
+# tuple(pose_ids) (numpy integers kept): a map's pose_ids taken from a data set's id array, e.g.
+# data.pose_ids[[start, end]], must be accepted and stored as two ints
+def test_submit_takes_pose_ids_of_numpy_integers_and_stores_ints():
+    mgr = MapManager(SimpleNamespace(), robots=[1])
+    mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), pose_ids=np.array([10, 20])))
+    mgr.submit(dataclasses.replace(_tiny_map(1, 1, [[1.0, 2.0]], 0.01), pose_ids=(np.int64(20), np.int32(30))))
+    for key, ids in ((MapKey(1, 0), (10, 20)), (MapKey(1, 1), (20, 30))):
+        stored = mgr.maps[key].pose_ids
+        assert stored == ids and type(stored) is tuple and all(type(i) is int for i in stored), stored
+
+
+def test_a_manager_pickled_before_factorization_existed_goes_on_as_auto():
+    # review: such a manager loaded, but every submit that started a graph and every regional_map failed
+    # with "AttributeError: 'MapManager' object has no attribute 'factorization'"
+    import pickle
+
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])
+    mgr.submit(_tiny_map(1, 0, [[1.0, 2.0]], 0.01))
+    old = pickle.loads(pickle.dumps(mgr))
+    del vars(old)["factorization"]  # as in a pickle from before the setting
+    old.submit(_tiny_map(2, 0, [[50.0, 50.0]], 0.01, ids=[7]))  # a new graph: a new solver
+    assert old.factorization == "auto" and set(old.factorizations().values()) == {"cholesky"}
+    assert old.regional_map(MapKey(1, 0)).poses

@@ -43,7 +43,7 @@ from mrslam.localmap import LocalMap
 from mrslam.manager import MAX_COORDINATE, MapManager
 from mrslam.protocol import load_stream
 
-from test_manager import _manager_after, snapshot
+from test_manager import _manager_after, _tiny_map, snapshot
 
 # (config, submissions made before the corrupted one): an empty manager, a young one (graphs not yet fused,
 # cross-graph pairs waiting) and one 40 maps in (graph fusions, fused nodes, loop-closure chords, cycles)
@@ -712,3 +712,23 @@ def test_propose_fusion_refuses_keys_of_bool_or_float_fields_and_keeps_ints(tmp_
         for k in (f.a, f.b):
             assert k is None or (type(k.robot) is int and type(k.index) is int), (f.kind, k)
     mgr.export_g2o(tmp_path / "map.g2o")
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+# kills manager.py:76 ROTATION_TOL tightened (1e-12 passed every test): a rotation stored in single precision
+# (cos, sin each rounded to float32: unit length to ~1e-8, not 1e-15) is a rotation and is accepted;
+# one off unit length by 4e-6 is not
+def test_a_to_next_rotation_in_single_precision_is_accepted():
+    theta = 0.3
+    c, s = float(np.float32(np.cos(theta))), float(np.float32(np.sin(theta)))
+    assert 1e-12 < abs(np.hypot(c, s) - 1.0) < 1e-7
+    near = _pose_with_rotation(1.0, 0.0, c, s)
+    far = _pose_with_rotation(1.0, 0.0, c * (1 + 4e-6), s * (1 + 4e-6))
+    mgr = MapManager(SimpleNamespace(), robots=[1])
+    with pytest.raises(SubmitError, match=r"^local map r1:0: to_next is not a rigid motion"):
+        mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), to_next=far))
+    assert snapshot(mgr)["maps"] == []
+    mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), to_next=near))
+    mgr.submit(_tiny_map(1, 1, [[1.0, 2.0]], 0.01))  # the next map goes on from it
+    assert sorted(map(str, mgr.maps)) == ["r1:0", "r1:1"]
+    assert abs(mgr.estimate(MapKey(1, 1)).theta() - theta) < 1e-6

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import mrslam
+from mrslam.config import default_config
 from mrslam.keys import MapKey
 from mrslam.reports import ReplayResult, to_jsonable
 
@@ -421,3 +422,12 @@ def test_a_map_key_given_as_text_to_a_report_mapping_says_how_to_look_up():
             world.poses[missing]
         assert info.value.args == (missing,)
     assert world.poses.get("r1:1") is None and "r1:1" not in world.poses  # a Mapping's other reads are as they were
+
+
+# --- from a mutation run on this session's commits: each test kills a mutant the suite let live
+# kills runner.py:295 graphs_qr = 0 (the only test asserts 0 on Victoria Park, where Cholesky never fails)
+def test_the_summary_counts_the_graphs_solved_with_qr():
+    qr = mrslam.replay(default_config("synthetic", {"solver.factorization": "qr"}), max_steps=2).summary
+    assert qr["graphs"] >= 2 and qr["graphs_qr"] == qr["graphs"]
+    cholesky = mrslam.replay(default_config("synthetic", {"solver.factorization": "cholesky"}), max_steps=2).summary
+    assert cholesky["graphs"] == qr["graphs"] and cholesky["graphs_qr"] == 0

@@ -143,7 +143,9 @@ def _covariance_problem(eigenvalues: np.ndarray) -> str | None:
     if eigenvalues[0] <= 0.0:
         return "is not positive definite"
     if eigenvalues[0] < lo or eigenvalues[-1] > hi:
-        return f"has eigenvalues {eigenvalues[0]:.3g}..{eigenvalues[-1]:.3g}, outside [{lo:g}, {hi:g}]"
+        low = apart(eigenvalues[0], lo) if eigenvalues[0] < lo else f"{eigenvalues[0]:.3g}"
+        high = apart(eigenvalues[-1], hi) if eigenvalues[-1] > hi else f"{eigenvalues[-1]:.3g}"
+        return f"has eigenvalues {low}..{high}, outside [{lo:g}, {hi:g}]"
     if eigenvalues[-1] > MAX_CONDITION * eigenvalues[0]:
         return (
             f"is too ill-conditioned to solve with (condition number "
@@ -306,7 +308,7 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
             lo, hi = COVARIANCE_RANGE
             if abs(vxx - vyy) < 1e-4 and not lo <= vxx <= hi:
                 raise DataError(
-                    f"{where}: LANDMARK variance vxx = {vxx:.3g} (the sightings' sigmas come from it) "
+                    f"{where}: LANDMARK variance vxx = {apart(vxx, lo if vxx < lo else hi)} (the sightings' sigmas come from it) "
                     f"is outside [{lo:g}, {hi:g}]"
                 )
             rng = math.hypot(x, y)
