@@ -70,9 +70,10 @@ MIN_EDGE_WEIGHT = 1e-3
 #: Largest ``to_next`` translation and tree distance from a map's reference
 #: (metres) a submission may carry: local maps are tens of metres across.
 MAX_COORDINATE = 1e6
-#: How far from 1 the norm of a submitted ``to_next``'s rotation (cos, sin) may be. gtsam's own
-#: poses are within 1e-15; one read back by ``Pose2.deserialize`` can hold any pair, and one of
-#: (0, 0) or (1e200, 1e200) made every later map of its robot unsolvable.
+#: How far from 1 the norm of a submitted ``to_next``'s rotation (cos, sin) may be. gtsam's poses
+#: drift from 1 by about 1e-15 per composition (3e-13 after 10,000) and float32 storage by 1e-8;
+#: one read back by ``Pose2.deserialize`` can hold any pair, and one of (0, 0) or (1e200, 1e200)
+#: made every later map of its robot unsolvable.
 ROTATION_TOL = 1e-6
 #: How many regional iSAM2 problems :meth:`MapManager.regional_map` keeps (least recently used dropped).
 REGION_CACHE_SIZE = 32
@@ -274,11 +275,10 @@ class MapManager:
             )
         sig = np.array(items, dtype=float)
         self.root_prior_covariance = np.diag(sig**2)
-        self.factorization = _cfg(solver, "factorization", SolverConfig.factorization)
-        if not isinstance(self.factorization, str) or self.factorization not in FACTORIZATIONS:
-            raise ConfigError(
-                f"[solver] factorization must be one of {list(FACTORIZATIONS)}, got {self.factorization!r}"
-            )
+        factorization = _cfg(solver, "factorization", SolverConfig.factorization)
+        if not isinstance(factorization, str) or factorization not in FACTORIZATIONS:
+            raise ConfigError(f"[solver] factorization must be one of {list(FACTORIZATIONS)}, got {factorization!r}")
+        self.factorization = str(factorization)  # the setting ("auto" too); factorizations() gives the ones in use
         self.threshold = chi2_quantile(self.confidence, 3)
         if not (alignment_inflation == "trees" if isinstance(alignment_inflation, str)
                 else is_finite_real(alignment_inflation) and alignment_inflation >= 1.0):
@@ -398,8 +398,9 @@ class MapManager:
 
     def factorizations(self) -> dict[MapKey, str]:
         """The factorization each graph's iSAM2 uses now, by root (``graphs()`` order):
-        ``"cholesky"`` or ``"qr"``. Under ``[solver] factorization = "auto"`` a graph is
-        ``"qr"`` once Cholesky failed on it (``IncrementalSolver.factorization``)."""
+        ``"cholesky"`` or ``"qr"``. Under ``[solver] factorization = "auto"`` a graph's
+        solver is ``"qr"`` once Cholesky failed on it (``IncrementalSolver.factorization``);
+        a graph fusion keeps the higher-priority graph's solver, and its factorization."""
         return {root: self._solvers[root].factorization for root in self.graphs()}
 
     def estimate(self, key: MapKey) -> gtsam.Pose2:
@@ -514,10 +515,11 @@ class MapManager:
             raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
         if not np.isfinite(t).all():
             raise SubmitError(f"{where}: to_next has non-finite values {t.tolist()}")
-        if not abs(math.hypot(*cs) - 1.0) <= ROTATION_TOL:  # a Pose2 read back by deserialize() can hold any c, s
+        norm = math.hypot(*cs)
+        if not abs(norm - 1.0) <= ROTATION_TOL:  # a Pose2 read back by deserialize() can hold any c, s
             raise SubmitError(
                 f"{where}: to_next is not a rigid motion: its rotation has cos, sin = {cs[0]:.6g}, {cs[1]:.6g} "
-                f"(norm {math.hypot(*cs):.6g}, not 1)"
+                f"(norm {apart(norm, 1.0)}, not within {ROTATION_TOL:g} of 1)"
             )
         if math.hypot(t[0], t[1]) > MAX_COORDINATE:
             raise SubmitError(
@@ -586,7 +588,7 @@ class MapManager:
         ids_of_poses = m.pose_ids  # informational (first, last pose id of the run), but the copy must own it
         if not (isinstance(ids_of_poses, (tuple, list, np.ndarray)) and len(ids_of_poses) == 2
                 and all(is_integer(x) for x in ids_of_poses)):
-            raise SubmitError(f"{where}: pose_ids must be two integers (first, last pose id), got {ids_of_poses!r}")
+            raise SubmitError(f"{where}: pose_ids must be two integers (first, last pose id), got {_shown(ids_of_poses)}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
         to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
         key = MapKey(int(m.robot), int(m.index))  # the stored copy's key and numbers are plain ints
@@ -615,8 +617,10 @@ class MapManager:
         SubmitError
             ``step`` is not an integer >= -1 (named in the message);
             unknown robot, repeated or out-of-order index, non-finite or
-            implausible (beyond ``MAX_COORDINATE``) transform or trees,
-            negative tree ids, covariance not symmetric positive definite or
+            implausible (beyond ``MAX_COORDINATE``) transform or trees, a
+            ``to_next`` that is no rigid motion (its rotation's norm off 1 by
+            more than ``ROTATION_TOL``), negative tree ids, ``pose_ids`` not
+            two integers, covariance not symmetric positive definite or
             ill-conditioned (:func:`mrslam.backend.factors.check_conditioning`);
             or any failure while the map is being added, named in the
             message. The manager is then exactly as before the call (also
@@ -716,7 +720,9 @@ class MapManager:
         Whether an accepted same-graph match fuses the maps or becomes a loop
         closure follows ``fuse_overlap``, as for overlap candidates.
 
-        Raises ``ValueError`` for a malformed proposal, naming ``measured`` or
+        Raises :class:`~mrslam.errors.UnknownKeyError` (a ``KeyError``) for a key that
+        was not submitted or is no map key (a ``MapKey`` of bool or float fields),
+        ``ValueError`` for a malformed proposal, naming ``measured`` or
         ``covariance`` (not real numbers, e.g. text or complex; non-finite;
         beyond ``MAX_COORDINATE``; covariance failing
         :func:`mrslam.backend.factors.check_conditioning`) and

@@ -629,9 +629,10 @@ def test_submit_keeps_its_own_pose_ids_and_refuses_malformed_ones():
     ids[0] = 99
     assert mgr.maps[MapKey(1, 0)].pose_ids == (10, 20) and type(mgr.maps[MapKey(1, 0)].pose_ids[0]) is int
     before = snapshot(mgr)
-    for bad in ((1,), (1, 2, 3), ("1", "2"), (1.5, 2), None):
-        with pytest.raises(SubmitError, match=r"^local map r1:1: pose_ids must be two integers"):
+    for bad in ((1,), (1, 2, 3), ("1", "2"), (1.5, 2), None, np.array([[0, 1], [2, 3]])):
+        with pytest.raises(SubmitError, match=r"^local map r1:1: pose_ids must be two integers") as info:
             mgr.submit(dataclasses.replace(_tiny_map(1, 1, [[1.0, 2.0]], 0.01), pose_ids=bad))
+        assert "\n" not in str(info.value), str(info.value)  # review: an array's repr spanned lines
         assert snapshot(mgr) == before
 
 

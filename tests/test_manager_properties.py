@@ -725,8 +725,12 @@ def test_a_to_next_rotation_in_single_precision_is_accepted():
     near = _pose_with_rotation(1.0, 0.0, c, s)
     far = _pose_with_rotation(1.0, 0.0, c * (1 + 4e-6), s * (1 + 4e-6))
     mgr = MapManager(SimpleNamespace(), robots=[1])
-    with pytest.raises(SubmitError, match=r"^local map r1:0: to_next is not a rigid motion"):
+    with pytest.raises(SubmitError) as info:
         mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), to_next=far))
+    norm = np.hypot(c * (1 + 4e-6), s * (1 + 4e-6))
+    assert str(info.value) == (  # review: the norm printed as "1", "not 1"
+        f"local map r1:0: to_next is not a rigid motion: its rotation has cos, sin = {c * (1 + 4e-6):.6g}, "
+        f"{s * (1 + 4e-6):.6g} (norm {float(norm):.7g}, not within 1e-06 of 1)")
     assert snapshot(mgr)["maps"] == []
     mgr.submit(dataclasses.replace(_tiny_map(1, 0, [[1.0, 2.0]], 0.01), to_next=near))
     mgr.submit(_tiny_map(1, 1, [[1.0, 2.0]], 0.01))  # the next map goes on from it

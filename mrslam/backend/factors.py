@@ -100,8 +100,10 @@ def check_conditioning(cov: object, shape: tuple[int, int] = (3, 3), what: str =
     The eigenvalues (of the symmetric part) must lie in [:data:`MIN_VARIANCE`,
     :data:`MAX_VARIANCE`] and their ratio must not exceed :data:`MAX_CONDITION`:
     a covariance that is positive definite but nearly singular passes Cholesky
-    yet makes a later iSAM2 update throw, long after the map that carried it
-    was accepted. :func:`well_conditioned` gives the same verdict, vectorised.
+    yet makes a later Cholesky iSAM2 update throw, long after the map that
+    carried it was accepted (under ``[solver] factorization = "auto"`` the
+    solver then rebuilds itself with QR; the bounds stay, as no real local map
+    comes near them). :func:`well_conditioned` gives the same verdict, vectorised.
 
     Raises
     ------

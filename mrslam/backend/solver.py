@@ -185,10 +185,10 @@ class IncrementalSolver:
         "Indeterminate linear system"), then rebuilds itself with QR
         from its factors, relinearized at its last estimate (one batch
         factorization), applies the update there and keeps QR from then on
-        (:attr:`factorization` says which one is in use). With covariances
-        that ``check_conditioning`` accepts but spread far from the rest of the
-        graph, Cholesky failed on 40 % of random trials and QR on none
-        (``scripts/study_covariance_bounds.py``).
+        (:attr:`factorization` says which one is in use). With random
+        covariances that ``check_conditioning`` accepts, a robot's later map was
+        refused at every try in 40 % of the trials under ``"cholesky"`` and in
+        none under ``"auto"`` or ``"qr"`` (``scripts/study_covariance_bounds.py``).
 
     Raises
     ------
@@ -237,7 +237,7 @@ class IncrementalSolver:
             raise ValueError(f"IncrementalSolver: factorization must be one of {list(FACTORIZATIONS)}, got {factorization!r}")
         # (relinearize_threshold, relinearize_skip, extra_iterations, factorization): kept for pickle
         # (iSAM2 cannot be) and for a rebuild with QR
-        self._settings = (float(threshold), int(skip), int(extra_iterations), factorization)
+        self._settings = (float(threshold), int(skip), int(extra_iterations), str(factorization))
         self._qr = factorization == "qr"  # the factorization in use ("auto" may switch to QR)
         self._isam = _new_isam(self._settings[0], self._settings[1], self._qr)
         self._index: dict[Hashable, int] = {}
