@@ -386,6 +386,12 @@ def _trajectory(draw, m, mgr, stream):
     return dataclasses.replace(m, trajectory=bad), r"trajectory (must be a \(p, 3\) array of poses|is not an array)"
 
 
+def _pose_ids(draw, m, mgr, stream):
+    value = draw(st.sampled_from([(1,), (1, 2, 3), ("1", "2"), (1.5, 2), None, (True, 2), np.array([[0, 1], [2, 3]]),
+                                  "12", (1, None)]))
+    return dataclasses.replace(m, pose_ids=value), r"pose_ids must be two integers \(first, last pose id\), got"
+
+
 def _distance(draw, m, mgr, stream):
     value = draw(st.one_of(
         st.sampled_from([np.nan, np.inf, -np.inf, np.float64(np.nan), "far", None, True, np.True_, 10**400,
@@ -459,6 +465,7 @@ CORRUPTIONS = {
     "to_next non-finite": _to_next_nonfinite,
     "to_next beyond MAX_COORDINATE": _to_next_far,
     "to_next not a Pose2": _to_next_not_a_pose,
+    "pose_ids": _pose_ids,
     **{f"to_next_covariance {kind}": _to_next_covariance_values(kind) for kind in MATRIX_KINDS},
     "to_next_covariance shape": _to_next_covariance_shape,
     **{f"to_next_covariance dtype {kind}": _to_next_covariance_dtype(kind) for kind in DTYPE_KINDS},
