@@ -112,6 +112,7 @@ __all__ = [
     "DATA_SOURCES",
     "REMAINDER_POLICIES",
     "FACTORIZATIONS",
+    "factorization_problem",
     "dealt_robots",
     "SIGMA_RANGE",
     "ROOT_PRIOR_SIGMA_RANGE",
@@ -136,6 +137,22 @@ REMAINDER_POLICIES = ("drop", "last_robot", "extra_robot")
 #: ``"auto"`` factors with Cholesky and rebuilds a solver with QR when gtsam finds its
 #: Cholesky system indeterminate; ``"cholesky"`` and ``"qr"`` keep to one.
 FACTORIZATIONS = ("auto", "cholesky", "qr")
+
+
+def factorization_problem(value: object) -> str | None:
+    """Why ``value`` is no ``[solver] factorization``, or None: the one rule the loader, the
+    manager and ``IncrementalSolver`` apply (each names where the value came from).
+
+    Examples
+    --------
+    >>> factorization_problem("qr") is None
+    True
+    >>> factorization_problem("QR")
+    "must be one of ['auto', 'cholesky', 'qr'], got 'QR'"
+    """
+    if isinstance(value, str) and value in FACTORIZATIONS:
+        return None
+    return f"must be one of {list(FACTORIZATIONS)}, got {value!r}"
 
 
 def dealt_robots(protocol: typing.Any) -> int | None:
@@ -467,11 +484,8 @@ class SolverConfig:
 
     def _validate(self) -> None:
         _check_rules(self, "solver")
-        _require(
-            self.factorization in FACTORIZATIONS,
-            "factorization",
-            f"must be one of {list(FACTORIZATIONS)}, got {self.factorization!r}",
-        )
+        problem = factorization_problem(self.factorization)
+        _require(problem is None, "factorization", str(problem))
         _require(
             len(self.root_prior_sigmas) == 3 and min(self.root_prior_sigmas) > 0,
             "root_prior_sigmas",

@@ -56,7 +56,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import apart, is_finite_real, is_integer, robot_numbers
-from .config import FACTORIZATIONS, ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, read_setting
+from .config import ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, factorization_problem, read_setting
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
@@ -276,8 +276,8 @@ class MapManager:
         sig = np.array(items, dtype=float)
         self.root_prior_covariance = np.diag(sig**2)
         factorization = _cfg(solver, "factorization", SolverConfig.factorization)
-        if not isinstance(factorization, str) or factorization not in FACTORIZATIONS:
-            raise ConfigError(f"[solver] factorization must be one of {list(FACTORIZATIONS)}, got {factorization!r}")
+        if (problem := factorization_problem(factorization)) is not None:
+            raise ConfigError(f"[solver] factorization {problem}")
         self.factorization = str(factorization)  # the setting ("auto" too); factorizations() gives the ones in use
         self.threshold = chi2_quantile(self.confidence, 3)
         if not (alignment_inflation == "trees" if isinstance(alignment_inflation, str)

@@ -21,7 +21,7 @@ import gtsam
 import numpy as np
 
 from ..checks import is_integer, shown
-from ..config import _SETTING_RULES, FACTORIZATIONS
+from ..config import _SETTING_RULES, FACTORIZATIONS, factorization_problem
 from ..errors import first_paragraph
 from .factors import PoseFactor, _symmetric_part
 
@@ -231,10 +231,8 @@ class IncrementalSolver:
             raise TypeError(f"IncrementalSolver: extra_iterations must be an integer, got {shown(extra_iterations)}")
         if extra_iterations < 0:
             raise ValueError(f"IncrementalSolver: extra_iterations must be >= 0, got {extra_iterations!r}")
-        if not isinstance(factorization, str):
-            raise TypeError(f"IncrementalSolver: factorization must be one of {list(FACTORIZATIONS)}, got {shown(factorization)}")
-        if factorization not in FACTORIZATIONS:
-            raise ValueError(f"IncrementalSolver: factorization must be one of {list(FACTORIZATIONS)}, got {factorization!r}")
+        if (problem := factorization_problem(factorization)) is not None:
+            raise (ValueError if isinstance(factorization, str) else TypeError)(f"IncrementalSolver: factorization {problem}")
         # (relinearize_threshold, relinearize_skip, extra_iterations, factorization): kept for pickle
         # (iSAM2 cannot be) and for a rebuild with QR
         self._settings = (float(threshold), int(skip), int(extra_iterations), str(factorization))
