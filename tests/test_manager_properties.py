@@ -180,8 +180,15 @@ def _bad_matrix(draw, good, what, kind=None):
         c[i, j] += np.abs(good).max() * draw(_log_uniform(-7, 0)) * draw(st.sampled_from([-1.0, 1.0]))
         return c, rf"{what} is not symmetric"
     c = _with_eigenvalues(draw, _bad_eigenvalues(draw, n, kind))
-    # rounding in the rotated basis may turn a tiny eigenvalue negative: "not positive definite" is right then
-    return c, rf"{what} is (not positive definite|ill-conditioned|implausibly large)"
+    # rounding in the rotated basis may turn a tiny eigenvalue negative ("not positive definite" is right then),
+    # and beside an eigenvalue of 1e200 it leaves the small ones anything; a condition number at its largest
+    # (1e12) with a largest eigenvalue of 1 puts the smallest at MIN_VARIANCE, either side of it
+    return c, rf"{what} is " + {
+        "not positive definite": "not positive definite",
+        "tiny": "(ill-conditioned: smallest eigenvalue|not positive definite)",
+        "huge": "(implausibly large: largest eigenvalue|not positive definite|ill-conditioned)",
+        "condition": "ill-conditioned: (condition number|smallest eigenvalue)",
+    }[kind]
 
 
 DTYPE_KINDS = ("complex", "bool", "text", "object", "ragged", "none")
