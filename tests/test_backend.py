@@ -451,9 +451,10 @@ def test_where_cholesky_fails_qr_solves_and_auto_switches_to_it(factorization):
         assert np.allclose(as_xyt(s.estimate(k)), as_xyt(batch[k]), atol=1e-6), k
     assert s.estimate("d").x() == pytest.approx(3.5, abs=1e-3)  # the loop's measurement wins over b's
     assert np.all(np.linalg.eigvalsh(s.marginal_covariance("c")) > 0)
-    assert s.copy().factorization == "qr"
+    assert s.copy().factorization == "qr" and s.copy()._isam.params().getFactorization() == "QR"
     twin = pickle.loads(pickle.dumps(s))
     assert twin.factorization == "qr" and twin._settings == s._settings
+    assert twin._isam.params().getFactorization() == "QR"  # the iSAM2 itself, not only the flag
     assert np.allclose(twin.marginal_covariance("c"), s.marginal_covariance("c"), rtol=1e-6)
 
 
