@@ -270,10 +270,13 @@ def _to_next_covariance_shape(draw, m, mgr, stream):
         rf"to_next_covariance has shape {re.escape(str(shape))}, expected \(3, 3\)"
 
 
-def _to_next_covariance_dtype(kind):
+def _dtype_of(field, needle, kind, needs_trees=False):
+    """The map with array ``field`` not of real numbers (``kind`` of DTYPE_KINDS), and ``needle``; a field
+    sized by the trees needs some (an empty bool or text array has no entry to refuse)."""
     def build(draw, m, mgr, stream):
-        return dataclasses.replace(m, to_next_covariance=_bad_dtype(draw, m.to_next_covariance, kind)), \
-            r"to_next_covariance (must be a \(3, 3\) array of real numbers|is not an array)"
+        if needs_trees:
+            assume(len(m.tree_ids) > 0)
+        return dataclasses.replace(m, **{field: _bad_dtype(draw, getattr(m, field), kind)}), needle
     return build
 
 
@@ -304,14 +307,6 @@ def _trees_count(draw, m, mgr, stream):  # (k', 2) trees for k tree ids: the ids
     return dataclasses.replace(m, trees=_resized(m.trees, (kk, 2))), rf"tree_ids must be k={kk} integers"
 
 
-def _trees_dtype(kind):
-    def build(draw, m, mgr, stream):
-        assume(len(m.tree_ids) > 0)
-        return dataclasses.replace(m, trees=_bad_dtype(draw, m.trees, kind)), \
-            r"trees (must be a \(k, 2\) array of numbers|is not an array)"
-    return build
-
-
 def _tree_covariance_values(kind):
     def build(draw, m, mgr, stream):
         i = _tree_row(draw, m)
@@ -326,14 +321,6 @@ def _tree_covariances_shape(draw, m, mgr, stream):
     shape = draw(st.sampled_from([(k, 2), (k, 3, 3), (k + 1, 2, 2), (k, 2, 2, 1), (k * 4,)]))
     return dataclasses.replace(m, tree_covariances=_resized(m.tree_covariances, shape)), \
         rf"tree_covariances must be \(k, 2, 2\) with k={k}, got {re.escape(str(shape))}"
-
-
-def _tree_covariances_dtype(kind):
-    def build(draw, m, mgr, stream):
-        assume(len(m.tree_ids) > 0)
-        return dataclasses.replace(m, tree_covariances=_bad_dtype(draw, m.tree_covariances, kind)), \
-            r"tree_covariances (must be a \(k, 2, 2\) array of real numbers|is not an array)"
-    return build
 
 
 def _tree_ids_negative(draw, m, mgr, stream):
@@ -475,15 +462,20 @@ CORRUPTIONS = {
     "pose_ids": _pose_ids,
     **{f"to_next_covariance {kind}": _to_next_covariance_values(kind) for kind in MATRIX_KINDS},
     "to_next_covariance shape": _to_next_covariance_shape,
-    **{f"to_next_covariance dtype {kind}": _to_next_covariance_dtype(kind) for kind in DTYPE_KINDS},
+    **{f"to_next_covariance dtype {kind}": _dtype_of(
+        "to_next_covariance", r"to_next_covariance (must be a \(3, 3\) array of real numbers|is not an array)", kind)
+       for kind in DTYPE_KINDS},
     "trees non-finite": _trees_nonfinite,
     "tree beyond MAX_COORDINATE": _trees_far,
     "trees shape": _trees_shape,
     "trees count": _trees_count,
-    **{f"trees dtype {kind}": _trees_dtype(kind) for kind in DTYPE_KINDS},
+    **{f"trees dtype {kind}": _dtype_of("trees", r"trees (must be a \(k, 2\) array of numbers|is not an array)", kind,
+                                        needs_trees=True) for kind in DTYPE_KINDS},
     **{f"tree covariance {kind}": _tree_covariance_values(kind) for kind in MATRIX_KINDS},
     "tree_covariances shape": _tree_covariances_shape,
-    **{f"tree_covariances dtype {kind}": _tree_covariances_dtype(kind) for kind in DTYPE_KINDS},
+    **{f"tree_covariances dtype {kind}": _dtype_of(
+        "tree_covariances", r"tree_covariances (must be a \(k, 2, 2\) array of real numbers|is not an array)", kind,
+        needs_trees=True) for kind in DTYPE_KINDS},
     "negative tree id": _tree_ids_negative,
     "repeated tree id": _tree_ids_repeated,
     **{f"tree_ids {kind}": _tree_ids_type(kind) for kind in TREE_ID_KINDS},
