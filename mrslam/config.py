@@ -96,7 +96,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from .checks import is_finite_real, is_integer
-from .datasets.synthetic import MAX_POSES, MAX_ROBOTS, MAX_TREES, poses_problem
+from .datasets.synthetic import MAX_ROBOTS, MAX_TREES, poses_problem
 from .errors import ConfigError
 
 __all__ = [

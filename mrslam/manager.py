@@ -507,12 +507,11 @@ class MapManager:
         if m.index != expected:
             kind = "repeated" if m.index < expected else "out-of-order"
             raise SubmitError(f"{where}: {kind} index {m.index}, expected index {expected} of robot {m.robot}")
-        try:
-            t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], dtype=np.float64)  # type: ignore[attr-defined]
-            rot = m.to_next.rotation()  # type: ignore[attr-defined]
-            cs = (float(rot.c()), float(rot.s()))
-        except (AttributeError, TypeError, ValueError):
-            raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}") from None
+        if not isinstance(m.to_next, gtsam.Pose2):
+            raise SubmitError(f"{where}: to_next must be a gtsam.Pose2, got {type(m.to_next).__name__}")
+        t = np.array([m.to_next.x(), m.to_next.y(), m.to_next.theta()], dtype=np.float64)
+        rot = m.to_next.rotation()
+        cs = (float(rot.c()), float(rot.s()))
         if not np.isfinite(t).all():
             raise SubmitError(f"{where}: to_next has non-finite values {t.tolist()}")
         norm = math.hypot(*cs)
@@ -590,7 +589,7 @@ class MapManager:
                 and all(is_integer(x) for x in ids_of_poses)):
             raise SubmitError(f"{where}: pose_ids must be two integers (first, last pose id), got {_shown(ids_of_poses)}")
         # Pose2's copy constructor keeps the rotation bit for bit (rebuilding from theta would not)
-        to_next = gtsam.Pose2(m.to_next) if isinstance(m.to_next, gtsam.Pose2) else gtsam.Pose2(*t)
+        to_next = gtsam.Pose2(m.to_next)
         key = MapKey(int(m.robot), int(m.index))  # the stored copy's key and numbers are plain ints
         return dataclasses.replace(m, robot=key.robot, index=key.index, key=key, to_next=to_next,
                                    pose_ids=(int(ids_of_poses[0]), int(ids_of_poses[1])), **fields)

@@ -18,7 +18,6 @@ import pytest
 
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
 from mrslam.config import default_config
-from mrslam.errors import ConfigError, MrslamError
 
 from test_viz import free_ports, rrd_chunks, rrd_column
 

@@ -25,6 +25,22 @@ from mrslam.backend.chi2 import chi2_quantile
 from mrslam.runner import replay, verify_basis
 
 
+class _PoseLike:
+    """Answers Pose2's reads (x, y, theta, rotation) without being a gtsam.Pose2."""
+
+    def x(self) -> float:
+        return 1.0
+
+    def y(self) -> float:
+        return 0.0
+
+    def theta(self) -> float:
+        return 0.0
+
+    def rotation(self) -> gtsam.Rot2:
+        return gtsam.Rot2(0.0)
+
+
 @pytest.fixture(scope="module")
 def vp_stream():
     return load_stream(default_config("victoria_park"))
@@ -96,6 +112,8 @@ def _bad_inputs(stream, mgr):
             dataclasses.replace(nxt, tree_covariances=np.tile(np.eye(2) * 1e-16, (k, 1, 1))), r"tree_covariances\[0\]"
         ),
         "negative tree id": (dataclasses.replace(nxt, tree_ids=ids_negative), "non-negative"),
+        # has Pose2's reads but is not one (its x, y, theta used to be copied into a Pose2)
+        "pose-like to_next": (dataclasses.replace(nxt, to_next=_PoseLike()), r"to_next must be a gtsam\.Pose2, got _PoseLike"),
         "far tree": (dataclasses.replace(nxt, trees=trees_far), r"more than 1e\+06 m"),
         "trees wrong shape": (dataclasses.replace(nxt, trees=np.zeros((k, 3))), r"\(k, 2\) array.*shape"),
         "unknown robot": (dataclasses.replace(nxt, robot=9, key=MapKey(9, 0), index=0), "unknown robot 9"),
@@ -136,15 +154,23 @@ def _bad_inputs(stream, mgr):
     }
 
 
-@pytest.mark.parametrize(
-    "case",
-    ["unknown robot", "repeated index", "negative index", "out-of-order index", "nan transform", "asymmetric covariance",
-     "indefinite covariance", "nan tree", "bad tree covariance", "key mismatch", "not a local map",
-     "ill-conditioned covariance", "tiny covariance", "huge transform", "tiny tree covariance", "negative tree id",
-     "far tree", "trees wrong shape", "nan trajectory", "flat trajectory", "nan distance", "text distance",
-     "huge distance", "complex trajectory", "complex trees", "complex covariance", "complex tree covariances",
-     "text covariance", "bool covariance", "bool key", "far trajectory"],
-)
+BAD_SUBMISSIONS = [
+    "unknown robot", "repeated index", "negative index", "out-of-order index", "nan transform",
+    "asymmetric covariance", "indefinite covariance", "nan tree", "bad tree covariance",
+    "key mismatch", "not a local map", "ill-conditioned covariance", "tiny covariance",
+    "huge transform", "tiny tree covariance", "negative tree id", "far tree", "trees wrong shape",
+    "nan trajectory", "flat trajectory", "nan distance", "text distance", "huge distance",
+    "complex trajectory", "complex trees", "complex covariance", "complex tree covariances",
+    "text covariance", "bool covariance", "bool key", "far trajectory", "pose-like to_next",
+]
+
+
+def test_every_bad_submission_is_a_case(vp_stream):
+    # a case written in _bad_inputs but not listed here would never run
+    assert sorted(_bad_inputs(vp_stream, _manager_after(vp_stream, 40))) == sorted(BAD_SUBMISSIONS)
+
+
+@pytest.mark.parametrize("case", BAD_SUBMISSIONS)
 def test_bad_submission_is_refused_and_changes_nothing(vp_stream, case):
     # 40 submissions in: several graphs fused, maps fused, loop-closure chords, cycles
     mgr = _manager_after(vp_stream, 40)

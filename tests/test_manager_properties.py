@@ -43,7 +43,7 @@ from mrslam.localmap import LocalMap
 from mrslam.manager import MAX_COORDINATE, MapManager
 from mrslam.protocol import load_stream
 
-from test_manager import _manager_after, _tiny_map, snapshot
+from test_manager import _PoseLike, _manager_after, _tiny_map, snapshot
 
 # (config, submissions made before the corrupted one): an empty manager, a young one (graphs not yet fused,
 # cross-graph pairs waiting) and one 40 maps in (graph fusions, fused nodes, loop-closure chords, cycles)
@@ -253,7 +253,7 @@ def _to_next_far(draw, m, mgr, stream):
 
 def _to_next_not_a_pose(draw, m, mgr, stream):
     value = draw(st.sampled_from([None, "pose", (1.0, 2.0, 0.0), [1.0, 2.0, 0.0], np.zeros(3), 3.0,
-                                  gtsam.Point2(1, 2)]))
+                                  gtsam.Point2(1, 2), _PoseLike()]))
     return dataclasses.replace(m, to_next=value), r"to_next must be a gtsam\.Pose2, got"
 
 

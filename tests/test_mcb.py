@@ -389,8 +389,8 @@ def test_copies_stay_independent_through_random_operations(seed):
             nodes = c2.nodes()
             c2.fuse(nodes[1], nodes[-1])
             assert _state(w.basis) == before
-    for c, st in copies:
-        assert _state(c) == st
+    for c, state in copies:
+        assert _state(c) == state
         c.check()
     w.basis.check()
 

@@ -500,8 +500,12 @@ class IncrementalSolver:
         if type(e) is not RuntimeError or self._qr or self._settings[3] != "auto":
             self._failed(e, index)
         qr = IncrementalSolver(*self._settings[:3], factorization="qr")
+        # given in index order, the keys get the same numbers in the rebuilt solver,
+        # so a "variable n" in QR's failure names the same key as in ``index``
+        start = {**self._estimate, **initial}
+        start = {k: start[k] for k in sorted(index, key=index.__getitem__)}
         try:
-            qr.update(factors, {**self._estimate, **initial}, iterate=iterate)
+            qr.update(factors, start, iterate=iterate)
         except BaseException as again:  # qr's own _failed wrapped gtsam's error: report that one
             cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
             self._failed(cause, index, "with Cholesky, then with QR after a rebuild")
