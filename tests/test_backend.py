@@ -472,6 +472,16 @@ def test_auto_rebuilds_with_qr_after_a_cholesky_failure_half_way_through_an_upda
     assert sorted(s.factors) == [0, 1, 3] and s.estimate("c").x() == pytest.approx(2.0)
 
 
+def test_the_qr_rebuild_keeps_every_key_its_number():
+    # gtsam's "variable n" is named from the failed update's numbering: the rebuilt solver must
+    # number the keys the same way, whatever order its estimates happen to be kept in
+    s = _two_pose_solver()
+    s._estimate = dict(reversed(list(s._estimate.items())))
+    s._isam = _FailingISAM2(s._isam)
+    s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2.2, 0, 0)})
+    assert s.factorization == "qr" and s._index == {"a": 0, "b": 1, "c": 2}
+
+
 def test_a_solver_pickled_before_factorization_existed_loads_as_auto():
     # review: such a pickle's _rebuilt_solver call had three settings and no qr flag: a TypeError
     prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
