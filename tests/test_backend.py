@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import doctest
+import pickle
 
 import gtsam
 import networkx as nx
@@ -17,7 +18,7 @@ from mrslam.backend.chi2 import chi2_cdf, chi2_quantile
 from mrslam.backend.factors import PoseFactor, check_covariance
 from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
 from mrslam.backend.se2 import rot
-from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve, pose2
+from mrslam.backend.solver import IncrementalSolver, SolverSettings, as_xyt, batch_solve, pose2
 
 
 @pytest.mark.parametrize("module", [alignment, chi2, factors, regions, se2, solver])
@@ -436,7 +437,6 @@ def test_where_cholesky_fails_qr_solves_and_auto_switches_to_it(factorization):
     # the update of the test above: under Cholesky the solver was unusable, and in the manager
     # such a to_next covariance made the robot's next map unsolvable at every try (40 % of random
     # accepted covariances did, scripts/study_covariance_bounds.py)
-    import pickle
 
     s = IncrementalSolver(factorization=factorization)
     s.update({0: PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)}, {"a": gtsam.Pose2()})
@@ -480,6 +480,18 @@ def test_the_qr_rebuild_keeps_every_key_its_number():
     s._isam = _FailingISAM2(s._isam)
     s.update({2: _step("b", "c")}, {"c": gtsam.Pose2(2.2, 0, 0)})
     assert s.factorization == "qr" and s._index == {"a": 0, "b": 1, "c": 2}
+
+
+def test_settings_read_back_by_name_and_pickle_as_a_plain_tuple():
+    s = IncrementalSolver(0.2, 4, 0, factorization="qr")
+    assert s.settings == SolverSettings(0.2, 4, 0, "qr") and s.settings.relinearize_skip == 4
+    assert s.copy().settings == s.settings
+    data = pickle.dumps(s)
+    assert b"SolverSettings" not in data  # the pickle's format is the same as before the named tuple
+    twin = pickle.loads(data)
+    assert isinstance(twin.settings, SolverSettings) and twin.settings == s.settings
+    with pytest.raises(AttributeError):
+        s.settings.factorization = "auto"  # type: ignore[misc]
 
 
 def test_a_solver_pickled_before_factorization_existed_loads_as_auto():
@@ -907,7 +919,7 @@ _BENDING_LOOP = {9: _step("a", "e", z=(0.5, 2.5, -0.5), kind="loop")}
 
 # kills solver.py:458 passing iterate=False to the rebuild (the loop's extra iterations skipped: off by 0.7 m)
 # and solver.py:504 rebuilding with the default settings (IncrementalSolver(factorization="qr"), or
-# *self._settings[:2]: extra_iterations 3 instead of the solver's 0, relinearize_skip 1 instead of 3)
+# the first two settings only: extra_iterations 3 instead of the solver's 0, relinearize_skip 1 instead of 3)
 @pytest.mark.parametrize("settings", [{}, {"extra_iterations": 0, "relinearize_skip": 3},
                                       {"extra_iterations": 1, "relinearize_threshold": 0.5}])
 def test_a_rebuild_on_a_loop_closure_solves_as_qr_would_with_the_solvers_settings(settings):
@@ -924,7 +936,7 @@ def test_a_rebuild_on_a_loop_closure_solves_as_qr_would_with_the_solvers_setting
     params = s._isam.params()
     assert params.getFactorization() == "QR"
     assert params.relinearizeSkip == settings.get("relinearize_skip", 1)
-    assert s._settings == reference._settings[:3] + ("auto",)
+    assert s.settings == reference.settings._replace(factorization="auto")
 
 
 # kills solver.py:457 keeping the removed factors in the rebuild ({... for fid in self._factors} without

@@ -1135,7 +1135,7 @@ def test_a_config_that_does_not_say_gives_factorization_auto(config):
     mgr = MapManager(config, robots=[1])
     assert mgr.factorization == "auto"
     mgr.submit(_tiny_map(1, 0, [[1.0, 2.0]], 0.01))
-    assert [s._settings[3] for s in mgr._solvers.values()] == ["auto"]
+    assert [s.settings.factorization for s in mgr._solvers.values()] == ["auto"]
 
 
 # kills manager.py:399 ordering factorizations() by the solvers' creation instead of graphs() (documented:

@@ -11,11 +11,11 @@ when one of its names is used, so the pure parts load without gtsam.
 
 from __future__ import annotations
 
+from ..config import FACTORIZATIONS
 from .alignment import Alignment, align_trees
 from .chi2 import chi2_cdf, chi2_quantile
 from .factors import PoseFactor, check_conditioning, check_covariance
 from .regions import Region, fundamental_cycles, region_nodes, select_region
-from ..config import FACTORIZATIONS
 
 __all__ = [
     "Alignment",
@@ -30,6 +30,7 @@ __all__ = [
     "select_region",
     "fundamental_cycles",
     "IncrementalSolver",
+    "SolverSettings",
     "FACTORIZATIONS",
     "batch_solve",
     "pose2",
@@ -37,7 +38,7 @@ __all__ = [
     "relative_covariance",
 ]
 
-_SOLVER_NAMES = {"IncrementalSolver", "batch_solve", "pose2", "as_xyt", "relative_covariance"}
+_SOLVER_NAMES = {"IncrementalSolver", "SolverSettings", "batch_solve", "pose2", "as_xyt", "relative_covariance"}
 
 
 def __getattr__(name: str):

@@ -15,7 +15,7 @@ import math
 import numbers
 import re
 import time
-from typing import Any, Container, Hashable, Iterable, Mapping, NoReturn, Sequence
+from typing import Any, Container, Hashable, Iterable, Mapping, NamedTuple, NoReturn, Sequence
 
 import gtsam
 import numpy as np
@@ -30,10 +30,29 @@ __all__ = [
     "as_xyt",
     "relative_covariance",
     "IncrementalSolver",
+    "SolverSettings",
     "FACTORIZATIONS",
     "batch_solve",
     "gtsam_factor",
 ]
+
+
+class SolverSettings(NamedTuple):
+    """The settings an :class:`IncrementalSolver` was made with (a frozen value).
+
+    ``factorization`` is the setting (``"auto"`` included); the factorization
+    in use is :attr:`IncrementalSolver.factorization`.
+
+    Examples
+    --------
+    >>> SolverSettings(0.01, 1, 3, "auto").extra_iterations
+    3
+    """
+
+    relinearize_threshold: float
+    relinearize_skip: int
+    extra_iterations: int
+    factorization: str
 
 
 def pose2(xyt: Sequence[float] | np.ndarray) -> gtsam.Pose2:
@@ -233,11 +252,10 @@ class IncrementalSolver:
             raise ValueError(f"IncrementalSolver: extra_iterations must be >= 0, got {extra_iterations!r}")
         if (problem := factorization_problem(factorization)) is not None:
             raise (ValueError if isinstance(factorization, str) else TypeError)(f"IncrementalSolver: factorization {problem}")
-        # (relinearize_threshold, relinearize_skip, extra_iterations, factorization): kept for pickle
-        # (iSAM2 cannot be) and for a rebuild with QR
-        self._settings = (float(threshold), int(skip), int(extra_iterations), str(factorization))
+        # kept for pickle (iSAM2 cannot be) and for a rebuild with QR
+        self._settings = SolverSettings(float(threshold), int(skip), int(extra_iterations), str(factorization))
         self._qr = factorization == "qr"  # the factorization in use ("auto" may switch to QR)
-        self._isam = _new_isam(self._settings[0], self._settings[1], self._qr)
+        self._isam = _new_isam(self._settings.relinearize_threshold, self._settings.relinearize_skip, self._qr)
         self._index: dict[Hashable, int] = {}
         self._slot: dict[int, int] = {}  # factor id -> iSAM2 factor index
         self._factors: dict[int, PoseFactor] = {}
@@ -245,6 +263,17 @@ class IncrementalSolver:
         self._failure: str | None = None  # why iSAM2 is unusable (an update threw inside it)
 
     # -- reads -----------------------------------------------------------
+    @property
+    def settings(self) -> SolverSettings:
+        """The settings this solver was made with (``factorization`` may be ``"auto"``).
+
+        Examples
+        --------
+        >>> IncrementalSolver(extra_iterations=0).settings
+        SolverSettings(relinearize_threshold=0.01, relinearize_skip=1, extra_iterations=0, factorization='auto')
+        """
+        return self._settings
+
     @property
     def factorization(self) -> str:
         """The factorization iSAM2 uses now: ``"cholesky"`` or ``"qr"`` (``"auto"`` starts
@@ -324,7 +353,7 @@ class IncrementalSolver:
         self._check_usable("pickle")
         point = self._isam.getLinearizationPoint()
         linearized = {k: gtsam.Pose2(point.atPose2(i)) for k, i in self._index.items()}
-        return (_rebuilt_solver, (self._settings, dict(self._factors), dict(self._estimate), linearized, self._qr))
+        return (_rebuilt_solver, (tuple(self._settings), dict(self._factors), dict(self._estimate), linearized, self._qr))
 
     def __deepcopy__(self, memo: dict) -> "IncrementalSolver":
         return self.copy()  # exact (iSAM2's copy constructor), unlike a round trip through pickle
@@ -466,7 +495,7 @@ class IncrementalSolver:
             del self._factors[fid]
         try:
             if extra:
-                for _ in range(self._settings[2]):  # extra_iterations
+                for _ in range(self._settings.extra_iterations):
                     self._isam.update()
             self._refresh()
         except BaseException as e:
@@ -497,9 +526,9 @@ class IncrementalSolver:
         factorization, then the update's extra iterations if it had them.
         Otherwise, or when QR fails too, :meth:`_failed`.
         """
-        if type(e) is not RuntimeError or self._qr or self._settings[3] != "auto":
+        if type(e) is not RuntimeError or self._qr or self._settings.factorization != "auto":
             self._failed(e, index)
-        qr = IncrementalSolver(*self._settings[:3], factorization="qr")
+        qr = IncrementalSolver(*self._settings._replace(factorization="qr"))
         # given in index order, the keys get the same numbers in the rebuilt solver,
         # so a "variable n" in QR's failure names the same key as in ``index``
         start = {**self._estimate, **initial}
@@ -551,7 +580,7 @@ def _rebuilt_solver(
     as ``"auto"`` with Cholesky."""
     threshold, skip, extra, factorization = (*settings, "auto")[:4]
     solver = IncrementalSolver(threshold, skip, extra, factorization="qr" if qr else factorization)
-    solver._settings = (threshold, skip, extra, factorization)
+    solver._settings = SolverSettings(threshold, skip, extra, factorization)
     if factors:
         solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
