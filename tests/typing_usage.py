@@ -13,7 +13,7 @@ import numpy as np
 
 import mrslam
 from mrslam.backend.factors import PoseFactor
-from mrslam.backend.solver import IncrementalSolver, batch_solve, pose2
+from mrslam.backend.solver import IncrementalSolver, SolverSettings, batch_solve, pose2
 from mrslam.config import Config
 from mrslam.keys import MapKey
 from mrslam.manager import MapManager
@@ -54,7 +54,9 @@ def solver() -> None:
     initial: dict[MapKey, gtsam.Pose2] = {root: pose2(np.zeros(3))}
     s.update({0: prior}, initial)
     estimates, seconds = batch_solve([prior], initial)
-    print(len(estimates), seconds, s.keys())
+    settings: SolverSettings = s.settings
+    skip: int = settings.relinearize_skip
+    print(len(estimates), seconds, s.keys(), skip, settings.factorization == s.factorization)
 
 
 def configs() -> None:
