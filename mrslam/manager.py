@@ -40,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import numbers
 import os
 import time
 from collections import Counter, OrderedDict
@@ -56,7 +57,16 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import apart, is_finite_real, is_integer, robot_numbers
-from .config import ROOT_PRIOR_SIGMA_RANGE, SolverConfig, dealt_robots, factorization_problem, read_setting
+from .config import (
+    ROOT_PRIOR_SIGMA_RANGE,
+    Config,
+    FusionConfig,
+    RegionalConfig,
+    SolverConfig,
+    dealt_robots,
+    factorization_problem,
+    read_setting,
+)
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
 from .keys import MapKey
 from .localmap import LocalMap
@@ -172,6 +182,47 @@ def _cfg(section: Any, name: str, default: Any) -> Any:
     return getattr(section, name, default) if section is not None else default
 
 
+def _unknown(names: list[str], what: str) -> str:
+    return f"unknown {what} {names[0]!r}" if len(names) == 1 else f"unknown {what}s {', '.join(map(repr, names))}"
+
+
+_READ_SECTIONS = {"fusion": FusionConfig, "regional": RegionalConfig, "solver": SolverConfig}
+
+
+def _sections(config: Any) -> tuple[Any, Any, Any]:
+    """``config``'s fusion, regional and solver sections (None where it has none), refusing
+    shapes whose settings would be ignored without a word: a dict or text for the config or a
+    section (attributes are read, not keys), or a name a ``SimpleNamespace`` misspells."""
+    where = "MapManager: config"
+    if config is None:  # every default
+        return None, None, None
+    if isinstance(config, (Mapping, str, bytes, os.PathLike, numbers.Number)):
+        hint = " (a dict: mrslam.config.config_from_dict(...))" if isinstance(config, Mapping) else (
+            " (a name or path: mrslam.default_config(...) / mrslam.load_config(...))"
+            if isinstance(config, (str, os.PathLike)) else "")
+        raise TypeError(f"{where} must be a mrslam Config{hint}, got {type(config).__name__}")
+    if not isinstance(config, Config) and hasattr(config, "__dict__"):
+        known = {f.name for f in dataclasses.fields(Config)}
+        unknown = sorted(str(k) for k in vars(config) if k not in known)
+        if unknown:
+            raise ConfigError(f"{where} has {_unknown(unknown, 'section')}; valid sections: {', '.join(sorted(known - {'name'}))}")
+    out = []
+    for name, kind in _READ_SECTIONS.items():
+        section = getattr(config, name, None)
+        if section is not None and not isinstance(section, kind):
+            if isinstance(section, (Mapping, str, bytes, numbers.Number)) or not hasattr(section, "__dict__"):
+                raise TypeError(
+                    f"{where}.{name} must be a {kind.__name__} (or an object with its settings as attributes), "
+                    f"got {type(section).__name__}"
+                )
+            known = {f.name for f in dataclasses.fields(kind)}
+            unknown = sorted(str(k) for k in vars(section) if k not in known)
+            if unknown:
+                raise ConfigError(f"{where}.{name}: {_unknown(unknown, 'key')}; valid keys: {', '.join(sorted(known))}")
+        out.append(section)
+    return out[0], out[1], out[2]
+
+
 def _robots_from_config(config: Any) -> frozenset[int] | None:
     protocol = getattr(config, "protocol", None)
     for name in ("robots", "maps_per_robot"):
@@ -210,14 +261,27 @@ class MapManager:
 
     Parameters
     ----------
-    config : Config
-        Reads ``config.fusion`` (``min_shared_trees``, ``min_shared_ratio``,
+    config : Config or None
+        None takes every default. Reads ``config.fusion`` (``min_shared_trees``, ``min_shared_ratio``,
         ``fuse_overlap``, ``confidence``, ``min_paired_nodes``), ``config.regional.hops`` and
         ``config.solver`` (``relinearize_threshold``, ``relinearize_skip``,
         ``root_prior_sigmas``, ``factorization``). Missing keys take the paper's defaults.
     robots : iterable of int, optional
         The robots allowed to submit (default: from ``config.protocol``;
         if the config does not say, any robot).
+
+    Raises
+    ------
+    TypeError
+        ``config`` or one of the sections read is a dict or text (the
+        manager reads attributes, so their settings would be ignored; build a
+        Config with ``config_from_dict``, ``default_config`` or ``load_config``),
+        or a bad ``robots``.
+    ConfigError
+        A setting out of its range, or, in a config built in Python, a section
+        or key that a Config does not have (a misspelled name would be ignored).
+    ValueError
+        A bad ``alignment_inflation`` or robot number.
 
     Attributes
     ----------
@@ -251,9 +315,7 @@ class MapManager:
     def __init__(
         self, config: Any, *, robots: Iterable[int] | None = None, alignment_inflation: float | str = "trees"
     ):
-        fusion = getattr(config, "fusion", None)
-        solver = getattr(config, "solver", None)
-        regional = getattr(config, "regional", None)
+        fusion, regional, solver = _sections(config)
         self.config = config
         # load_config checks these too; a config built in Python (a SimpleNamespace,
         # dataclasses.replace) reaches the manager as is: check what is read here

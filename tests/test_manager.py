@@ -15,7 +15,7 @@ import pytest
 
 from mrslam import manager as manager_module
 from mrslam.backend.solver import as_xyt
-from mrslam.config import default_config
+from mrslam.config import FusionConfig, default_config
 from mrslam.errors import ConfigError, GraphError, SubmitError, UnknownKeyError
 from mrslam.keys import MapKey
 from mrslam.localmap import LocalMap
@@ -777,6 +777,35 @@ def test_every_setting_the_manager_reads_is_checked(section, values, needle):
     with pytest.raises(ConfigError) as err:
         MapManager(SimpleNamespace(**{section: SimpleNamespace(**values)}), robots=[1])
     assert f"[{section}] {needle}" in str(err.value)
+
+
+@pytest.mark.parametrize("config, error, needle", [
+    # a user's report: each of these ran with the built-in defaults, the settings dropped without a word
+    ({"fusion": {"confidence": 0.5}}, TypeError,
+     "MapManager: config must be a mrslam Config (a dict: mrslam.config.config_from_dict(...)), got dict"),
+    ("synthetic", TypeError, "(a name or path: mrslam.default_config(...) / mrslam.load_config(...)), got str"),
+    (3, TypeError, "MapManager: config must be a mrslam Config, got int"),
+    (SimpleNamespace(fusion={"confidence": 0.5}), TypeError,
+     "MapManager: config.fusion must be a FusionConfig (or an object with its settings as attributes), got dict"),
+    (SimpleNamespace(solver="qr"), TypeError, "config.solver must be a SolverConfig"),
+    (SimpleNamespace(fusoin=SimpleNamespace(confidence=0.5)), ConfigError,
+     "MapManager: config has unknown section 'fusoin'; valid sections: data, fusion, local_maps, protocol, regional, solver"),
+    (SimpleNamespace(fusion=SimpleNamespace(confidnce=0.5, min_tree=1)), ConfigError,
+     "MapManager: config.fusion: unknown keys 'confidnce', 'min_tree'; valid keys: confidence, fuse_overlap,"),
+])
+def test_a_config_whose_settings_would_be_ignored_is_refused(config, error, needle):
+    with pytest.raises(error) as info:
+        MapManager(config)
+    assert needle in str(info.value)
+
+
+def test_configs_built_in_python_still_work():
+    mgr = MapManager(SimpleNamespace(name="mine", fusion=SimpleNamespace(confidence=0.5)))
+    assert mgr.confidence == 0.5
+    assert MapManager(None).confidence == FusionConfig.confidence  # None: every default
+    cfg = default_config("synthetic")
+    mgr = MapManager(dataclasses.replace(cfg, fusion=dataclasses.replace(cfg.fusion, confidence=0.9)))
+    assert mgr.confidence == 0.9 and mgr.min_shared_trees == cfg.fusion.min_shared_trees
 
 
 def test_numpy_settings_are_numbers():
