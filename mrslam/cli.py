@@ -281,13 +281,38 @@ def _check_distinct_outputs(args, config=None) -> None:
         for opt_b, path_b in outputs[i + 1:]:
             if _same_file(path_a, path_b):
                 raise MrslamError(f"--{opt_a} {path_a} and --{opt_b} {path_b} are the same file; give two names")
+    inputs = _input_files(args, config) if outputs else []
+    for opt, path in outputs:
+        for what, source in inputs:
+            if _same_file(path, source):
+                raise MrslamError(f"--{opt} {path} is {what} {source}; it would be overwritten")
+
+
+def _input_files(args, config=None) -> list[tuple[str, str]]:
+    """The files a command reads: the config file (a built-in one too) and the data file
+    (gtsam's bundled ``victoria_park.txt`` when the config names none)."""
+    from . import config as cfg
+
     inputs = []
     name = getattr(args, "config", None)
     if name and Path(name).is_file():
-        inputs.append(("the config file", name))
-    data_path = getattr(getattr(config, "data", None), "path", "")
+        inputs.append(("the config file", str(name)))
+    elif (name or "victoria_park") in cfg.DEFAULT_CONFIG_NAMES:
+        built_in = Path(str(cfg.default_config_path(name or "victoria_park")))
+        if built_in.is_file():
+            inputs.append(("the built-in config file", str(built_in)))
+    data = getattr(config, "data", None)
+    data_path = getattr(data, "path", "")
     if data_path and Path(data_path).is_file():
         inputs.append(("the data file", data_path))
+    elif not data_path and getattr(data, "source", None) == "victoria_park":
+        from .datasets.victoria import victoria_park_path
+
+        try:
+            inputs.append(("gtsam's bundled data file", str(victoria_park_path())))
+        except DataError:
+            pass  # the replay says so
+    return inputs
     for opt, path in outputs:
         for what, source in inputs:
             if _same_file(path, source):

@@ -10,14 +10,17 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from mrslam.cli import SUMMARY_ROWS, build_parser, main
 from mrslam.config import default_config
+from mrslam.errors import MrslamError
 
 from test_viz import free_ports, rrd_chunks, rrd_column
 
@@ -737,6 +740,27 @@ def test_an_output_that_is_the_data_file_is_refused(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "vp.toml"), "--viewer", "none", "--steps", "1", "--json", str(data)]) == 2
     assert "is the data file" in capsys.readouterr().err
     assert data.read_bytes() == Path(gtsam.findExampleDataFile("victoria_park.txt")).read_bytes()
+
+
+@pytest.mark.parametrize("config_name, opt", [(None, "json"), ("victoria_park", "g2o"), ("synthetic", "save")])
+def test_an_output_that_is_a_file_read_but_not_named_is_refused(config_name, opt):
+    # a user's report: --json onto gtsam's bundled victoria_park.txt, or onto a built-in config
+    # file, replaced it (only files named on the command line were protected). Checked on the
+    # check itself: through main() a failure would overwrite the installed files.
+    import gtsam
+
+    from mrslam import cli
+    from mrslam.config import default_config_path
+
+    config = default_config(config_name or "victoria_park")
+    built_in = str(default_config_path(config_name or "victoria_park"))
+    bundled = gtsam.findExampleDataFile("victoria_park.txt")
+    targets = [built_in] + ([bundled] if config.data.source == "victoria_park" else [])
+    for target, what in zip(targets, ("the built-in config file", "gtsam's bundled data file")):
+        args = SimpleNamespace(config=config_name, **{o: target if o == opt else None for o in ("json", "save", "g2o")})
+        with pytest.raises(MrslamError, match=f"--{opt} .* is {re.escape(what)} .*; it would be overwritten"):
+            cli._check_writable(args, config)
+    cli._check_writable(SimpleNamespace(config=config_name, json=None, save=None, g2o=None), config)
 
 
 def test_devices_are_not_the_same_file(capsys):
