@@ -24,6 +24,9 @@ Examples
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import io
 import json
 import os
 import stat
@@ -32,7 +35,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
-from typing import Any, Callable, Sequence, Sized
+from typing import Any, Callable, Iterator, Sequence, Sized
 
 from . import __version__
 from .argtypes import int_at_least, non_negative_float, output_problem
@@ -217,6 +220,7 @@ class _Out:
 
         self.quiet = quiet
         self.console = Console()
+        setattr(self.console, "on_broken_pipe", _on_broken_pipe)  # rich's own exits with 1
         self.err = Console(stderr=True, soft_wrap=True)  # a note stays one line
         self._said: set[str] = set()
 
@@ -313,10 +317,6 @@ def _input_files(args, config=None) -> list[tuple[str, str]]:
         except DataError:
             pass  # the replay says so
     return inputs
-    for opt, path in outputs:
-        for what, source in inputs:
-            if _same_file(path, source):
-                raise MrslamError(f"--{opt} {path} is {what} {source}; it would be overwritten")
 
 
 def _check_writable(args, config=None) -> None:
@@ -643,11 +643,12 @@ def _cmd_replay(args, out: _Out) -> int:
         staged.commit()  # all written: only now replace what was there
         staged_json.commit()
         staged_g2o.commit()
-    if args.json_stdout:
-        sys.stdout.write(_json_text(record) + "\n")
-        sys.stdout.flush()
-    if not out.quiet:
-        out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
+    with _writing_stdout():
+        if args.json_stdout:
+            sys.stdout.write(_json_text(record) + "\n")
+            sys.stdout.flush()
+        if not out.quiet:
+            out.console.print(summary_table(summary, title=f"mrslam replay: {getattr(config, 'name', 'config')}"))
     if args.save:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     mismatches = summary.get("verify_mismatches", 0) or 0
@@ -733,18 +734,20 @@ def _cmd_region(args, out: _Out) -> int:
             viewer.close(disconnect=True)
         staged.commit()  # both written: only now replace what was there
         staged_json.commit()
-    if args.json_stdout:
-        sys.stdout.write(_json_text(record) + "\n")
-        sys.stdout.flush()
+    with _writing_stdout():
+        if args.json_stdout:
+            sys.stdout.write(_json_text(record) + "\n")
+            sys.stdout.flush()
     if args.save:
         out.note(f"recording saved to {args.save} (open it with: rerun {args.save})")
     if not out.quiet:
-        out.console.print(regional_table(region, asked=args.center))
         extent = _extent_text(args.radius, args.hops, config.regional.hops)
-        out.console.print(
-            f"{_count(region.nodes, 'node')}, {_count(region.poses, 'pose')}, {_count(region.landmarks, 'tree')}, "
-            f"{_count(region.cycles, 'cycle')} within {extent}; solved in {region.seconds:.3f} s"
-        )
+        with _writing_stdout():
+            out.console.print(regional_table(region, asked=args.center))
+            out.console.print(
+                f"{_count(region.nodes, 'node')}, {_count(region.poses, 'pose')}, {_count(region.landmarks, 'tree')}, "
+                f"{_count(region.cycles, 'cycle')} within {extent}; solved in {region.seconds:.3f} s"
+            )
     return 0
 
 
@@ -773,8 +776,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mrslam`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 
     0 on success, 1 when ``--verify`` found a mismatch, 2 for a usage, config or
-    data error (one line on stderr; ``--debug`` shows the traceback instead,
-    with the same exit code), 130 after Ctrl-C. A bug's exception propagates.
+    data error or a standard output that cannot be written (one line on stderr;
+    ``--debug`` shows the traceback instead, with the same exit code), 130 after
+    Ctrl-C, 141 (quietly) when the reader of standard output went away
+    (``mrslam replay | head``). A bug's exception propagates.
 
     Examples
     --------
@@ -813,6 +818,46 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _with_traceback(exc, 130)
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except _StdoutFailed as exc:  # standard output full or closed (| head): not an input's fault
+        _detach_stdout()
+        if isinstance(exc.error, BrokenPipeError):
+            return 141  # the reader went away: stop quietly, as a shell tool does (128 + SIGPIPE)
+        if debug:
+            return _with_traceback(exc.error, 2)
+        print(f"{PROG}: error: cannot write to standard output: {one_line(exc.error)}", file=sys.stderr)
+        return 2
+
+
+class _StdoutFailed(Exception):
+    """Writing the tables or ``--json -`` to standard output raised ``error`` (an OSError)."""
+
+    def __init__(self, error: OSError):
+        super().__init__(str(error))
+        self.error = error
+
+
+@contextlib.contextmanager
+def _writing_stdout() -> Iterator[None]:
+    """Mark an OSError of the block as standard output's (``main`` says so in one line)."""
+    try:
+        yield
+    except OSError as exc:
+        raise _StdoutFailed(exc) from exc
+
+
+def _on_broken_pipe() -> None:
+    raise _StdoutFailed(BrokenPipeError(errno.EPIPE, os.strerror(errno.EPIPE)))
+
+
+def _detach_stdout() -> None:
+    """Point standard output at the null device, so that the interpreter's last flush of
+    what is still buffered does not fail again, with a traceback, at exit."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no descriptor (captured)
+        pass
 
 
 def _with_traceback(exc: BaseException, code: int) -> int:

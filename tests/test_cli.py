@@ -763,6 +763,38 @@ def test_an_output_that_is_a_file_read_but_not_named_is_refused(config_name, opt
     cli._check_writable(SimpleNamespace(config=config_name, json=None, save=None, g2o=None), config)
 
 
+_SHORT_RUNS = [
+    ["replay", "synthetic", "--steps", "2", "--viewer", "none"],
+    ["replay", "synthetic", "--steps", "2", "--viewer", "none", "--json", "-", "--quiet"],
+    ["region", "synthetic", "--steps", "3", "--center", "r1:0", "--hops", "1"],
+]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+@pytest.mark.parametrize("cmd", _SHORT_RUNS, ids=["tables", "json", "region"])
+def test_a_full_standard_output_is_one_line_and_exit_2(tmp_path, cmd):
+    # a user's report: "> /dev/full" gave a rich traceback (exit 1); README promises one line
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run([sys.executable, "-m", "mrslam", *cmd], cwd=tmp_path, env=_ENV, stdout=full,
+                              stderr=subprocess.PIPE, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1:] == [
+        "mrslam: error: cannot write to standard output: [Errno 28] No space left on device"], proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr
+
+
+@pytest.mark.parametrize("cmd", _SHORT_RUNS, ids=["tables", "json", "region"])
+def test_a_reader_that_went_away_stops_the_command_quietly(tmp_path, cmd):
+    # "| head": the read end is closed before the command writes anything, so its first write fails
+    proc = subprocess.Popen([sys.executable, "-m", "mrslam", *cmd], cwd=tmp_path, env=_ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=600) == 141, err
+    assert "Traceback" not in err and "Exception ignored" not in err and "error" not in err, err
+
+
 def test_devices_are_not_the_same_file(capsys):
     assert main(["replay", "synthetic", "--steps", "1", "--quiet", "--viewer", "none",
                  "--json", "/dev/null", "--save", "/dev/null"]) == 0
