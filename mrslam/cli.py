@@ -568,8 +568,10 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
             viewer.on_step(report, manager)
         progress.update(maps, advance=1, description=f"step {report.step + 1:>2}  {report.key}")
 
-    def on_local_map(done, total):
-        progress.update(local, completed=done, total=total)
+    def on_local_map(done, built):
+        progress.update(local, completed=done, total=built)
+        if total is None:  # a synthetic protocol: every map built is submitted
+            progress.update(maps, total=_expected_submissions(config, steps, built))
 
     with progress:
         local = progress.add_task("local maps", total=None)
@@ -579,12 +581,16 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
     return result
 
 
-def _expected_submissions(config, steps: int | None) -> int | None:
-    """How many maps the protocol submits (for the progress bar), when the config says."""
+def _expected_submissions(config, steps: int | None, built: int | None = None) -> int | None:
+    """How many maps the protocol submits (for the progress bar), when the config says, or,
+    on the synthetic park, once the local maps are ``built`` (it builds only the maps it keeps:
+    :func:`mrslam.protocol.load_stream`); else None."""
     counts = tuple(getattr(getattr(config, "protocol", None), "maps_per_robot", ()) or ())
-    if not counts:
-        return None
-    return int(sum(counts if steps is None else (min(int(c), steps) for c in counts)))
+    if counts:
+        return int(sum(counts if steps is None else (min(int(c), steps) for c in counts)))
+    if built is not None and getattr(getattr(config, "data", None), "source", None) == "synthetic":
+        return built
+    return None
 
 
 def _summary(result, viewer) -> dict:

@@ -924,6 +924,21 @@ def test_the_progress_total_counts_only_the_steps_asked_for():
     assert _expected_submissions(default_config(), None) == 99
     assert _expected_submissions(default_config(), 2) == 12  # six robots, two steps (the mutant said 99)
     assert _expected_submissions(default_config("synthetic"), 2) is None  # [] counts: as many as the runs give
+    assert _expected_submissions(default_config(), 2, built=99) == 12  # Victoria Park builds maps it drops
+
+
+def test_the_synthetic_progress_total_is_the_maps_built():
+    # a user's report: the synthetic bar read "405/?" to the end; the total is known once the
+    # local maps are built, because the synthetic park builds only the maps it submits
+    from mrslam.cli import _expected_submissions
+    from mrslam.protocol import load_stream
+
+    config = default_config("synthetic")
+    for steps in (None, 2):
+        seen: list[int] = []
+        stream = load_stream(config, progress=lambda done, total: seen.append(total), max_steps=steps)
+        submitted = sum(len(maps) for maps in stream.maps_by_robot.values())
+        assert _expected_submissions(config, steps, built=seen[-1]) == submitted == len(stream.order)
 
 
 def test_json_outputs_are_valid_json_even_with_non_finite_numbers(tmp_path):
