@@ -239,6 +239,21 @@ def test_a_replay_result_as_json_leaves_the_manager_out(vp):
     json.dumps(data)
 
 
+def test_reports_go_to_json_through_to_jsonable_as_readme_says():
+    # a user's report: README said json.dumps takes the reports' mappings; it refuses MapKey keys
+    import json
+
+    from mrslam.runner import demo_run
+
+    manager, steps = demo_run()
+    glob = manager.global_map()
+    with pytest.raises(TypeError, match="keys must be str"):
+        json.dumps(glob.poses)
+    data = json.loads(json.dumps(to_jsonable(glob)))
+    assert sorted(data["poses"]) == sorted(str(k) for k in glob.poses)
+    assert json.loads(json.dumps(to_jsonable(steps[-1])))["key"] == str(steps[-1].key)
+
+
 def test_to_jsonable_refuses_keys_that_would_collide():
     # {1: "x", "1": "y"} used to become {"1": "y"}, one entry lost without a word
     with pytest.raises(ValueError, match="keys 1 and '1' both become the JSON key '1'"):
