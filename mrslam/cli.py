@@ -474,11 +474,12 @@ def _load_config(path: str | None, overrides: Sequence[tuple[str, Any]] = ()):
     from . import config as cfg
 
     changes = dict(overrides)
-    if path is None:
-        return cfg.default_config(overrides=changes)
-    if path in cfg.DEFAULT_CONFIG_NAMES and not Path(path).exists():
-        return cfg.default_config(path, changes)
-    return cfg.load_config(path, changes)
+    with cfg._overrides_called("--set", "--set"):  # the messages name the option the user typed
+        if path is None:
+            return cfg.default_config(overrides=changes)
+        if path in cfg.DEFAULT_CONFIG_NAMES and not Path(path).exists():
+            return cfg.default_config(path, changes)
+        return cfg.load_config(path, changes)
 
 
 def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regional: bool = True) -> tuple[Any, Any]:

@@ -85,6 +85,8 @@ count per ``[data.synthetic] robots``.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
 import os
@@ -93,7 +95,7 @@ import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 from .checks import is_finite_real, is_integer
 from .datasets.synthetic import MAX_ROBOTS, MAX_TREES, poses_problem
@@ -756,21 +758,39 @@ def _setting_type(dotted: str) -> Any:
     return cls
 
 
+#: How messages call the overrides: ("overrides", "override") from Python, ("--set", "--set") from
+#: the command line, which sets it around its loads (:func:`_overrides_called`).
+_OVERRIDE_WORDS: contextvars.ContextVar[tuple[str, str]] = contextvars.ContextVar(
+    "_OVERRIDE_WORDS", default=("overrides", "override")
+)
+
+
+@contextlib.contextmanager
+def _overrides_called(many: str, one: str) -> Iterator[None]:
+    """Within the block, messages about overrides call them ``many`` / ``one`` (the CLI: ``--set``)."""
+    token = _OVERRIDE_WORDS.set((many, one))
+    try:
+        yield
+    finally:
+        _OVERRIDE_WORDS.reset(token)
+
+
 def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
     """``table`` with each dotted key of ``overrides`` set (a copy; sections made as needed)."""
     import copy
 
     out = copy.deepcopy(table)
+    one = _OVERRIDE_WORDS.get()[1]
     for dotted, value in overrides.items():
         parts = str(dotted).split(".")
         node = out
         for i, part in enumerate(parts[:-1]):
             child = node.setdefault(part, {})
             if not isinstance(child, dict):
-                raise ConfigError(f"{source} --set {dotted}: {'.'.join(parts[:i + 1])} is a setting, not a section")
+                raise ConfigError(f"{source} {one} {dotted}: {'.'.join(parts[:i + 1])} is a setting, not a section")
             node = child
         if isinstance(node.get(parts[-1]), dict):
-            raise ConfigError(f"{source} --set {dotted}: {dotted} is a section; set one of its keys")
+            raise ConfigError(f"{source} {one} {dotted}: {dotted} is a section; set one of its keys")
         node[parts[-1]] = value
     return out
 
@@ -828,25 +848,28 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     source = shown
     if overrides:
+        many, one = _OVERRIDE_WORDS.get()
         overrides = dict(overrides)
         given = overrides.get("data.path")
         if isinstance(given, str) and given:  # as the user typed it: from the current folder
-            overrides["data.path"] = _resolved_path(given, Path.cwd(), f"{shown} --set data.path")
+            overrides["data.path"] = _resolved_path(given, Path.cwd(), f"{shown} {one} data.path")
         table = _apply_overrides(table, overrides, source)
-        source = f"{shown} (with --set {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
+        source = f"{shown} (with {many} {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
     config = config_from_dict({"name": path.stem, **table}, source)
     return _data_path_from(config, path)
 
 
 def _data_path_from(config: Config, config_path: Path) -> Config:
-    """``[data] path`` relative to the config file's folder (``~`` expanded), as a user writes it.
+    """``[data] path`` relative to the config file's folder (``~`` expanded), as a user writes it;
+    the result is absolute.
 
     The two are joined, not normalised: ``link/../x`` means what the OS makes of it.
     """
     given = config.data.path
     if not given:
         return config
-    data_path = _resolved_path(given, config_path.parent, f"{config_path} [data]: path")
+    # from the folder as it is now: the path stays right after a chdir (joined, not resolved)
+    data_path = _resolved_path(given, config_path.absolute().parent, f"{config_path} [data]: path")
     return dataclasses.replace(config, data=dataclasses.replace(config.data, path=data_path))
 
 

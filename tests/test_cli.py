@@ -1007,7 +1007,8 @@ def test_a_missing_data_file_names_the_config_and_the_setting(tmp_path):
     (tmp_path / "proj").mkdir()
     (tmp_path / "proj" / "my.toml").write_text('[data]\npath = "data/nope.txt"\n')
     line = _one_line_error(mrslam("replay", "proj/my.toml", "--viewer", "none", "-q", cwd=tmp_path))
-    assert line == ("mrslam: error: proj/my.toml [data] path: proj/data/nope.txt: cannot read data file: "
+    where = Path(os.path.realpath(tmp_path)) / "proj" / "data" / "nope.txt"  # absolute: it survives a chdir
+    assert line == (f"mrslam: error: proj/my.toml [data] path: {where}: cannot read data file: "
                     "No such file or directory"), line
 
 

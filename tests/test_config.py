@@ -350,7 +350,15 @@ def test_a_relative_data_path_is_taken_from_the_config_files_folder(tmp_path, mo
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     assert load_config(conf / "my.toml").data.path == str(conf / "data" / "vp.txt")
-    assert load_config("../conf/my.toml").data.path == str(Path("../conf/data/vp.txt"))
+    # absolute, so that it still names the file after a chdir (a user's report: it was
+    # "../conf/data/vp.txt", which the replay then looked for from the new folder)
+    relative = load_config("../conf/my.toml")
+    assert relative.data.path == str(elsewhere / ".." / "conf" / "data" / "vp.txt")
+    (conf / "data").mkdir()
+    (conf / "data" / "vp.txt").write_text("")
+    monkeypatch.chdir(tmp_path)
+    assert Path(relative.data.path).is_file()
+    monkeypatch.chdir(elsewhere)
     (conf / "dots.toml").write_text('[data]\npath = "link/../vp.txt"\n')  # joined, not normalised
     assert load_config(conf / "dots.toml").data.path == str(conf / "link" / ".." / "vp.txt")
     (conf / "nouser.toml").write_text('[data]\npath = "~nosuchuser-mrslam/vp.txt"\n')
@@ -441,15 +449,15 @@ def test_overrides_replace_settings_and_are_checked_like_the_file(tmp_path, monk
     assert default_config("synthetic").data.synthetic.robots == 4  # the built-in copy is as it was
     path = _write(tmp_path, "[regional]\nhops = 3\n")
     assert load_config(path, {"regional.hops": 1}).regional.hops == 1 and load_config(path).regional.hops == 3
-    with pytest.raises(ConfigError, match=r"bad\.toml \(with --set regional\.hopz=1\) \[regional\]: unknown key 'hopz'"):
+    with pytest.raises(ConfigError, match=r"bad\.toml \(with overrides regional\.hopz=1\) \[regional\]: unknown key 'hopz'"):
         load_config(path, {"regional.hopz": 1})
     with pytest.raises(ConfigError, match=r"\[regional\]: hops: must be >= 0, got -1"):
         load_config(path, {"regional.hops": -1})
-    with pytest.raises(ConfigError, match=r"--set regional: regional is a section; set one of its keys$"):
+    with pytest.raises(ConfigError, match=r"bad\.toml override regional: regional is a section; set one of its keys$"):
         load_config(path, {"regional": 1})
-    with pytest.raises(ConfigError, match=r"--set regional\.hops\.x: regional\.hops is a setting, not a section$"):
+    with pytest.raises(ConfigError, match=r"override regional\.hops\.x: regional\.hops is a setting, not a section$"):
         load_config(path, {"regional.hops.x": 1})
-    with pytest.raises(ConfigError, match=r"\(with --set name\.x=1\): name: expected a string, got table"):
+    with pytest.raises(ConfigError, match=r"\(with overrides name\.x=1\): name: expected a string, got table"):
         load_config(path, {"name.x": 1})
     # a data path given on the command line is the user's, from the current folder (the file's are from its own)
     (tmp_path / "sub").mkdir()
@@ -459,9 +467,23 @@ def test_overrides_replace_settings_and_are_checked_like_the_file(tmp_path, monk
     assert load_config(cfg_path, {"data.path": "here.txt"}).data.path == str(tmp_path / "here.txt")
 
 
+def test_override_messages_name_the_option_the_user_typed(capsys):
+    # a user's report: default_config(..., overrides=...) said "(with --set ...)" to a Python caller
+    from mrslam.cli import main
+
+    with pytest.raises(ConfigError, match=r"^synthetic \(with overrides fusion\.confidnce=0\.9\) \[fusion\]: unknown key"):
+        default_config("synthetic", {"fusion.confidnce": 0.9})
+    assert main(["replay", "synthetic", "--set", "fusion.confidnce=0.9", "--viewer", "none"]) == 2
+    assert "synthetic (with --set fusion.confidnce=0.9) [fusion]: unknown key 'confidnce'" in capsys.readouterr().err
+    assert main(["replay", "synthetic", "--set", "regional=1", "--viewer", "none"]) == 2
+    assert "synthetic --set regional: regional is a section; set one of its keys" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match=r"^synthetic override regional: regional is a section"):
+        default_config("synthetic", {"regional": 1})  # the command line's words did not stay behind
+
+
 def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():
     # the messages showed the package's internal path (site-packages/.../synthetic.toml) for a built-in config
-    with pytest.raises(ConfigError, match=r"^synthetic \(with --set fusion\.confidence=2\) \[fusion\]: confidence: "):
+    with pytest.raises(ConfigError, match=r"^synthetic \(with overrides fusion\.confidence=2\) \[fusion\]: confidence: "):
         default_config("synthetic", {"fusion.confidence": 2})
     # a setting that is text takes the value as written: name=2024 was the integer 2024 (refused)
     from mrslam.config import parse_override
@@ -471,5 +493,5 @@ def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():
         assert parse_override(text) == (text.partition("=")[0], value), text
     assert default_config(overrides=dict([parse_override("name=2024")])).name == "2024"
     # ~nosuchuser in a data.path override is a ConfigError like the file's (it was gtsam's "the solver failed")
-    with pytest.raises(ConfigError, match=r"^victoria_park --set data\.path: cannot expand '~nosuchuser-mrslam/x"):
+    with pytest.raises(ConfigError, match=r"^victoria_park override data\.path: cannot expand '~nosuchuser-mrslam/x"):
         default_config(overrides={"data.path": "~nosuchuser-mrslam/x.txt"})
