@@ -489,6 +489,8 @@ class MapManager:
 
         Raises
         ------
+        TypeError
+            ``path`` is not a file name (an int would be a file descriptor).
         OSError
             The file cannot be written.
 

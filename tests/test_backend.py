@@ -780,6 +780,10 @@ def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
         with pytest.raises(ValueError, match=message):
             write_g2o(path, poses_, edges)
         assert not path.exists()
+    # a user's report: export_g2o(1) wrote to standard output and closed it (open() takes a descriptor)
+    for not_a_name in (1, 2.0, None, True):
+        with pytest.raises(TypeError, match=r"g2o: path must be a file name \(str or path-like\), got "):
+            write_g2o(not_a_name, poses, [])
 
 
 

@@ -65,6 +65,8 @@ def write_g2o(
 
     Raises
     ------
+    TypeError
+        ``path`` is not a file name (an int would be taken for a file descriptor).
     ValueError
         A key without a vertex id, an edge end that is no vertex, a non-finite
         number, or a covariance that is not symmetric positive definite; nothing
@@ -85,6 +87,8 @@ def write_g2o(
     VERTEX_SE2 1000001 1 0 0
     EDGE_SE2 1000000 1000001 1 0 0 4 0 0 4 0 100
     """
+    if not isinstance(path, (str, bytes, os.PathLike)):  # open(3) would write to file descriptor 3
+        raise TypeError(f"g2o: path must be a file name (str or path-like), got {type(path).__name__} {path!r}")
     lines = []
     for key, pose in poses.items():
         x, y, th = finite_xyt(pose, f"g2o: the pose of {key}")
