@@ -249,7 +249,14 @@ class StepReport:
 
     @property
     def accepted(self) -> int:
-        """How many candidates were accepted (fusions, loop closures, graph fusions)."""
+        """How many candidates were accepted when examined (fusions, loop closures, graph fusions).
+
+        A cross-graph pair that waited (``"pending"``) and that a graph fusion
+        then used is not counted here: what was applied is ``fusions`` and
+        ``loop_closures``, whose lengths the replay summary's ``fusions_accepted``
+        and ``loop_closures`` add up (on Victoria Park 56 and 198, while these
+        counts add up to 248).
+        """
         return sum(c.decision == "accepted" for c in self.candidates)
 
     @property

@@ -71,6 +71,7 @@ def test_victoria_park_keeps_distinct_nodes_and_several_cycles(vp):
     assert s["nodes"] >= 30 and s["cycles"] >= 10
     assert s["loop_closures"] >= s["chords"] >= 10
     assert s["fusions_accepted"] == sum(len(r.fusions) for r in res.steps)
+    assert s["loop_closures"] == sum(len(r.loop_closures) for r in res.steps)  # as StepReport.accepted says
 
 
 def test_victoria_park_fusions_and_loop_closures_are_consistent_with_the_final_map(vp):
