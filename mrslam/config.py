@@ -789,7 +789,8 @@ def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source
             if not isinstance(child, dict):
                 raise ConfigError(f"{source} {one} {dotted}: {'.'.join(parts[:i + 1])} is a setting, not a section")
             node = child
-        if isinstance(node.get(parts[-1]), dict):
+        if isinstance(node.get(parts[-1]), dict) or dataclasses.is_dataclass(_setting_type(str(dotted))):
+            # a section of the file's or of the schema's: the same answer whatever the file holds
             raise ConfigError(f"{source} {one} {dotted}: {dotted} is a section; set one of its keys")
         node[parts[-1]] = value
     return out

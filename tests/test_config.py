@@ -481,6 +481,15 @@ def test_override_messages_name_the_option_the_user_typed(capsys):
         default_config("synthetic", {"regional": 1})  # the command line's words did not stay behind
 
 
+@pytest.mark.parametrize("name", ["victoria_park", "synthetic"])
+def test_a_whole_section_as_an_override_is_refused_whatever_the_file_holds(name):
+    # a user's report: data.synthetic={robots=2} was refused on synthetic (its file has the
+    # table) and taken on victoria_park (whose file has none)
+    with pytest.raises(ConfigError, match=rf"^{name} override data\.synthetic: data\.synthetic is a section; set one"):
+        default_config(name, {"data.synthetic": {"robots": 2}})
+    assert default_config(name, {"data.synthetic.robots": 2}).data.synthetic.robots == 2
+
+
 def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():
     # the messages showed the package's internal path (site-packages/.../synthetic.toml) for a built-in config
     with pytest.raises(ConfigError, match=r"^synthetic \(with overrides fusion\.confidence=2\) \[fusion\]: confidence: "):
