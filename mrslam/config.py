@@ -50,6 +50,15 @@ Example file (every key optional; these are the defaults)::
     root_prior_sigmas = [0.001, 0.001, 0.0001]
     factorization = "auto"       # Cholesky, rebuilt with QR where gtsam finds it indeterminate; or "cholesky", "qr"
 
+With ``source = "synthetic"``, the keys that fit one data set only default to
+the synthetic park's values when the file leaves them out (``SOURCE_DEFAULTS``):
+``[local_maps] segment_length = 30.0`` and ``odometry_sigma_scale = 1.0`` (the
+park's own noise is the true one; Victoria Park's 10 would make its odometry
+covariances 100 times too large) and ``[protocol] maps_per_robot = []`` (as
+many maps as each run gives; Victoria Park's six counts fit no park). Values the
+file gives, or an override, win. Only a file or a dict is completed so: a
+:class:`Config` built in Python takes the dataclasses' (Victoria Park's) defaults.
+
 ``name`` left out is the file's stem (``my_run.toml`` -> ``"my_run"``); in
 :func:`config_from_dict` it is the data source. It titles the CLI's summary.
 
@@ -112,6 +121,7 @@ __all__ = [
     "SolverConfig",
     "DEFAULT_CONFIG_NAMES",
     "DATA_SOURCES",
+    "SOURCE_DEFAULTS",
     "REMAINDER_POLICIES",
     "FACTORIZATIONS",
     "factorization_problem",
@@ -669,6 +679,32 @@ def _build(cls: type, table: Mapping[str, Any], source: str, section: str = "") 
     return obj
 
 
+#: Defaults that depend on ``[data] source``, taken where a file or dict leaves the key out
+#: (the dataclasses' own defaults are Victoria Park's).
+SOURCE_DEFAULTS: dict[str, dict[str, dict[str, Any]]] = {
+    "synthetic": {
+        "local_maps": {"segment_length": 30.0, "odometry_sigma_scale": 1.0},
+        "protocol": {"maps_per_robot": []},
+    },
+}
+
+
+def _with_source_defaults(table: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``table`` with :data:`SOURCE_DEFAULTS` of its data source under the keys it leaves out
+    (a section that is not a table is left for the checks to refuse)."""
+    data = table.get("data")
+    source = data.get("source") if isinstance(data, Mapping) else None
+    defaults = SOURCE_DEFAULTS.get(source) if isinstance(source, str) else None
+    if not defaults:
+        return table
+    out = dict(table)
+    for section, values in defaults.items():
+        given = out.get(section, {})
+        if isinstance(given, Mapping):
+            out[section] = {**values, **given}
+    return out
+
+
 def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config:
     """Build a :class:`Config` from a mapping shaped like the TOML file.
 
@@ -695,8 +731,10 @@ def config_from_dict(table: Mapping[str, Any], source: str = "<dict>") -> Config
     mrslam.errors.ConfigError: <dict> [regional]: unknown key 'hopz'; valid keys: hops
     >>> config_from_dict({"data": {"source": "synthetic"}, "protocol": {"maps_per_robot": []}}).name
     'synthetic'
+    >>> config_from_dict({"data": {"source": "synthetic"}}).local_maps  # the park's defaults
+    LocalMapsConfig(segment_length=30.0, keep_remainder=False, odometry_sigma_scale=1.0)
     """
-    config = _build(Config, table, str(source))
+    config = _build(Config, _with_source_defaults(table), str(source))
     if "name" not in table:
         config = dataclasses.replace(config, name=config.data.source)
     return config

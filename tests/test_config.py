@@ -168,7 +168,8 @@ def _write(tmp_path, text: str) -> Path:
         # was "ValueError: embedded null byte" from the reader
         ('[data]\npath = "a\\u0000b"\n', ["[data]", "path", "NUL", "'a\\x00b'"]),
         # a cross-section check, reported under the section whose key is wrong
-        ("[data]\nsource = 'synthetic'\n", ["[protocol]", "maps_per_robot", "6 counts for 4 synthetic robots"]),
+        ("[data]\nsource = 'synthetic'\n[protocol]\nmaps_per_robot = [21, 14, 13, 13, 17, 21]\n",
+         ["[protocol]", "maps_per_robot", "6 counts for 4 synthetic robots"]),
         ("[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\n[protocol]\nmaps_per_robot = [3]\n",
          ["[protocol]", "maps_per_robot", "1 counts for 2 synthetic robots"]),
     ],
@@ -479,6 +480,28 @@ def test_override_messages_name_the_option_the_user_typed(capsys):
     assert "synthetic --set regional: regional is a section; set one of its keys" in capsys.readouterr().err
     with pytest.raises(ConfigError, match=r"^synthetic override regional: regional is a section"):
         default_config("synthetic", {"regional": 1})  # the command line's words did not stay behind
+
+
+def test_a_synthetic_config_gets_the_parks_defaults_where_it_says_nothing(tmp_path):
+    # a user's report: a file with source = "synthetic" ran with Victoria Park's odometry scale
+    # of 10 (covariances 100x too large: RMSE 0.140 m against 0.105 m at 1) and was refused for
+    # Victoria Park's six maps_per_robot counts
+    from mrslam.config import SOURCE_DEFAULTS
+
+    cfg = load_config(_write(tmp_path, "[data]\nsource = 'synthetic'\n[data.synthetic]\nrobots = 2\n"))
+    assert (cfg.local_maps.segment_length, cfg.local_maps.odometry_sigma_scale) == (30.0, 1.0)
+    assert cfg.protocol.maps_per_robot == () and cfg.local_maps.keep_remainder is False
+    built_in = default_config("synthetic")  # the same values as the shipped synthetic park
+    assert (built_in.local_maps, built_in.protocol.maps_per_robot) == (cfg.local_maps, ())
+    assert set(SOURCE_DEFAULTS) == {"synthetic"}
+    # what the file says wins, and so does an override
+    cfg = load_config(_write(tmp_path, "[data]\nsource = 'synthetic'\n[local_maps]\nodometry_sigma_scale = 3.0\n"),
+                      {"local_maps.segment_length": 25.0})
+    assert (cfg.local_maps.segment_length, cfg.local_maps.odometry_sigma_scale) == (25.0, 3.0)
+    # Victoria Park keeps the dataclasses' defaults, and a bad section is still refused as one
+    assert load_config(_write(tmp_path, "[regional]\nhops = 1\n")).local_maps.odometry_sigma_scale == 10.0
+    with pytest.raises(ConfigError, match=r"local_maps"):
+        config_from_dict({"data": {"source": "synthetic"}, "local_maps": 3})
 
 
 @pytest.mark.parametrize("name", ["victoria_park", "synthetic"])
