@@ -144,7 +144,7 @@ def test_values_that_would_break_the_solver_are_refused_up_front(elsewhere, text
 
 def test_synthetic_protocol_error_names_the_file(tmp_path, capsys):
     counts = tmp_path / "counts.toml"
-    counts.write_text("[data]\nsource = 'synthetic'\n")  # the default protocol deals to six robots
+    counts.write_text("[data]\nsource = 'synthetic'\n[protocol]\nmaps_per_robot = [21, 14, 13, 13, 17, 21]\n")
     assert main(["replay", str(counts), "--viewer", "none", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(counts) in err and "[protocol]" in err and "6 counts for 4" in err, err
