@@ -470,6 +470,32 @@ class MapManager:
         key = self._known(key)
         return gtsam.Pose2(self._solvers[self._graph_of[key]].estimate(key))
 
+    def covariance(self, key: MapKey) -> np.ndarray:
+        """Marginal 3x3 covariance of a map's reference pose from its graph's iSAM2 (a read-only copy).
+
+        gtsam's convention for a ``Pose2``: x, y, theta in the tangent space at the
+        estimate (x, y along the map's own axes), as :attr:`RegionalMap.covariances
+        <mrslam.reports.RegionalMap.covariances>`; a graph's root is fixed by its prior
+        (``[solver] root_prior_sigmas``), so uncertainty grows away from it.
+
+        Raises
+        ------
+        UnknownKeyError
+            A key that was never submitted.
+
+        Examples
+        --------
+        >>> from mrslam.runner import demo_run
+        >>> manager, _ = demo_run()
+        >>> root, far = manager.covariance("r1:0"), manager.covariance("r2:2")
+        >>> root.shape, bool(np.all(np.linalg.eigvalsh(far) > 0)), bool(far[0, 0] > root[0, 0])
+        ((3, 3), True, True)
+        """
+        key = self._known(key)
+        out = np.array(self._solvers[self._graph_of[key]].marginal_covariance(key), dtype=float)
+        out.flags.writeable = False
+        return out
+
     def factors_of_edge(self, u: MapKey, v: MapKey) -> tuple[PoseFactor, ...]:
         """The gtsam factors a basis edge stands for."""
         u, v = self._as_key(u), self._as_key(v)

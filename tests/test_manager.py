@@ -1201,3 +1201,29 @@ def test_a_manager_pickled_before_factorization_existed_goes_on_as_auto():
     old.submit(_tiny_map(2, 0, [[50.0, 50.0]], 0.01, ids=[7]))  # a new graph: a new solver
     assert old.factorization == "auto" and set(old.factorizations().values()) == {"cholesky"}
     assert old.regional_map(MapKey(1, 0)).poses
+
+
+def test_covariance_of_a_map_is_its_graphs_marginal_and_a_read_only_copy():
+    # a user's report: the global map had no uncertainty at all; covariance(key) reads it
+    from mrslam.backend.solver import gtsam_factor
+    from mrslam.runner import demo_run
+
+    mgr, _ = demo_run()
+    (root,) = mgr.graphs()
+    keys = list(mgr.maps)
+    index = {k: i for i, k in enumerate(keys)}
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    for f in mgr.factors.values():
+        graph.add(gtsam_factor(f, index))
+    for k in keys:
+        values.insert(index[k], mgr.estimate(k))
+    batch = gtsam.Marginals(graph, values)  # an independent solve of the same factors at iSAM2's estimate
+    for k in keys:
+        cov = mgr.covariance(k)
+        assert cov.shape == (3, 3) and not cov.flags.writeable
+        ref = batch.marginalCovariance(index[k])  # iSAM2 linearizes where it last relinearized: ~1% apart
+        assert np.linalg.norm(cov - ref) <= 0.02 * np.linalg.norm(ref), (k, cov, ref)
+    assert np.array_equal(mgr.covariance(str(keys[-1])), mgr.covariance(keys[-1]))
+    assert mgr.covariance(root)[0, 0] < mgr.covariance(keys[-1])[0, 0]
+    with pytest.raises(UnknownKeyError, match="map r9:0 has not been submitted"):
+        mgr.covariance(MapKey(9, 0))

@@ -70,8 +70,9 @@ def evaluation_and_export(manager: MapManager, truth: dict[MapKey, np.ndarray]) 
 
     poses: dict[MapKey, gtsam.Pose2] = {k: manager.estimate(k) for k in manager.maps}
     graph_of: dict[MapKey, MapKey] = {k: manager.root_of(k) for k in poses}
+    spread: np.ndarray = manager.covariance(MapKey(1, 0))
     accuracy: MapAccuracy = map_accuracy(poses, truth, graph_of)
     vertices, edges = manager.export_g2o("map.g2o")
     overridden: Config = mrslam.default_config("synthetic", {"fusion.confidence": 0.99})
-    print(accuracy.rmse + vertices + edges, overridden.name)
+    print(accuracy.rmse + vertices + edges, overridden.name, spread.shape)
 
