@@ -233,8 +233,12 @@ class _Out:
 
 
 def _fmt(value: Any) -> str:
+    """A summary value as the table shows it: floats to the millimetre (or millisecond) below
+    10,000, to 0.1 up to 1e12 (a basis weight of 22110.5 m read 2.211e+04), then 4 digits."""
     if isinstance(value, float):
-        return f"{value:.3f}" if abs(value) < 1e4 else f"{value:.4g}"
+        if abs(value) < 1e4:
+            return f"{value:.3f}"
+        return f"{value:.1f}" if abs(value) < 1e12 else f"{value:.4g}"
     return str(value)
 
 

@@ -509,6 +509,18 @@ def test_summary_table_lists_every_reported_key(short_run):
             assert (labels[key] in proc.stdout) == ("verify" not in key), key
 
 
+def test_summary_numbers_keep_their_digits_past_ten_thousand():
+    # a user's report: synthetic_large's basis weight read 2.211e+04 where smaller ones read 4184.502
+    from mrslam.cli import summary_table
+    from rich.console import Console
+
+    console = Console(width=120, record=True)
+    console.print(summary_table({"basis_weight": 22110.53, "seconds": 0.0123, "maps": 520, "huge": 3.5e13}))
+    text = console.export_text()
+    assert "22110.5" in text and "0.012" in text and "520" in text and "3.5e+13" in text, text
+    assert "e+04" not in text
+
+
 # --- the full protocol (once per session) -------------------------------------------
 
 
