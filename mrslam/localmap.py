@@ -96,6 +96,22 @@ class LocalMap:
     distance: float
     pose_ids: tuple[int, int] = field(default=(-1, -1))
 
+    def __repr__(self) -> str:
+        # the arrays would print in full (a trajectory of a few hundred rows): their shapes instead;
+        # any field may hold anything (a map that submit() is about to refuse), so nothing here raises
+        def shape(a: Any) -> str:
+            return ("x".join(map(str, a.shape)) or "0-d") if isinstance(a, np.ndarray) else type(a).__name__
+
+        try:
+            pose = f"({self.to_next.x():.6g}, {self.to_next.y():.6g}, {self.to_next.theta():.6g})"  # type: ignore[attr-defined]
+        except Exception:
+            pose = " ".join(repr(self.to_next).split())
+        arrays = ", ".join(f"{name} {shape(getattr(self, name))}" for name in _ARRAY_FIELDS)
+        return (
+            f"LocalMap({self.key!s}, robot={self.robot!r}, index={self.index!r}, to_next={pose}, "
+            f"distance={self.distance!r}, pose_ids={self.pose_ids!r}; shapes: {arrays})"
+        )
+
     def __reduce__(self):
         # pickle and deepcopy give arrays back writable: rebuild the copy with read-only
         # ones (as the report types do), so a copy is as frozen as the map it copies

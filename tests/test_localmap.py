@@ -337,3 +337,18 @@ def test_the_odometry_scale_multiplies_the_odometry_variances_by_its_square():
     assert len(one) == len(ten) >= 3
     for a, b in zip(one, ten):
         np.testing.assert_allclose(b.to_next_covariance, 100.0 * a.to_next_covariance, rtol=1e-4)  # (mutant: 10x)
+
+
+def test_a_local_maps_repr_is_one_line_of_shapes_whatever_it_holds():
+    # a user's report: repr(LocalMap) printed every array (over 100 lines of trajectory)
+    import dataclasses
+
+    from mrslam.datasets import synthetic_park
+
+    m = build_local_maps(synthetic_park(robots=1, seed=1, distance=45.0).runs[0], keep_remainder=False)[0]
+    text = repr(m)
+    assert "\n" not in text and len(text) < 300, text
+    assert text.startswith("LocalMap(r1:0, robot=1, index=0, to_next=(33.7265, -21.1435, -0.766657), ")
+    assert f"trajectory {len(m.trajectory)}x3" in text and f"trees {len(m.tree_ids)}x2" in text
+    odd = dataclasses.replace(m, to_next=None, trees="x", trajectory=object())  # never raises
+    assert "to_next=None" in repr(odd) and "trees str" in repr(odd) and "trajectory object" in repr(odd)
