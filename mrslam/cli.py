@@ -201,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="graph hops from the centre (default: the config's, unless --radius is given)")
     region.add_argument("--radius", type=non_negative_float, metavar="M",
                         help="metres from the centre (0: the centre's node); with --hops, nodes within both")
+    region.add_argument("--cycle-basis", choices=["minimum", "fundamental", "all"], default="minimum",
+                        help="the cycles that constrain the region: the incremental minimum cycle basis (default), "
+                             "the fundamental basis of the same tree, or every basis edge among its nodes")
     region.add_argument("--json", type=_path, metavar="FILE", help="write the regional map as JSON (- for stdout)")
     region.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the global and the regional map to an .rrd file")
     region.add_argument("--steps", type=_positive_int, metavar="N", help="replay only the first N protocol steps")
@@ -727,12 +730,13 @@ def _cmd_region(args, out: _Out) -> int:
         where = f"in the first {args.steps} protocol steps (--steps)" if args.steps is not None else "in the replay"
         raise MrslamError(f"--center {args.center}: not submitted {where}; {has}")
     # neither --hops nor --radius: the manager takes the config's [regional] hops
-    region = manager.regional_map(args.center, radius=args.radius, hops=args.hops)
+    region = manager.regional_map(args.center, radius=args.radius, hops=args.hops, cycle_basis=args.cycle_basis)
     from .reports import to_jsonable
 
     # the region, and what was asked for (the key given, the extent taken) and what was run
     hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
-    record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius, **to_jsonable(region)}
+    record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius,
+              "cycle_basis": args.cycle_basis, **to_jsonable(region)}
     with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
         if args.json:
             _write_json(staged_json.path or args.json, record, shown=args.json)
@@ -757,7 +761,8 @@ def _cmd_region(args, out: _Out) -> int:
             out.console.print(regional_table(region, asked=args.center))
             out.console.print(
                 f"{_count(region.nodes, 'node')}, {_count(region.poses, 'pose')}, {_count(region.landmarks, 'tree')}, "
-                f"{_count(region.cycles, 'cycle')} within {extent}; solved in {region.seconds:.3f} s"
+                f"{_count(region.cycles, 'cycle')} within {extent}"
+                f"{'' if args.cycle_basis == 'minimum' else f' ({args.cycle_basis} basis)'}; solved in {region.seconds:.3f} s"
             )
     return 0
 

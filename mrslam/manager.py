@@ -73,7 +73,7 @@ from .localmap import LocalMap
 from .mcb import CycleBasis
 from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
 
-__all__ = ["MapManager", "MIN_EDGE_WEIGHT", "MAX_COORDINATE", "ROTATION_TOL", "REGION_CACHE_SIZE"]
+__all__ = ["MapManager", "MIN_EDGE_WEIGHT", "MAX_COORDINATE", "ROTATION_TOL", "REGION_CACHE_SIZE", "CYCLE_BASES"]
 
 #: Floor of basis edge weights (metres): fused maps can sit on the same spot.
 MIN_EDGE_WEIGHT = 1e-3
@@ -87,6 +87,10 @@ MAX_COORDINATE = 1e6
 ROTATION_TOL = 1e-6
 #: How many regional iSAM2 problems :meth:`MapManager.regional_map` keeps (least recently used dropped).
 REGION_CACHE_SIZE = 32
+
+#: ``MapManager.regional_map(cycle_basis=...)``: the incremental MCB (the default), the
+#: fundamental basis of the same tree, or every basis edge among the region's nodes.
+CYCLE_BASES = ("minimum", "fundamental", "all")
 
 # manager tables whose values a submission replaces but never changes in place:
 # a shallow copy is their undo (see MapManager._transaction)
@@ -1335,7 +1339,7 @@ class MapManager:
         ckey = self._known(center)
         if not isinstance(covariances, (bool, np.bool_)):
             raise ValueError(f"regional_map: covariances must be True or False, got {covariances!r}")
-        if cycle_basis not in ("minimum", "fundamental", "all"):
+        if cycle_basis not in CYCLE_BASES:
             raise ValueError(f"regional_map: cycle_basis must be 'minimum', 'fundamental' or 'all', got {cycle_basis!r}")
         if not isinstance(cache, (bool, np.bool_)):
             raise ValueError(f"regional_map: cache must be True or False, got {cache!r}")

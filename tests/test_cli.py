@@ -845,6 +845,25 @@ def test_region_hops_and_radius_together_keep_the_nodes_within_both(tmp_path, ca
     assert nodes < by_hops and nodes < by_radius  # both limits matter here
 
 
+def test_region_cycle_basis_picks_the_constraints_as_the_api_does(tmp_path, capsys):
+    # a user's report: the Python API's cycle_basis had no command-line option
+    from mrslam.manager import CYCLE_BASES
+    from mrslam.runner import replay
+
+    assert build_parser().subcommands["region"]._option_string_actions["--cycle-basis"].choices == list(CYCLE_BASES)
+    manager = replay(default_config("synthetic"), max_steps=6).manager
+    for basis in CYCLE_BASES:
+        out = tmp_path / f"{basis}.json"
+        assert main(["region", "synthetic", "--center", "r1:5", "--hops", "2", "--steps", "6",
+                     "--cycle-basis", basis, "--json", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert ("(minimum basis)" not in text) and (basis == "minimum" or f"({basis} basis)" in text), text
+        data = json.loads(out.read_text())
+        api = manager.regional_map("r1:5", hops=2, cycle_basis=basis, covariances=False)
+        assert data["cycle_basis"] == basis and len(data["cycles"]) == len(api.cycles), basis
+        assert data["poses"].keys() == {str(k) for k in api.poses}
+
+
 def test_region_radius_zero_is_the_centres_node(capsys):
     assert main(["region", "--center", "r1:0", "--radius", "0", "--steps", "1", "--quiet"]) == 0
     assert main(["region", "--center", "r1:0", "--radius", "0", "--steps", "1"]) == 0
