@@ -225,6 +225,9 @@ class _Out:
         self.console = Console()
         setattr(self.console, "on_broken_pipe", _on_broken_pipe)  # rich's own exits with 1
         self.err = Console(stderr=True, soft_wrap=True)  # a note stays one line
+        # a reader of stderr that went away (2>&1 | head) silences progress and notes; the run and
+        # its standard output go on (rich's own handler pointed stdout at /dev/null and exited 1)
+        setattr(self.err, "on_broken_pipe", lambda: _detach_stderr(self.err))
         self._said: set[str] = set()
 
     def note(self, message: str, *, always: bool = False) -> None:
@@ -590,14 +593,18 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
 
 
 def _expected_submissions(config, steps: int | None, built: int | None = None) -> int | None:
-    """How many maps the protocol submits (for the progress bar), when the config says, or,
-    on the synthetic park, once the local maps are ``built`` (it builds only the maps it keeps:
-    :func:`mrslam.protocol.load_stream`); else None."""
+    """How many maps the protocol submits (for the progress bar), when the config says, or
+    once the local maps are ``built``: on the synthetic park every map built is submitted (it
+    builds only the maps it keeps: :func:`mrslam.protocol.load_stream`), and Victoria Park
+    without counts deals every map to robot 1; else None."""
     counts = tuple(getattr(getattr(config, "protocol", None), "maps_per_robot", ()) or ())
     if counts:
         return int(sum(counts if steps is None else (min(int(c), steps) for c in counts)))
-    if built is not None and getattr(getattr(config, "data", None), "source", None) == "synthetic":
+    source = getattr(getattr(config, "data", None), "source", None)
+    if built is not None and source == "synthetic":
         return built
+    if built is not None and source == "victoria_park":  # no counts: every map to robot 1, one a step
+        return built if steps is None else min(built, steps)
     return None
 
 
@@ -863,6 +870,16 @@ def _writing_stdout() -> Iterator[None]:
 
 def _on_broken_pipe() -> None:
     raise _StdoutFailed(BrokenPipeError(errno.EPIPE, os.strerror(errno.EPIPE)))
+
+
+def _detach_stderr(console: Any) -> None:
+    console.quiet = True
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stderr.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no descriptor (captured)
+        pass
 
 
 def _detach_stdout() -> None:

@@ -823,9 +823,12 @@ def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source
         parts = str(dotted).split(".")
         node = out
         for i, part in enumerate(parts[:-1]):
+            prefix = ".".join(parts[:i + 1])
+            kind = _setting_type(prefix)
             child = node.setdefault(part, {})
-            if not isinstance(child, dict):
-                raise ConfigError(f"{source} {one} {dotted}: {'.'.join(parts[:i + 1])} is a setting, not a section")
+            # a setting of the file's or of the schema's: the same answer whatever the file holds
+            if not isinstance(child, dict) or (kind is not None and not dataclasses.is_dataclass(kind)):
+                raise ConfigError(f"{source} {one} {dotted}: {prefix} is a setting, not a section")
             node = child
         if isinstance(node.get(parts[-1]), dict) or dataclasses.is_dataclass(_setting_type(str(dotted))):
             # a section of the file's or of the schema's: the same answer whatever the file holds

@@ -97,19 +97,31 @@ class LocalMap:
     pose_ids: tuple[int, int] = field(default=(-1, -1))
 
     def __repr__(self) -> str:
-        # the arrays would print in full (a trajectory of a few hundred rows): their shapes instead;
-        # any field may hold anything (a map that submit() is about to refuse), so nothing here raises
+        # the arrays would print in full (a trajectory of a few hundred rows): their shapes instead.
+        # Any field may hold anything (a map that submit() is about to refuse), so nothing here raises.
+        def shown(v: Any) -> str:
+            try:
+                if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+                    return f"{v:.6g}" if isinstance(v, (float, np.floating)) else str(int(v))
+                return " ".join(repr(v).split())
+            except Exception:
+                return f"<{type(v).__name__}>"
+
         def shape(a: Any) -> str:
             return ("x".join(map(str, a.shape)) or "0-d") if isinstance(a, np.ndarray) else type(a).__name__
 
         try:
             pose = f"({self.to_next.x():.6g}, {self.to_next.y():.6g}, {self.to_next.theta():.6g})"  # type: ignore[attr-defined]
         except Exception:
-            pose = " ".join(repr(self.to_next).split())
+            pose = shown(self.to_next)
+        try:
+            key = str(self.key)
+        except Exception:
+            key = shown(self.key)
         arrays = ", ".join(f"{name} {shape(getattr(self, name))}" for name in _ARRAY_FIELDS)
         return (
-            f"LocalMap({self.key!s}, robot={self.robot!r}, index={self.index!r}, to_next={pose}, "
-            f"distance={self.distance!r}, pose_ids={self.pose_ids!r}; shapes: {arrays})"
+            f"LocalMap({key}, robot={shown(self.robot)}, index={shown(self.index)}, to_next={pose}, "
+            f"distance={shown(self.distance)}, pose_ids={shown(self.pose_ids)}; shapes: {arrays})"
         )
 
     def __reduce__(self):

@@ -43,6 +43,7 @@ import math
 import numbers
 import os
 import time
+import types
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Iterator, Literal, Mapping, cast
@@ -61,6 +62,7 @@ from .config import (
     ROOT_PRIOR_SIGMA_RANGE,
     Config,
     FusionConfig,
+    ProtocolConfig,
     RegionalConfig,
     SolverConfig,
     dealt_robots,
@@ -193,38 +195,59 @@ def _unknown(names: list[str], what: str) -> str:
 _READ_SECTIONS = {"fusion": FusionConfig, "regional": RegionalConfig, "solver": SolverConfig}
 
 
+def _attribute_names(obj: Any) -> list[str] | None:
+    """The names an object built in Python gives its settings (a dataclass's fields, a
+    namedtuple's, an instance's ``__dict__``), or None where they cannot be listed."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return [f.name for f in dataclasses.fields(obj)]
+    if isinstance(obj, tuple) and hasattr(obj, "_fields"):
+        return [str(name) for name in obj._fields]
+    if isinstance(obj, (type, types.ModuleType)) or not hasattr(obj, "__dict__"):
+        return None  # a class or a module lists every dunder; a slotted object nothing
+    return [str(name) for name in vars(obj) if not str(name).startswith("_")]
+
+
+def _not_settings(value: Any) -> bool:
+    return isinstance(value, (Mapping, str, bytes, os.PathLike, numbers.Number))
+
+
 def _sections(config: Any) -> tuple[Any, Any, Any]:
     """``config``'s fusion, regional and solver sections (None where it has none), refusing
     shapes whose settings would be ignored without a word: a dict or text for the config or a
-    section (attributes are read, not keys), or a name a ``SimpleNamespace`` misspells."""
+    section (attributes are read, not keys), or a name that a config built in Python (a
+    ``SimpleNamespace``, a dataclass, a namedtuple) misspells."""
     where = "MapManager: config"
     if config is None:  # every default
         return None, None, None
-    if isinstance(config, (Mapping, str, bytes, os.PathLike, numbers.Number)):
+    if _not_settings(config):
         hint = " (a dict: mrslam.config.config_from_dict(...))" if isinstance(config, Mapping) else (
             " (a name or path: mrslam.default_config(...) / mrslam.load_config(...))"
             if isinstance(config, (str, os.PathLike)) else "")
         raise TypeError(f"{where} must be a mrslam Config{hint}, got {type(config).__name__}")
-    if not isinstance(config, Config) and hasattr(config, "__dict__"):
-        known = {f.name for f in dataclasses.fields(Config)}
-        unknown = sorted(str(k) for k in vars(config) if k not in known)
+    if not isinstance(config, Config):
+        known = [f.name for f in dataclasses.fields(Config)]
+        unknown = [k for k in _attribute_names(config) or () if k not in known]
         if unknown:
-            raise ConfigError(f"{where} has {_unknown(unknown, 'section')}; valid sections: {', '.join(sorted(known - {'name'}))}")
-    out = []
-    for name, kind in _READ_SECTIONS.items():
+            valid = ", ".join(k for k in known if k != "name")
+            raise ConfigError(f"{where} has {_unknown(unknown, 'section')}; valid sections: {valid}")
+    # protocol: robots may be an int or a list of them (what a Stream-like protocol says)
+    checked = {**_READ_SECTIONS, "protocol": ProtocolConfig}
+    extra = {"protocol": ["robots"]}
+    for name, kind in checked.items():
         section = getattr(config, name, None)
-        if section is not None and not isinstance(section, kind):
-            if isinstance(section, (Mapping, str, bytes, numbers.Number)) or not hasattr(section, "__dict__"):
-                raise TypeError(
-                    f"{where}.{name} must be a {kind.__name__} (or an object with its settings as attributes), "
-                    f"got {type(section).__name__}"
-                )
-            known = {f.name for f in dataclasses.fields(kind)}
-            unknown = sorted(str(k) for k in vars(section) if k not in known)
-            if unknown:
-                raise ConfigError(f"{where}.{name}: {_unknown(unknown, 'key')}; valid keys: {', '.join(sorted(known))}")
-        out.append(section)
-    return out[0], out[1], out[2]
+        if section is None or isinstance(section, kind):
+            continue
+        if _not_settings(section):
+            raise TypeError(
+                f"{where}.{name} must be a {kind.__name__} (or an object with its settings as attributes), "
+                f"got {type(section).__name__}"
+            )
+        known = [f.name for f in dataclasses.fields(kind)] + extra.get(name, [])
+        unknown = [k for k in _attribute_names(section) or () if k not in known]
+        if unknown:
+            raise ConfigError(f"{where}.{name}: {_unknown(unknown, 'key')}; valid keys: {', '.join(known)}")
+    fusion, regional, solver = (getattr(config, name, None) for name in _READ_SECTIONS)
+    return fusion, regional, solver
 
 
 def _robots_from_config(config: Any) -> frozenset[int] | None:

@@ -807,6 +807,25 @@ def test_a_reader_that_went_away_stops_the_command_quietly(tmp_path, cmd):
     assert "Traceback" not in err and "Exception ignored" not in err and "error" not in err, err
 
 
+@pytest.mark.parametrize("cmd", [["replay", "synthetic", "--steps", "10", "--viewer", "none", "--json", "-"],
+                                 ["replay", "synthetic", "--steps", "2", "--viewer", "none", "--save", "x.rrd"]],
+                         ids=["progress bar", "notes"])
+def test_a_reader_of_stderr_that_went_away_silences_it_and_the_run_goes_on(tmp_path, cmd):
+    # review: rich's own handler pointed stdout at /dev/null and exited 1 (the --verify code)
+    # when the progress bar or a note met a closed stderr: the JSON on stdout was lost
+    env = {**_ENV, "FORCE_COLOR": "1"}  # a progress bar, as on a terminal
+    with open(tmp_path / "out.json", "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "mrslam", *cmd], cwd=tmp_path, env=env, stdout=out,
+                                stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
+        assert proc.stderr is not None
+        proc.stderr.close()
+        assert proc.wait(timeout=600) == 0
+    if "--json" in cmd:
+        assert json.loads((tmp_path / "out.json").read_text())["summary"]["maps"] > 0
+    else:
+        assert (tmp_path / "x.rrd").stat().st_size > 0
+
+
 def test_devices_are_not_the_same_file(capsys):
     assert main(["replay", "synthetic", "--steps", "1", "--quiet", "--viewer", "none",
                  "--json", "/dev/null", "--save", "/dev/null"]) == 0
@@ -847,21 +866,29 @@ def test_region_hops_and_radius_together_keep_the_nodes_within_both(tmp_path, ca
 
 def test_region_cycle_basis_picks_the_constraints_as_the_api_does(tmp_path, capsys):
     # a user's report: the Python API's cycle_basis had no command-line option
+    import numpy as np
+
+    from mrslam.backend.solver import as_xyt
     from mrslam.manager import CYCLE_BASES
     from mrslam.runner import replay
 
     assert build_parser().subcommands["region"]._option_string_actions["--cycle-basis"].choices == list(CYCLE_BASES)
-    manager = replay(default_config("synthetic"), max_steps=6).manager
+    manager = replay(default_config("synthetic"), max_steps=20).manager
+    api = {b: manager.regional_map("r1:5", hops=2, cycle_basis=b, covariances=False) for b in CYCLE_BASES}
+    for a, b in [("minimum", "fundamental"), ("minimum", "all"), ("fundamental", "all")]:  # here all three differ
+        common = set(api[a].poses) & set(api[b].poses)
+        assert max(np.abs(as_xyt(api[a].poses[k]) - as_xyt(api[b].poses[k])).max() for k in common) > 1e-3, (a, b)
     for basis in CYCLE_BASES:
         out = tmp_path / f"{basis}.json"
-        assert main(["region", "synthetic", "--center", "r1:5", "--hops", "2", "--steps", "6",
+        assert main(["region", "synthetic", "--center", "r1:5", "--hops", "2", "--steps", "20",
                      "--cycle-basis", basis, "--json", str(out)]) == 0
         text = capsys.readouterr().out
         assert ("(minimum basis)" not in text) and (basis == "minimum" or f"({basis} basis)" in text), text
         data = json.loads(out.read_text())
-        api = manager.regional_map("r1:5", hops=2, cycle_basis=basis, covariances=False)
-        assert data["cycle_basis"] == basis and len(data["cycles"]) == len(api.cycles), basis
-        assert data["poses"].keys() == {str(k) for k in api.poses}
+        assert data["cycle_basis"] == basis and len(data["cycles"]) == len(api[basis].cycles), basis
+        assert data["poses"].keys() == {str(k) for k in api[basis].poses}
+        for k, pose in api[basis].poses.items():
+            assert np.allclose(data["poses"][str(k)], as_xyt(pose), atol=1e-9), (basis, k)
 
 
 def test_region_radius_zero_is_the_centres_node(capsys):
@@ -956,6 +983,40 @@ def test_the_progress_total_counts_only_the_steps_asked_for():
     assert _expected_submissions(default_config(), 2) == 12  # six robots, two steps (the mutant said 99)
     assert _expected_submissions(default_config("synthetic"), 2) is None  # [] counts: as many as the runs give
     assert _expected_submissions(default_config(), 2, built=99) == 12  # Victoria Park builds maps it drops
+    one_robot = default_config(overrides={"protocol.maps_per_robot": []})  # every map to robot 1
+    assert _expected_submissions(one_robot, None) is None and _expected_submissions(one_robot, None, built=99) == 99
+    assert _expected_submissions(one_robot, 5, built=99) == 5
+    from mrslam.protocol import load_stream
+
+    stream = load_stream(one_robot, max_steps=5)
+    assert len(stream.order) == 5
+
+
+def test_the_submitting_bar_takes_its_total_from_the_maps_built(monkeypatch):
+    # review: the test below checks the rule only; this one checks that the bar is given it
+    import rich.progress
+
+    from mrslam import cli
+
+    totals: list = []
+    update = rich.progress.Progress.update
+
+    def spy(self, task_id, **kwargs):
+        if "total" in kwargs:
+            totals.append((self._tasks[task_id].description, kwargs["total"]))
+        return update(self, task_id, **kwargs)
+
+    def fake_replay(config, *, verify, max_steps, on_step, progress):
+        progress(7, 7)  # seven local maps built
+        return SimpleNamespace(steps=[])
+
+    monkeypatch.setattr(rich.progress.Progress, "update", spy)
+    monkeypatch.setattr(cli, "_run_replay", fake_replay)
+    cli._replay_with_progress(cli._Out(quiet=True), default_config("synthetic"), None, steps=None, verify=False)
+    assert ("submitting", 7) in totals, totals  # was None (shown as "n/?") until the end
+    totals.clear()  # Victoria Park's protocol says 99 up front: the maps built (7 here) are not its total
+    cli._replay_with_progress(cli._Out(quiet=True), default_config(), None, steps=None, verify=False)
+    assert ("local maps", 7) in totals and ("submitting", 7) not in totals, totals
 
 
 def test_the_synthetic_progress_total_is_the_maps_built():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -458,7 +459,7 @@ def test_overrides_replace_settings_and_are_checked_like_the_file(tmp_path, monk
         load_config(path, {"regional": 1})
     with pytest.raises(ConfigError, match=r"override regional\.hops\.x: regional\.hops is a setting, not a section$"):
         load_config(path, {"regional.hops.x": 1})
-    with pytest.raises(ConfigError, match=r"\(with overrides name\.x=1\): name: expected a string, got table"):
+    with pytest.raises(ConfigError, match=r"bad\.toml override name\.x: name is a setting, not a section$"):
         load_config(path, {"name.x": 1})
     # a data path given on the command line is the user's, from the current folder (the file's are from its own)
     (tmp_path / "sub").mkdir()
@@ -511,6 +512,10 @@ def test_a_whole_section_as_an_override_is_refused_whatever_the_file_holds(name)
     with pytest.raises(ConfigError, match=rf"^{name} override data\.synthetic: data\.synthetic is a section; set one"):
         default_config(name, {"data.synthetic": {"robots": 2}})
     assert default_config(name, {"data.synthetic.robots": 2}).data.synthetic.robots == 2
+    # review: a key below a setting was "a setting, not a section" only where the file sets it
+    for dotted, setting in (("fusion.confidence.x", "fusion.confidence"), ("data.synthetic.size.x", "data.synthetic.size")):
+        with pytest.raises(ConfigError, match=rf"^{name} override {re.escape(dotted)}: {re.escape(setting)} is a setting, not a section$"):
+            default_config(name, {dotted: 1})
 
 
 def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():

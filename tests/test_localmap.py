@@ -352,3 +352,12 @@ def test_a_local_maps_repr_is_one_line_of_shapes_whatever_it_holds():
     assert f"trajectory {len(m.trajectory)}x3" in text and f"trees {len(m.tree_ids)}x2" in text
     odd = dataclasses.replace(m, to_next=None, trees="x", trajectory=object())  # never raises
     assert "to_next=None" in repr(odd) and "trees str" in repr(odd) and "trajectory object" in repr(odd)
+
+    class Unprintable:
+        def __repr__(self):
+            raise RuntimeError("no")
+
+        __str__ = __repr__
+
+    worse = dataclasses.replace(m, robot=Unprintable(), key=Unprintable(), distance=np.float64(3.0))
+    assert repr(worse).startswith("LocalMap(<Unprintable>, robot=<Unprintable>, index=0, ") and "distance=3," in repr(worse)

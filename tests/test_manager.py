@@ -15,7 +15,7 @@ import pytest
 
 from mrslam import manager as manager_module
 from mrslam.backend.solver import as_xyt
-from mrslam.config import FusionConfig, default_config
+from mrslam.config import FusionConfig, RegionalConfig, default_config
 from mrslam.errors import ConfigError, GraphError, SubmitError, UnknownKeyError
 from mrslam.keys import MapKey
 from mrslam.localmap import LocalMap
@@ -779,6 +779,22 @@ def test_every_setting_the_manager_reads_is_checked(section, values, needle):
     assert f"[{section}] {needle}" in str(err.value)
 
 
+@dataclasses.dataclass(slots=True)
+class _SlottedRegional:
+    hops: int
+
+
+@dataclasses.dataclass(slots=True)
+class _SlottedConfig:
+    regional: object = None
+
+
+@dataclasses.dataclass(slots=True)
+class _SlottedWithNotes:
+    regional: object = None
+    notes: str = ""
+
+
 @pytest.mark.parametrize("config, error, needle", [
     # a user's report: each of these ran with the built-in defaults, the settings dropped without a word
     ({"fusion": {"confidence": 0.5}}, TypeError,
@@ -789,9 +805,14 @@ def test_every_setting_the_manager_reads_is_checked(section, values, needle):
      "MapManager: config.fusion must be a FusionConfig (or an object with its settings as attributes), got dict"),
     (SimpleNamespace(solver="qr"), TypeError, "config.solver must be a SolverConfig"),
     (SimpleNamespace(fusoin=SimpleNamespace(confidence=0.5)), ConfigError,
-     "MapManager: config has unknown section 'fusoin'; valid sections: data, fusion, local_maps, protocol, regional, solver"),
+     "MapManager: config has unknown section 'fusoin'; valid sections: data, local_maps, protocol, fusion, regional, solver"),
     (SimpleNamespace(fusion=SimpleNamespace(confidnce=0.5, min_tree=1)), ConfigError,
-     "MapManager: config.fusion: unknown keys 'confidnce', 'min_tree'; valid keys: confidence, fuse_overlap,"),
+     "MapManager: config.fusion: unknown keys 'confidnce', 'min_tree'; valid keys: min_shared_trees, min_shared_ratio,"),
+    # the protocol says which robots may submit: a dict or a misspelling let any robot in
+    (SimpleNamespace(protocol={"maps_per_robot": [3, 3]}), TypeError, "config.protocol must be a ProtocolConfig"),
+    (SimpleNamespace(protocol=SimpleNamespace(maps_per_robots=[3, 3])), ConfigError,
+     "MapManager: config.protocol: unknown key 'maps_per_robots'; valid keys: maps_per_robot, remainder, robots"),
+    (_SlottedWithNotes(regional=RegionalConfig(2), notes="x"), ConfigError, "config has unknown section 'notes'"),
 ])
 def test_a_config_whose_settings_would_be_ignored_is_refused(config, error, needle):
     with pytest.raises(error) as info:
@@ -800,8 +821,15 @@ def test_a_config_whose_settings_would_be_ignored_is_refused(config, error, need
 
 
 def test_configs_built_in_python_still_work():
+    from collections import namedtuple
+
     mgr = MapManager(SimpleNamespace(name="mine", fusion=SimpleNamespace(confidence=0.5)))
     assert mgr.confidence == 0.5
+    # review: a namedtuple or a slotted dataclass section has its settings as attributes too
+    assert MapManager(SimpleNamespace(regional=namedtuple("R", "hops")(3))).regional_hops == 3
+    assert MapManager(SimpleNamespace(regional=_SlottedRegional(4))).regional_hops == 4
+    assert MapManager(_SlottedConfig(regional=RegionalConfig(5))).regional_hops == 5
+    assert MapManager(SimpleNamespace(protocol=SimpleNamespace(robots=3))).robots == {1, 2, 3}
     assert MapManager(None).confidence == FusionConfig.confidence  # None: every default
     cfg = default_config("synthetic")
     mgr = MapManager(dataclasses.replace(cfg, fusion=dataclasses.replace(cfg.fusion, confidence=0.9)))
