@@ -125,8 +125,9 @@ def map_accuracy(
     ------
     ValueError
         No graph has two poses with true poses to compare (a single map's
-        frame fits it exactly), a pose is not three finite numbers, or a key
-        of ``poses`` has no graph in ``graph_of``.
+        frame fits it exactly), or a compared pose (a key of both ``poses``
+        and ``truth``; the others are not read) is not three finite numbers
+        on either side, or has no graph in ``graph_of``.
 
     Examples
     --------

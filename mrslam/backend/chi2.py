@@ -152,7 +152,10 @@ def chi2_quantile(confidence: float, dof: int) -> float:
 
     Notes
     -----
-    Bisection to 1e-12 relative width on the CDF, about 60 CDF evaluations;
+    Bisection to 1e-12 relative width on the CDF, about 60 CDF evaluations
+    (more for a bound below ``2 dof / 2**100``, bracketed by halving first; below the
+    smallest positive float, e.g. dof 1 and a confidence under about 1e-161, the
+    float nearest zero comes back);
     results are cached (after the arguments are checked: the cache takes
     ``True`` for ``1`` and ``3.0`` for ``3``).
     """
@@ -168,6 +171,14 @@ def _quantile(confidence: float, dof: int) -> float:
     lo, hi = 0.0, max(1.0, 2.0 * dof)
     while _gamma_p(a, hi / 2.0) < confidence:
         hi *= 2.0
+    # a bound below hi / 2**100 (a tiny confidence): bracket it from below too, by halving, so that
+    # the bisection's relative stop can fire; from lo = 0 it ran out of its 200 halvings above the
+    # bound (1e-31 at dof 1: 6x off). Every other confidence bisects exactly as before.
+    top = hi * 2.0**-100
+    if _gamma_p(a, top / 2.0) >= confidence:
+        hi, lo = top, top / 2.0
+        while lo > 0.0 and _gamma_p(a, lo / 2.0) >= confidence:
+            hi, lo = lo, lo / 2.0
     for _ in range(200):
         mid = 0.5 * (lo + hi)
         if _gamma_p(a, mid / 2.0) < confidence:
