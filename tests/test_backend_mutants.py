@@ -69,6 +69,14 @@ def test_select_region_takes_an_extra_edge_only_with_both_ends_inside():
     assert (2, 5) in wider.edges and 5 in wider.nodes
 
 
+def test_select_region_refuses_a_closed_walk_given_as_a_cycle():
+    # the mutation run: (0, 1, 2, 1) on the path 0-1-2 came back in Region.cycles
+    g = nx.path_graph(3)
+    nx.set_edge_attributes(g, "branch", "kind")
+    with pytest.raises(ValueError, match=r"^select_region: cycle \(0, 1, 2, 1\) visits a node twice; a cycle is simple$"):
+        select_region(g, [(0, 1, 2, 1)], 0, {0, 1, 2})
+
+
 def test_select_region_refuses_an_extra_edge_the_graph_lacks():
     # kills regions.py:171 check removed: an edge between region nodes that is no edge of the graph was taken
     g = _square_with_tail()

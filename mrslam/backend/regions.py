@@ -132,8 +132,8 @@ def select_region(
     ------
     ValueError
         ``center`` is not in ``nodes``, or a cycle inside ``nodes`` is not a
-        cycle of ``graph`` (fewer than three nodes, or two consecutive nodes
-        that are not adjacent): named in the message.
+        cycle of ``graph`` (fewer than three nodes, a node twice, or two
+        consecutive nodes that are not adjacent): named in the message.
 
     Examples
     --------
@@ -158,6 +158,8 @@ def select_region(
             ring = [(cyc[i], cyc[(i + 1) % len(cyc)]) for i in range(len(cyc))]
             if len(cyc) < 3:
                 raise ValueError(f"select_region: cycle {cyc!r} has {len(cyc)} node(s); a cycle has at least 3")
+            if len(set(cyc)) != len(cyc):  # (0, 1, 2, 1): a closed walk, not a cycle
+                raise ValueError(f"select_region: cycle {cyc!r} visits a node twice; a cycle is simple")
             for u, v in ring:
                 if not graph.has_edge(u, v):
                     raise ValueError(f"select_region: cycle {cyc!r} is not a cycle of the graph: no edge {u!r}–{v!r}")
