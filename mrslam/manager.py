@@ -537,8 +537,10 @@ class MapManager:
         id ``robot * 1,000,000 + index``, :func:`mrslam.backend.g2o.vertex_id`)
         and one ``EDGE_SE2`` per factor but the graphs' priors (branches,
         fusions, loop closures, with their covariances as information
-        matrices). ``gtsam.readG2o`` and g2o's tools read it. Graphs that have
-        not fused are in their own frames, with no edge between them.
+        matrices), then one ``FIX`` line naming each graph's root (what its prior
+        does here: it fixes the graph's frame). ``gtsam.readG2o`` and g2o's tools
+        read it. Graphs that have not fused are in their own frames, with no edge
+        between them.
 
         Raises
         ------
@@ -559,7 +561,7 @@ class MapManager:
 
         poses = {k: self.estimate(k) for k in self._maps}
         edges = [(f.a, f.b, f.measured, f.covariance) for f in self._factors.values() if f.kind != "prior"]
-        return write_g2o(path, poses, edges)
+        return write_g2o(path, poses, edges, fixed=self.graphs())
 
     def global_map(self) -> GlobalMap:
         """Every reference pose (frame of its graph's root) and every tree (information-weighted mean).

@@ -749,6 +749,9 @@ def test_export_g2o_is_read_back_by_gtsam_and_solves_to_the_same_map(tmp_path):
         assert np.allclose([z.x(), z.y(), z.theta()], f.measured, rtol=1e-15, atol=0)
         assert np.allclose(g.noiseModel().covariance(), f.covariance, rtol=1e-9, atol=0)
     assert len(manager.graphs()) == 2  # two graphs, each in its own frame, with no edge between them
+    lines = path.read_text().splitlines()  # each graph's gauge: a FIX line after the edges
+    assert lines[-1] == "FIX " + " ".join(str(vertex_id(r)) for r in manager.graphs())
+    assert sum(line.startswith("FIX") for line in lines) == 1
     for root in map(vertex_id, manager.graphs()):
         graph.add(gtsam.PriorFactorPose2(root, values.atPose2(root), gtsam.noiseModel.Isotropic.Sigma(3, 1e-6)))
     solved = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
@@ -761,6 +764,16 @@ def test_export_g2o_is_read_back_by_gtsam_and_solves_to_the_same_map(tmp_path):
     near = max(np.abs(gtsam.Pose2.Logmap(values.atPose2(vertex_id(k)).between(solved.atPose2(vertex_id(k))))).max()
                for k in manager.maps)
     assert near < 0.01, near  # and iSAM2's estimate (the file's vertices) is close to it
+
+
+def test_gtsam_reads_the_edges_before_a_fix_line_only(tmp_path):
+    # why write_g2o puts FIX last (README, --g2o): gtsam.readG2o drops the edges after a FIX line
+    head = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n"
+    edge = "EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n"
+    for text, edges in ((head + "FIX 0\n" + edge, 0), (head + edge + "FIX 0\n", 1)):
+        (tmp_path / "g.g2o").write_text(text)
+        graph, values = gtsam.readG2o(str(tmp_path / "g.g2o"))
+        assert (graph.size(), values.size()) == (edges, 2)
 
 
 def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
@@ -780,6 +793,9 @@ def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
         with pytest.raises(ValueError, match=message):
             write_g2o(path, poses_, edges)
         assert not path.exists()
+    with pytest.raises(ValueError, match="g2o: fixed r2:0 is no vertex"):
+        write_g2o(path, poses, [], fixed=[a, MapKey(2, 0)])
+    assert not path.exists()
     # a user's report: export_g2o(1) wrote to standard output and closed it (open() takes a descriptor)
     for not_a_name in (1, 2.0, None, True):
         with pytest.raises(TypeError, match=r"g2o: path must be a file name \(str or path-like\), got "):

@@ -11,7 +11,8 @@ gives the same floats (gtsam's own ``writeG2o`` keeps 6 significant digits:
 
 Ids are integers: a map key ``r<robot>:<index>`` is ``robot * 1,000,000 + index``
 (:func:`vertex_id`). Priors (a graph's anchor) have no g2o form and are left
-out, as ``gtsam.writeG2o`` leaves them out: a reader fixes the first vertex.
+out, as ``gtsam.writeG2o`` leaves them out; the manager's export names each graph's
+root on a ``FIX`` line instead (g2o's way to fix a gauge), after the edges.
 Pure numpy; the manager's ``export_g2o`` gathers what it writes.
 """
 
@@ -50,6 +51,7 @@ def write_g2o(
     path: str | os.PathLike,
     poses: Mapping[Any, Any],
     edges: Iterable[tuple[Any, Any, Any, Any]],
+    fixed: Iterable[Any] = (),
 ) -> tuple[int, int]:
     """Write vertices ``poses`` and ``edges`` to a g2o file; returns ``(vertices, edges)`` written.
 
@@ -62,13 +64,18 @@ def write_g2o(
     edges : iterable of (a, b, measured, covariance)
         ``measured`` (x, y, theta) of b in a's frame, ``covariance`` 3x3 symmetric
         positive definite; both ends must be vertices.
+    fixed : iterable of keys, optional
+        Vertices a reader should hold fixed (one per graph: its gauge), written
+        as one ``FIX`` line after the edges (``gtsam.readG2o`` drops the edges
+        that follow a ``FIX`` line: measured with gtsam 4.3; after them it reads
+        the file as without it).
 
     Raises
     ------
     TypeError
         ``path`` is not a file name (an int would be taken for a file descriptor).
     ValueError
-        A key without a vertex id, an edge end that is no vertex, a non-finite
+        A key without a vertex id, an edge end or a fixed key that is no vertex, a non-finite
         number, or a covariance that is not symmetric positive definite; nothing
         is written then.
     OSError
@@ -106,6 +113,13 @@ def write_g2o(
             f"EDGE_SE2 {vertex_id(a)} {vertex_id(b)} {' '.join(_num(v) for v in z)} {' '.join(_num(v) for v in upper)}"
         )
         count += 1
+    fix = []
+    for key in fixed:
+        if key not in poses:
+            raise ValueError(f"g2o: fixed {key} is no vertex")
+        fix.append(str(vertex_id(key)))
+    if fix:
+        lines.append("FIX " + " ".join(fix))
     with open(path, "w", encoding="ascii") as f:
         f.write("\n".join(lines) + ("\n" if lines else ""))
     return vertices, count
