@@ -873,23 +873,24 @@ def _on_broken_pipe() -> None:
 
 
 def _detach_stderr(console: Any) -> None:
+    """Silence the stderr console and point standard error at the null device (its reader left)."""
     console.quiet = True
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stderr.fileno())
-        os.close(devnull)
-    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no descriptor (captured)
-        pass
+    _to_null(sys.stderr)
 
 
 def _detach_stdout() -> None:
     """Point standard output at the null device, so that the interpreter's last flush of
     what is still buffered does not fail again, with a traceback, at exit."""
+    _to_null(sys.stdout)
+
+
+def _to_null(stream: Any) -> None:
+    """Point ``stream``'s file descriptor at the null device (nothing when it has none: captured)."""
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        os.dup2(devnull, stream.fileno())
         os.close(devnull)
-    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no descriptor (captured)
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
         pass
 
 
