@@ -50,6 +50,20 @@ def robot_of(key: Hashable) -> int:
         return 0
 
 
+def _map_index(key: Any) -> int:
+    """The map index of a key, as :func:`robot_of` reads its robot (0 for a key that has none).
+
+    A ``str`` or ``tuple`` key has an ``index`` *method*: only a MapKey's (or an ``"r1:5"``
+    string's) index counts, so two such keys of one robot still sort.
+    """
+    if isinstance(key, MapKey):
+        return int(key.index)
+    try:
+        return MapKey.parse(str(key)).index
+    except ValueError:
+        return 0
+
+
 def xy(pose: Any) -> np.ndarray:
     """Position (2,) of a ``gtsam.Pose2`` (or of an ``(x, y[, theta])`` sequence).
 
@@ -91,7 +105,7 @@ def trajectories(pos: Mapping[Any, np.ndarray]) -> dict[int, tuple[list, np.ndar
         by_robot.setdefault(robot_of(k), []).append(k)
     out = {}
     for robot, keys in sorted(by_robot.items()):
-        keys.sort(key=lambda k: (getattr(k, "index", 0), str(k)))
+        keys.sort(key=lambda k: (_map_index(k), str(k)))
         out[robot] = (keys, np.array([pos[k] for k in keys], dtype=float).reshape(-1, 2))
     return out
 
