@@ -581,7 +581,7 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
 
     def on_local_map(done, built):
         progress.update(local, completed=done, total=built)
-        if total is None:  # a synthetic protocol: every map built is submitted
+        if total is None:  # no counts in the config: the maps built say how many are submitted
             progress.update(maps, total=_expected_submissions(config, steps, built))
 
     with progress:

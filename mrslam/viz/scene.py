@@ -44,10 +44,8 @@ def robot_of(key: Hashable) -> int:
     robot = getattr(key, "robot", None)
     if robot is not None:
         return int(robot)
-    try:
-        return MapKey.parse(str(key)).robot
-    except ValueError:
-        return 0
+    parsed = _parsed(key)
+    return parsed.robot if parsed is not None else 0
 
 
 def _map_index(key: Any) -> int:
@@ -58,10 +56,16 @@ def _map_index(key: Any) -> int:
     """
     if isinstance(key, MapKey):
         return int(key.index)
+    parsed = _parsed(key)
+    return parsed.index if parsed is not None else 0
+
+
+def _parsed(key: Any) -> MapKey | None:
+    """The MapKey a key's text names (``"r2:7"``), or None (``"tree"``)."""
     try:
-        return MapKey.parse(str(key)).index
+        return MapKey.parse(str(key))
     except ValueError:
-        return 0
+        return None
 
 
 def xy(pose: Any) -> np.ndarray:
