@@ -888,17 +888,46 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    source = shown
+    source, hint = shown, None
     if overrides:
         many, one = _OVERRIDE_WORDS.get()
         overrides = dict(overrides)
         given = overrides.get("data.path")
         if isinstance(given, str) and given:  # as the user typed it: from the current folder
             overrides["data.path"] = _resolved_path(given, Path.cwd(), f"{shown} {one} data.path")
+        file_table, file_source = table, _source_of(table)  # for the hint below
         table = _apply_overrides(table, overrides, source)
         source = f"{shown} (with {many} {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
-    config = config_from_dict({"name": path.stem, **table}, source)
+        new_source = _source_of(table)
+        if new_source != file_source and new_source in DEFAULT_CONFIG_NAMES:
+            rest = {k: v for k, v in overrides.items() if k != "data.source"}
+            hint = (
+                f"data.source={new_source!r} keeps the rest of {shown}, written for "
+                f"{file_source!r}: start from the built-in {new_source!r} config instead"
+            )
+    try:
+        config = config_from_dict({"name": path.stem, **table}, source)
+    except ConfigError as exc:
+        if hint is None or not _fits(file_table, rest):
+            raise
+        # the rest was fine for the file's own source: the switch of source is what broke it
+        raise ConfigError(f"{exc} ({hint})") from None
     return _data_path_from(config, path)
+
+
+def _fits(table: dict[str, Any], overrides: Mapping[str, Any]) -> bool:
+    """Whether ``table`` with ``overrides`` makes a valid configuration."""
+    try:
+        config_from_dict(_apply_overrides(table, overrides, ""))
+    except ConfigError:
+        return False
+    return True
+
+
+def _source_of(table: Mapping[str, Any]) -> object:
+    """The ``[data] source`` a raw TOML table gives (the default's when it says nothing)."""
+    data = table.get("data", {})
+    return data.get("source", DataConfig.source) if isinstance(data, dict) else None
 
 
 def _data_path_from(config: Config, config_path: Path) -> Config:

@@ -505,6 +505,31 @@ def test_a_synthetic_config_gets_the_parks_defaults_where_it_says_nothing(tmp_pa
         config_from_dict({"data": {"source": "synthetic"}, "local_maps": 3})
 
 
+def test_switching_data_source_by_override_says_to_start_from_the_other_config(tmp_path, capsys):
+    # the last session's note: --set data.source=synthetic on the Victoria Park file failed on
+    # that file's six maps_per_robot counts with no word on why they were there
+    from mrslam.cli import main
+
+    hint = ("(data.source='synthetic' keeps the rest of victoria_park, written for 'victoria_park': "
+            "start from the built-in 'synthetic' config instead)")
+    with pytest.raises(ConfigError, match=r"maps_per_robot: 6 counts for 4 synthetic robots") as err:
+        default_config("victoria_park", {"data.source": "synthetic"})
+    assert str(err.value).endswith(hint)
+    assert main(["replay", "--set", "data.source=synthetic", "--viewer", "none", "-q"]) == 2
+    assert capsys.readouterr().err.rstrip().endswith(hint)
+    # an error of its own (not the switch's) has no hint; nor one without a switch of source
+    for overrides in ({"data.source": "synthetic", "fusion.confidence": 2}, {"fusion.confidence": 2},
+                      {"data.source": "victoria_park", "fusion.confidence": 2}):
+        with pytest.raises(ConfigError) as err:
+            default_config("victoria_park", overrides)
+        assert "start from the built-in" not in str(err.value), overrides
+    # a user's file names itself; a switch that works needs no hint
+    path = _write(tmp_path, "[protocol]\nmaps_per_robot = [3, 3]\n")
+    with pytest.raises(ConfigError, match=rf"keeps the rest of {re.escape(str(path))}, written for 'victoria_park'"):
+        load_config(path, {"data.source": "synthetic"})
+    assert load_config(path, {"data.source": "synthetic", "data.synthetic.robots": 2}).data.source == "synthetic"
+
+
 @pytest.mark.parametrize("name", ["victoria_park", "synthetic"])
 def test_a_whole_section_as_an_override_is_refused_whatever_the_file_holds(name):
     # a user's report: data.synthetic={robots=2} was refused on synthetic (its file has the
