@@ -294,7 +294,9 @@ class MapManager:
         ``config.solver`` (``relinearize_threshold``, ``relinearize_skip``,
         ``root_prior_sigmas``, ``factorization``). Missing keys take the paper's defaults.
     robots : iterable of int, optional
-        The robots allowed to submit (default: from ``config.protocol``;
+        The robots allowed to submit (default: robots 1 to k of ``config.protocol``,
+        k from its ``maps_per_robot``, or on an object built in Python from a
+        ``robots`` attribute, a count or a sequence of one entry per robot;
         if the config does not say, any robot).
 
     Raises

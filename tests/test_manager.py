@@ -830,6 +830,9 @@ def test_configs_built_in_python_still_work():
     assert MapManager(SimpleNamespace(regional=_SlottedRegional(4))).regional_hops == 4
     assert MapManager(_SlottedConfig(regional=RegionalConfig(5))).regional_hops == 5
     assert MapManager(SimpleNamespace(protocol=SimpleNamespace(robots=3))).robots == {1, 2, 3}
+    # the docstring's other two: a sequence of one entry per robot, and the counts a Config deals
+    assert MapManager(SimpleNamespace(protocol=SimpleNamespace(robots=["run a", "run b"]))).robots == {1, 2}
+    assert MapManager(default_config("victoria_park")).robots == set(range(1, 7))
     assert MapManager(None).confidence == FusionConfig.confidence  # None: every default
     cfg = default_config("synthetic")
     mgr = MapManager(dataclasses.replace(cfg, fusion=dataclasses.replace(cfg.fusion, confidence=0.9)))
