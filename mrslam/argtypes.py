@@ -113,6 +113,7 @@ def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: 
 
     Examples
     --------
+    >>> import argparse
     >>> check_output(argparse.ArgumentParser(), "out.json")  # a file in this folder: fine
     """
     problem = output_problem(path, opt)

@@ -277,6 +277,7 @@ class SyntheticConfig:
 
     Examples
     --------
+    >>> import dataclasses
     >>> from mrslam.datasets import synthetic_park
     >>> park_config = default_config("synthetic").data.synthetic
     >>> park_config.robots, park_config.distance

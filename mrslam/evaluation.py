@@ -77,6 +77,7 @@ def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
 
     Examples
     --------
+    >>> import math
     >>> p = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
     >>> c, s = math.cos(0.3), math.sin(0.3)
     >>> q = p @ np.array([[c, s], [-s, c]]) + [5.0, -1.0]  # rotated by 0.3 rad, then moved

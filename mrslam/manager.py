@@ -327,6 +327,7 @@ class MapManager:
     --------
     >>> import numpy as np, gtsam
     >>> from types import SimpleNamespace
+    >>> from mrslam.keys import MapKey
     >>> from mrslam.localmap import LocalMap
     >>> m = LocalMap(1, 0, MapKey(1, 0), gtsam.Pose2(10, 0, 0), np.eye(3) * 0.01,
     ...              np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, int), np.zeros((1, 3)), 10.0)
@@ -435,24 +436,24 @@ class MapManager:
         """Cross-graph pairs waiting for ``min_paired_nodes`` agreeing partners."""
         return tuple((p.a, p.b) for p in self._pending)
 
-    def node_of(self, key: MapKey) -> MapKey:
+    def node_of(self, key: MapKey | str) -> MapKey:
         """The basis node a map was fused into (the map's own key if never fused)."""
         return self._node_of[self._known(key)]
 
-    def members(self, node: MapKey) -> tuple[MapKey, ...]:
+    def members(self, node: MapKey | str) -> tuple[MapKey, ...]:
         """The maps a basis node stands for (its gtsam variables)."""
         node = self._as_key(node)
         if node not in self._members:
             raise UnknownKeyError(f"{node} is not a basis node")
         return tuple(self._members[node])
 
-    def node_overlap(self, a: MapKey, b: MapKey) -> float:
+    def node_overlap(self, a: MapKey | str, b: MapKey | str) -> float:
         """Overlap of the basis nodes of maps a and b: shared trees / all their trees (Jaccard).
 
         Parameters
         ----------
-        a, b : MapKey
-            Submitted maps.
+        a, b : MapKey or str
+            Submitted maps (``"r1:5"`` names ``MapKey(1, 5)``).
 
         Returns
         -------
@@ -479,7 +480,7 @@ class MapManager:
         ta, tb = self._node_trees[na], self._node_trees[nb]
         return len(ta & tb) / len(ta | tb) if ta or tb else 0.0
 
-    def root_of(self, key: MapKey) -> MapKey:
+    def root_of(self, key: MapKey | str) -> MapKey:
         """Root key of the graph a map belongs to."""
         return self._graph_of[self._known(key)]
 
@@ -494,12 +495,12 @@ class MapManager:
         a graph fusion keeps the higher-priority graph's solver, and its factorization."""
         return {root: self._solvers[root].factorization for root in self.graphs()}
 
-    def estimate(self, key: MapKey) -> gtsam.Pose2:
+    def estimate(self, key: MapKey | str) -> gtsam.Pose2:
         """Current iSAM2 estimate of a map's reference, in its graph's frame (a copy)."""
         key = self._known(key)
         return gtsam.Pose2(self._solvers[self._graph_of[key]].estimate(key))
 
-    def covariance(self, key: MapKey) -> np.ndarray:
+    def covariance(self, key: MapKey | str) -> np.ndarray:
         """Marginal 3x3 covariance of a map's reference pose from its graph's iSAM2 (a read-only copy).
 
         gtsam's convention for a ``Pose2``: x, y, theta in the tangent space at the
@@ -514,6 +515,7 @@ class MapManager:
 
         Examples
         --------
+        >>> import numpy as np
         >>> from mrslam.runner import demo_run
         >>> manager, _ = demo_run()
         >>> root, far = manager.covariance("r1:0"), manager.covariance("r2:2")
@@ -525,7 +527,7 @@ class MapManager:
         out.flags.writeable = False
         return out
 
-    def factors_of_edge(self, u: MapKey, v: MapKey) -> tuple[PoseFactor, ...]:
+    def factors_of_edge(self, u: MapKey | str, v: MapKey | str) -> tuple[PoseFactor, ...]:
         """The gtsam factors a basis edge stands for."""
         u, v = self._as_key(u), self._as_key(v)
         if u not in self._adjacent or v not in self._adjacent[u]:
@@ -826,8 +828,8 @@ class MapManager:
 
     def propose_fusion(
         self,
-        a: MapKey,
-        b: MapKey,
+        a: MapKey | str,
+        b: MapKey | str,
         measured: gtsam.Pose2 | np.ndarray,
         covariance: np.ndarray,
     ) -> FusionCandidate:

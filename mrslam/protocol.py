@@ -197,6 +197,7 @@ class Stream:
     Examples
     --------
     >>> from mrslam.config import config_from_dict
+    >>> from mrslam.keys import MapKey
     >>> config = config_from_dict({"data": {"source": "synthetic", "synthetic": {"robots": 2, "distance": 65.0}},
     ...                            "local_maps": {"segment_length": 30.0, "odometry_sigma_scale": 1.0},
     ...                            "protocol": {"maps_per_robot": []}})

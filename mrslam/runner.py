@@ -13,12 +13,15 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
 from .checks import is_integer, shown
 from .reports import ReplayResult, StepReport
+
+if TYPE_CHECKING:  # the manager (and gtsam) are imported when first used
+    from .manager import MapManager
 
 __all__ = ["demo_run", "replay", "verify_basis"]
 
@@ -68,7 +71,7 @@ def verify_basis(manager: Any, rel_tol: float = 1e-11) -> tuple[bool, bool]:
     return same_weight, same_weight and as_set(batch) == as_set(inc)
 
 
-def demo_run() -> tuple[Any, list[StepReport]]:
+def demo_run() -> tuple[MapManager, list[StepReport]]:
     """A tiny real two-robot run, for examples and a first look at the reports.
 
     Two robots walk 95 m each in a 60 x 50 m synthetic park with 60 trees

@@ -596,6 +596,15 @@ def test_log_regional_map_takes_a_regional_map_or_a_region_scene(tmp_path):
     with pytest.raises(TypeError, match=r"^log_regional_map: region must be a mrslam.reports.RegionalMap or a "
                                         r"mrslam.viz.scene.RegionScene, got dict$"):
         log_regional_map(rec, {"center": "r1:2"})
+    # a user's report: Viewer.log_regional_map(None) or ("r1:3") only counted an error; a
+    # direct call of the wrong type is the caller's mistake, not a logging failure
+    warnings: list[str] = []
+    viewer = Viewer(rr.RecordingStream("mrslam_test"), warn=warnings.append)
+    for wrong, name in ((None, "NoneType"), ("r1:2", "str")):
+        with pytest.raises(TypeError, match=rf"^Viewer.log_regional_map: region must be .* got {name}$"):
+            viewer.log_regional_map(wrong)  # type: ignore[arg-type]
+    viewer.log_regional_map(region)
+    assert viewer.errors == 0 and warnings == []
     rec.disconnect()
     poses = rrd_column(path, f"{L.REGIONAL}/poses", "Points2D:positions")
     assert [s for s, _ in poses] == [0, 1] and poses[0][1] == poses[1][1] and len(poses[0][1]) == len(region.poses)

@@ -45,6 +45,20 @@ def back_end(config: Config) -> None:
     by_key: dict[MapKey, np.ndarray] = {k: c for k, c in region.covariances.items()}
     also: RegionalMap = manager.regional_map("r1:0", radius=30.0, cache=False)
     print(pose.x(), len(by_key), also.seconds, result.summary["cycles"])
+    # every read takes the "r2:3" text README and the docstrings use
+    cov: np.ndarray = manager.covariance("r2:3")
+    at: gtsam.Pose2 = manager.estimate("r2:3")
+    node: MapKey = manager.node_of("r1:5")
+    root: MapKey = manager.root_of("r1:0")
+    print(cov.shape, at.theta(), node, root, manager.members(node), manager.node_overlap("r1:0", "r1:1"))
+    print(manager.factors_of_edge("r1:0", "r1:1"), manager.propose_fusion("r1:0", "r1:2", at, cov).decision)
+
+
+def demo() -> None:
+    from mrslam.runner import demo_run
+
+    manager, steps = demo_run()
+    print(manager.covariance("r1:0").shape, manager.global_map().poses, steps[0].key)
 
 
 def solver() -> None:
@@ -76,3 +90,16 @@ def evaluation_and_export(manager: MapManager, truth: dict[MapKey, np.ndarray]) 
     overridden: Config = mrslam.default_config("synthetic", {"fusion.confidence": 0.99})
     print(accuracy.rmse + vertices + edges, overridden.name, spread.shape)
 
+
+def viewer(manager: MapManager, report: StepReport, region: RegionalMap) -> None:
+    import rerun as rr
+
+    from mrslam.viz import Viewer, build_region_scene, build_scene
+
+    v = Viewer(rr.RecordingStream("typing"), robots=[1, 2], regional_hops=2)
+    v.on_step(report, manager)
+    v.log_regional_map(region)
+    v.log_regional_map(build_region_scene(region))
+    graph = manager.basis.graph()
+    scene = build_scene(manager.global_map(), manager.basis, {n: manager.members(n) for n in graph}, graph)
+    print(scene.node_labels, v.errors)

@@ -51,6 +51,7 @@ class Alignment:
 
     Examples
     --------
+    >>> from mrslam.backend.se2 import rot
     >>> pb = np.array([[1.0, 0.0], [0.0, 2.0], [3.0, 1.0], [2.0, -2.0]])  # four trees in B
     >>> pa = pb @ rot(0.5).T + [2.0, -1.0]  # the same trees seen from A
     >>> cov = np.tile(np.eye(2) * 0.01, (4, 1, 1))  # 10 cm standard deviation each
@@ -136,6 +137,7 @@ def align_trees(
 
     Examples
     --------
+    >>> from mrslam.backend.se2 import rot
     >>> pb = np.array([[1.0, 0.0], [0.0, 2.0], [3.0, 1.0]])
     >>> aTb = np.array([2.0, -1.0, 0.5])
     >>> pa = pb @ rot(0.5).T + aTb[:2]

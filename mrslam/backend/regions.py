@@ -36,6 +36,7 @@ class Region:
 
     Examples
     --------
+    >>> import networkx as nx
     >>> g = nx.path_graph("abcde"); nx.set_edge_attributes(g, "branch", "kind")
     >>> g.add_edge("a", "c", kind="chord")
     >>> select_region(g, [("a", "b", "c")], "b", region_nodes(g, "b", hops=1))
@@ -84,6 +85,7 @@ def region_nodes(
 
     Examples
     --------
+    >>> import networkx as nx
     >>> sorted(region_nodes(nx.path_graph(6), 2, hops=1))
     [1, 2, 3]
     """
@@ -137,6 +139,7 @@ def select_region(
 
     Examples
     --------
+    >>> import networkx as nx
     >>> g = nx.cycle_graph(4); g.add_edge(4, 0); nx.set_edge_attributes(g, "branch", "kind")
     >>> g[3][0]["kind"] = "chord"
     >>> r = select_region(g, [(0, 1, 2, 3)], 0, {0, 1, 2, 3, 4})
@@ -196,6 +199,7 @@ def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
 
     Examples
     --------
+    >>> import networkx as nx
     >>> g = nx.path_graph(4); nx.set_edge_attributes(g, "branch", "kind"); g.add_edge(3, 0, kind="chord")
     >>> fundamental_cycles(g)
     [(3, 2, 1, 0)]

@@ -71,6 +71,7 @@ def as_xyt(pose: gtsam.Pose2) -> np.ndarray:
 
     Examples
     --------
+    >>> import gtsam
     >>> as_xyt(gtsam.Pose2(1.0, 2.0, 0.5)).tolist()
     [1.0, 2.0, 0.5]
     """
@@ -85,6 +86,7 @@ def relative_covariance(wTa: gtsam.Pose2, wTb: gtsam.Pose2, joint: np.ndarray) -
 
     Examples
     --------
+    >>> import gtsam
     >>> c = relative_covariance(gtsam.Pose2(), gtsam.Pose2(1, 0, 0), np.diag([0, 0, 0, 1, 1, 1.0]))
     >>> np.allclose(c, np.eye(3))
     True
@@ -103,6 +105,7 @@ def gtsam_factor(f: PoseFactor, index: Mapping[Any, int]) -> gtsam.NonlinearFact
 
     Examples
     --------
+    >>> from mrslam.backend.factors import PoseFactor
     >>> f = PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)
     >>> type(gtsam_factor(f, {"a": 0, "b": 1})).__name__
     'BetweenFactorPose2'
@@ -218,6 +221,7 @@ class IncrementalSolver:
 
     Examples
     --------
+    >>> import gtsam
     >>> from mrslam.backend.factors import PoseFactor
     >>> s = IncrementalSolver()
     >>> prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
@@ -608,6 +612,8 @@ def batch_solve(
 
     Examples
     --------
+    >>> import gtsam
+    >>> from mrslam.backend.factors import PoseFactor
     >>> prior = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)
     >>> step = PoseFactor("branch", "a", "b", np.array([1.0, 0, 0]), np.eye(3) * 0.01)
     >>> poses, seconds = batch_solve([prior, step], {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.8, 0.1, 0.0)})

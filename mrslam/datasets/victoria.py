@@ -239,6 +239,7 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
 
     Examples
     --------
+    >>> from pathlib import Path
     >>> import tempfile
     >>> with tempfile.TemporaryDirectory() as folder:
     ...     path = Path(folder) / "tiny.txt"

@@ -15,7 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 import rerun as rr
@@ -23,9 +23,12 @@ import rerun as rr
 from . import layout as L
 from . import log as V
 from ..checks import is_integer, robot_numbers, shown
-from ..reports import GlobalMap
-from .scene import build_region_scene, build_scene
+from ..reports import GlobalMap, RegionalMap, StepReport
+from .scene import RegionScene, build_region_scene, build_scene
 from .spawn import can_spawn, rerun_executable
+
+if TYPE_CHECKING:  # for annotations only: the manager (and gtsam) are the caller's
+    from ..manager import MapManager
 
 __all__ = ["Viewer", "Sinks", "open_recording", "can_spawn", "DEFAULT_GRPC_PORT", "DEFAULT_WEB_PORT"]
 
@@ -39,6 +42,7 @@ class Sinks:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, pathlib
     >>> tmp = tempfile.TemporaryDirectory()
     >>> sinks = open_recording(save=f"{tmp.name}/replay.rrd")
@@ -80,6 +84,7 @@ def open_recording(
 
     Examples
     --------
+    >>> import rerun as rr
     >>> sinks = open_recording()  # no sink: logging goes nowhere (and costs next to nothing)
     >>> sinks.recording.log("world/x", rr.Points2D([[0, 0]]))
     """
@@ -171,6 +176,7 @@ class Viewer:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> viewer = Viewer(rr.RecordingStream("mrslam_doc"), robots=[1, 2])
     >>> viewer.errors
     0
@@ -211,7 +217,7 @@ class Viewer:
         self._guard(lambda: V.log_static(self.recording, self._robots), "static data")
 
     # -- the hook -------------------------------------------------------------
-    def on_step(self, report, manager) -> None:
+    def on_step(self, report: StepReport, manager: MapManager) -> None:
         """Log one submitted map's effect (a :class:`mrslam.reports.StepReport`). Never raises.
 
         Whatever goes wrong, a report that is not a step report included, is
@@ -221,8 +227,14 @@ class Viewer:
 
     __call__ = on_step
 
-    def log_regional_map(self, region) -> None:
-        """Highlight a :class:`mrslam.reports.RegionalMap` (or a ready :class:`~mrslam.viz.scene.RegionScene`). Never raises."""
+    def log_regional_map(self, region: RegionalMap | RegionScene) -> None:
+        """Highlight a :class:`mrslam.reports.RegionalMap` (or a ready :class:`~mrslam.viz.scene.RegionScene`).
+
+        Never raises for a logging failure (counted in ``errors``, the first
+        reported through ``warn``); a ``region`` of another type is the
+        caller's mistake, a TypeError, and nothing is logged or counted.
+        """
+        V._check_region(region, "Viewer.log_regional_map")
         self._guard(lambda: V.log_regional_map(self.recording, region), "regional map")
 
     def close(self, *, disconnect: bool = False) -> None:

@@ -72,6 +72,7 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
@@ -108,6 +109,7 @@ def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
@@ -132,6 +134,7 @@ def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | No
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.keys import MapKey
     >>> from mrslam.mcb import CycleBasis
     >>> from mrslam.reports import GlobalMap
@@ -163,6 +166,7 @@ def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.viz.scene import demo_scene
     >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
     >>> scene.landmark_xy.shape, sorted(set(scene.landmark_robot.tolist()))  # all in robot 1's graph now
@@ -189,6 +193,7 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.viz.scene import demo_scene
     >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
     >>> scene.branch_segments.shape, scene.chord_segments.shape  # three branches, three chords
@@ -211,6 +216,7 @@ def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[s
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
@@ -242,6 +248,7 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.viz.scene import demo_scene
     >>> scene = demo_scene()  # a tiny two-robot park, its graphs fused
     >>> len(scene.node_ids), len(scene.directed_branches), len(scene.chords)  # 4 basis nodes
@@ -269,6 +276,7 @@ def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
@@ -292,6 +300,7 @@ def log_events(rec: rr.RecordingStream, report) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.runner import demo_run
     >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> import tempfile, rerun.chunk
@@ -322,6 +331,15 @@ def log_events(rec: rr.RecordingStream, report) -> None:
         )
 
 
+def _check_region(region: object, where: str) -> None:
+    """Raise TypeError (naming ``where``) unless ``region`` is a RegionalMap or a RegionScene."""
+    if not isinstance(region, (RegionalMap, RegionScene)):
+        raise TypeError(
+            f"{where}: region must be a mrslam.reports.RegionalMap or a "
+            f"mrslam.viz.scene.RegionScene, got {type(region).__name__}"
+        )
+
+
 @_checked
 def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap) -> None:
     """The latest regional map, highlighted over the global map.
@@ -342,9 +360,11 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
 
     Examples
     --------
+    >>> import rerun as rr
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> from mrslam.viz.scene import RegionScene
     >>> region = RegionScene("r1:1", np.array([[40.0, 0.0]]), ["r1:0", "r1:1"],
     ...                      np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[20.0, 5.0]]), [])
     >>> log_regional_map(rec, region)
@@ -362,13 +382,9 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
     >>> manager, _ = demo_run()  # a tiny two-robot park, three maps each
     >>> log_regional_map(rr.RecordingStream("doc"), manager.regional_map("r2:2", hops=1))
     """
+    _check_region(region, "log_regional_map")
     if isinstance(region, RegionalMap):
         region = build_region_scene(region)
-    elif not isinstance(region, RegionScene):
-        raise TypeError(
-            "log_regional_map: region must be a mrslam.reports.RegionalMap or a "
-            f"mrslam.viz.scene.RegionScene, got {type(region).__name__}"
-        )
     rec.log(
         f"{L.REGIONAL}/poses",
         rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=10),
@@ -384,6 +400,7 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
 
     Examples
     --------
+    >>> import rerun as rr
     >>> from mrslam.runner import demo_run
     >>> manager, steps = demo_run()  # a tiny two-robot park: r1:0..2, then r2:0..2
     >>> from mrslam.viz.scene import build_scene

@@ -10,11 +10,17 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Collection, Hashable, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from ..keys import MapKey
+
+if TYPE_CHECKING:  # for annotations only
+    import networkx as nx
+
+    from ..mcb import CycleBasis
+    from ..reports import GlobalMap, RegionalMap
 
 __all__ = [
     "Scene",
@@ -38,6 +44,7 @@ def robot_of(key: Hashable) -> int:
 
     Examples
     --------
+    >>> from mrslam.keys import MapKey
     >>> robot_of(MapKey(3, 1)), robot_of("r2:7"), robot_of("tree")
     (3, 2, 0)
     """
@@ -88,6 +95,7 @@ def positions(poses: Mapping[Any, Any]) -> dict[Any, np.ndarray]:
     Examples
     --------
     >>> import gtsam
+    >>> from mrslam.keys import MapKey
     >>> positions({MapKey(1, 0): gtsam.Pose2(0, 0, 0), MapKey(1, 1): gtsam.Pose2(40, 5, 0.1)})
     {MapKey(robot=1, index=0): array([0., 0.]), MapKey(robot=1, index=1): array([40.,  5.])}
     """
@@ -99,6 +107,7 @@ def trajectories(pos: Mapping[Any, np.ndarray]) -> dict[int, tuple[list, np.ndar
 
     Examples
     --------
+    >>> from mrslam.keys import MapKey
     >>> pos = {MapKey(1, 1): np.array([40.0, 0.0]), MapKey(2, 0): np.array([5.0, 5.0]),
     ...        MapKey(1, 0): np.array([0.0, 0.0])}
     >>> {robot: ([str(k) for k in keys], pts.tolist()) for robot, (keys, pts) in trajectories(pos).items()}
@@ -272,7 +281,10 @@ def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
 
 
 def build_scene(
-    global_map, basis, members: Mapping[Any, frozenset] | None = None, graph=None
+    global_map: GlobalMap,
+    basis: CycleBasis,
+    members: Mapping[Any, Collection[Hashable]] | None = None,
+    graph: nx.Graph | None = None,
 ) -> Scene:
     """Read the global map and the cycle basis into a :class:`Scene`.
 
@@ -364,7 +376,7 @@ class RegionScene:
     cycle_strips: list[np.ndarray]
 
 
-def build_region_scene(region) -> RegionScene:
+def build_region_scene(region: RegionalMap) -> RegionScene:
     """Read a :class:`mrslam.reports.RegionalMap` into a :class:`RegionScene`.
 
     Examples

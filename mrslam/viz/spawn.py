@@ -19,6 +19,7 @@ def rerun_executable() -> str | None:
 
     Examples
     --------
+    >>> from pathlib import Path
     >>> exe = rerun_executable()
     >>> exe is None or Path(exe).name == "rerun"
     True
