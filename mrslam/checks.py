@@ -25,6 +25,17 @@ __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", 
            "apart"]
 
 
+def is_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
+    """A real number: Python or numpy ints and floats (Fractions too), not a bool, not text.
+
+    Examples
+    --------
+    >>> [is_real(v) for v in (2, 2.5, np.float32(1), float("nan"), True, "3")]
+    [True, True, True, True, False, False]
+    """
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Real)
+
+
 def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
     """A finite real number: Python or numpy ints and floats (Fractions too), not a bool, not text.
 
@@ -33,7 +44,7 @@ def is_finite_real(value: object) -> TypeGuard[float]:  # numpy and Fraction val
     >>> [is_finite_real(v) for v in (2, 2.5, np.float32(1), float("nan"), 10**400, True, "3")]
     [True, True, True, False, False, False, False]
     """
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+    if not is_real(value):
         return False
     try:
         return math.isfinite(value)

@@ -29,9 +29,11 @@ import errno
 import io
 import json
 import os
+import signal
 import stat
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -180,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--save", type=_path, metavar="FILE.rrd", help="write the recording to an .rrd file (open with: rerun FILE.rrd)")
     replay.add_argument("--connect", metavar="URL", help="send to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     replay.add_argument("--serve", action="store_true", help="host rerun's gRPC server and web viewer; prints the address")
-    replay.add_argument("--grpc-port", type=_port, default=9876, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
+    replay.add_argument("--grpc-port", type=_port, metavar="PORT", help="--serve / spawn: gRPC port (9876)")
     replay.add_argument("--web-port", type=_port, default=None, metavar="PORT", help="--serve: web viewer port (9090)")
     replay.add_argument("--verify", action="store_true", help="check every basis update against the batch algorithm")
     replay.add_argument("--json", type=_path, metavar="FILE", help="write the config, the summary, every step report and the final map as JSON (- for stdout)")
@@ -408,6 +410,12 @@ def _web_port(args) -> int:
     return 9090 if port is None else int(port)
 
 
+def _grpc_port(args) -> int:
+    """``--grpc-port``, or rerun's 9876 when not given (refused where nothing would listen on it)."""
+    port = getattr(args, "grpc_port", None)
+    return 9876 if port is None else int(port)
+
+
 def _check_viewer(args) -> None:
     """Refuse, before the replay, a viewer that cannot work: ``--connect URL`` where nothing
     listens (rerun would only warn and drop the data), an empty URL, and ``--serve`` ports
@@ -415,21 +423,29 @@ def _check_viewer(args) -> None:
     url = getattr(args, "connect", None)
     if getattr(args, "web_port", None) is not None and not getattr(args, "serve", False):
         raise MrslamError(f"--web-port {args.web_port}: only --serve runs a web viewer; add --serve, or leave it out")
+    mode = getattr(args, "viewer", "none")
+    if (getattr(args, "grpc_port", None) is not None and not getattr(args, "serve", False)
+            and (mode == "none" or (mode == "auto" and url is not None))):  # nothing would spawn
+        raise MrslamError(
+            f"--grpc-port {args.grpc_port}: only --serve or a spawned viewer listens on it "
+            f"(here --viewer {mode}{' with --connect' if mode == 'auto' else ''}); leave it out"
+        )
     if url is not None and not url.strip():
         raise MrslamError("--connect: an empty URL; expected e.g. rerun+http://127.0.0.1:9876/proxy")
     if getattr(args, "serve", False):
         from .viz.spawn import port_in_use
 
         web_port = _web_port(args)
-        ports = {"--grpc-port": args.grpc_port, "--web-port": web_port}
-        if args.grpc_port == web_port:
-            raise MrslamError(f"--serve: --grpc-port and --web-port are both {args.grpc_port}; give two ports")
+        grpc_port = _grpc_port(args)
+        ports = {"--grpc-port": grpc_port, "--web-port": web_port}
+        if grpc_port == web_port:
+            raise MrslamError(f"--serve: --grpc-port and --web-port are both {grpc_port}; give two ports")
         for opt, port in ports.items():
             why = port_in_use(port)
             if why:
                 raise MrslamError(f"--serve: cannot listen on {opt} {port}: {why}")
         if getattr(args, "viewer", None) == "spawn":  # the spawned viewer listens on --grpc-port + 1
-            spawn_port = args.grpc_port + 1
+            spawn_port = grpc_port + 1
             if spawn_port > 65535 or spawn_port == web_port:
                 raise MrslamError(
                     f"--serve with --viewer spawn: the viewer needs port {spawn_port} (--grpc-port + 1), "
@@ -463,7 +479,14 @@ def _write_json(path: str, data: Any, shown: str | None = None) -> None:
 
 def _file_outputs(args, out: _Out) -> None:
     """``--json -`` is stdout, not a file: the file checks and staging leave it alone, and the
-    command's tables go to stderr so that stdout is the JSON alone."""
+    command's tables go to stderr so that stdout is the JSON alone. ``--save -`` and ``--g2o -``
+    are refused (they wrote a file named ``-``)."""
+    for option in ("save", "g2o"):  # a file named "-" was written, where "-" means stdout for --json
+        if getattr(args, option, None) == STDOUT:
+            raise MrslamError(
+                f"--{option} -: only --json writes to standard output; give a file name "
+                f"(./- for a file named -)"
+            )
     args.json_stdout = getattr(args, "json", None) == STDOUT
     if args.json_stdout:
         args.json = None
@@ -517,7 +540,7 @@ def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regiona
 
     try:
         sinks = viz.open_recording(spawn=want_spawn, save=save_to or save, connect=connect, serve=serve,
-                                   grpc_port=getattr(args, "grpc_port", 9876), web_port=_web_port(args))
+                                   grpc_port=_grpc_port(args), web_port=_web_port(args))
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
             raise _ViewerError(f"cannot open the viewer: {one_line(exc)}") from exc
@@ -801,15 +824,53 @@ def main(argv: Sequence[str] | None = None) -> int:
     0 on success, 1 when ``--verify`` found a mismatch, 2 for a usage, config or
     data error or a standard output that cannot be written (one line on stderr;
     ``--debug`` shows the traceback instead, with the same exit code), 130 after
-    Ctrl-C, 141 (quietly) when the reader of standard output went away
-    (``mrslam replay | head``). A bug's exception propagates.
+    Ctrl-C, 143 after SIGTERM (129 after SIGHUP; both unwind as Ctrl-C does, so no
+    partial output is left behind), 141 (quietly) when the reader of standard output
+    went away (``mrslam replay | head``). A bug's exception propagates.
 
     Examples
     --------
     >>> main(["replay", "synthetic", "--steps", "0"])
     2
     """
-    argv = list(sys.argv[1:] if argv is None else argv)
+    with _termination_as_interrupt():
+        return _main(list(sys.argv[1:] if argv is None else argv))
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP arrived: the command unwinds as after Ctrl-C (staged outputs are
+    removed, a submission in progress is undone), then exits 128 + the signal's number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _termination_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`_Terminated` (their default kills the
+    process at once, leaving ``.partial`` files behind). A signal that is ignored (``nohup``)
+    stays ignored; off the main thread, where Python cannot set handlers, nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum: int, frame: Any) -> None:
+        raise _Terminated(signum)
+
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None and signal.getsignal(sig) is not signal.SIG_IGN:
+            previous[sig] = signal.signal(sig, terminated)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _main(argv: list[str]) -> int:
     debug = "--debug" in argv
     args = None
     try:
@@ -837,10 +898,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say_input_failure(args, what, exc)
         return 2
     except KeyboardInterrupt as exc:
+        code = 128 + exc.signum if isinstance(exc, _Terminated) else 130
         if debug:
-            return _with_traceback(exc, 130)
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+            return _with_traceback(exc, code)
+        if isinstance(exc, _Terminated):
+            print(f"{PROG}: terminated ({signal.Signals(exc.signum).name})", file=sys.stderr)
+        else:
+            print(f"{PROG}: interrupted", file=sys.stderr)
+        return code
     except _StdoutFailed as exc:  # standard output full or closed (| head): not an input's fault
         _detach_stdout()
         if isinstance(exc.error, BrokenPipeError):

@@ -106,7 +106,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
-from .checks import is_finite_real, is_integer
+from .checks import is_finite_real, is_integer, is_real
 from .datasets.synthetic import MAX_ROBOTS, MAX_TREES, poses_problem
 from .errors import ConfigError
 
@@ -431,6 +431,13 @@ class ProtocolConfig:
 class FusionConfig:
     """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV).
 
+    Two graphs fuse once ``min_paired_nodes`` cross-graph pairs agree; until then
+    their pairs wait. Each new pair is tested against every waiting pair of the
+    same two graphs, and the agreeing ones pairwise, so the work of a submission
+    grows with the square of the waiting pairs: a ``min_paired_nodes`` that the
+    maps never reach makes submissions slow (seconds each past a few hundred
+    waiting pairs), while the default 2 fuses graphs at their first agreeing pairs.
+
     Examples
     --------
     >>> from mrslam.backend import chi2_quantile
@@ -605,13 +612,14 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
             return value
         raise _Invalid(key, f"expected a boolean, got {_type_name(value)} {value!r}")
     if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
+        if is_integer(value):  # a numpy integer from Python overrides too
+            value = int(value)
             if not -(2**63) <= value < 2**63:
                 raise _Invalid(key, f"expected a 64-bit integer, got one of {len(str(abs(value)))} digits")
             return value
         raise _Invalid(key, f"expected an integer, got {_type_name(value)} {value!r}")
     if tp is float:
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if is_real(value):  # numpy numbers and Fractions from Python overrides too
             try:
                 number = float(value)
             except OverflowError:
@@ -861,7 +869,11 @@ def load_config(path: str | os.PathLike, overrides: Mapping[str, Any] | None = N
     ConfigError
         If the file is missing, not UTF-8 or not TOML, or on an unknown section or key,
         a wrong type or an out-of-range value (the message names the file,
-        the section and the key, and lists the valid keys).
+        the section and the key, and lists the valid keys). A numpy integer or
+        float is taken where the setting is an integer or a number.
+    TypeError
+        ``path`` is not a file name, or ``overrides`` is not a mapping (for
+        ``"key=value"`` text, see :func:`parse_override`).
 
     Examples
     --------
@@ -871,6 +883,8 @@ def load_config(path: str | os.PathLike, overrides: Mapping[str, Any] | None = N
     >>> load_config(default_config_path("synthetic"), {"data.synthetic.robots": 2}).data.synthetic.robots
     2
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"load_config: path must be a file name (str or path-like), got {type(path).__name__}")
     return _load(Path(path), overrides, str(path))
 
 
@@ -890,6 +904,11 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     source, hint = shown, None
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise TypeError(
+            f"{shown}: overrides must be a mapping of dotted key -> value such as "
+            f"{{'regional.hops': 3}}, got {type(overrides).__name__} (parse_override reads 'key=value' text)"
+        )
     if overrides:
         many, one = _OVERRIDE_WORDS.get()
         overrides = dict(overrides)

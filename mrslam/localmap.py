@@ -60,7 +60,9 @@ class LocalMap:
     tree_ids : numpy.ndarray, shape (k,), int
         Data-set ids of the trees (known data association).
     trajectory : numpy.ndarray, shape (p, 3)
-        The segment's poses (x, y, theta) in this map's frame; row 0 is the origin.
+        The segment's poses (x, y, theta) in this map's frame; row 0 is the origin
+        (:meth:`MapManager.submit <mrslam.manager.MapManager.submit>` refuses one
+        more than 1e-3 m or rad from it).
     distance : float
         Distance travelled in the segment, metres.
     pose_ids : tuple[int, int]

@@ -56,6 +56,7 @@ from .backend.alignment import align_trees
 from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
+from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import apart, is_finite_real, is_integer, robot_numbers
 from .config import (
@@ -87,6 +88,8 @@ MAX_COORDINATE = 1e6
 #: one read back by ``Pose2.deserialize`` can hold any pair, and one of (0, 0) or (1e200, 1e200)
 #: made every later map of its robot unsolvable.
 ROTATION_TOL = 1e-6
+#: How far (m, rad) a submitted trajectory's row 0 may lie from the origin it must be.
+_ORIGIN_TOL = 1e-3
 #: How many regional iSAM2 problems :meth:`MapManager.regional_map` keeps (least recently used dropped).
 REGION_CACHE_SIZE = 32
 
@@ -698,6 +701,12 @@ class MapManager:
             raise SubmitError(f"{where}: trajectory is not finite (first row {i}: {traj[i].tolist()})")
         if float(np.abs(traj[:, :2]).max()) > MAX_COORDINATE:
             raise SubmitError(f"{where}: a trajectory pose lies more than {MAX_COORDINATE:.0e} m from the map's reference")
+        first = (float(traj[0, 0]), float(traj[0, 1]), float(wrap_angle(traj[0, 2])))
+        if max(abs(v) for v in first) > _ORIGIN_TOL:  # the map's frame is its first pose
+            raise SubmitError(
+                f"{where}: trajectory row 0 must be the map's reference, the origin (0, 0, 0) within "
+                f"{_ORIGIN_TOL:g}; got {traj[0].tolist()} (poses in another frame?)"
+            )
         d = m.distance
         try:
             ok = not isinstance(d, (bool, np.bool_)) and isinstance(d, (int, float, np.integer, np.floating)) \
@@ -741,7 +750,8 @@ class MapManager:
             unknown robot, repeated or out-of-order index, non-finite or
             implausible (beyond ``MAX_COORDINATE``) transform or trees, a
             ``to_next`` that is no rigid motion (its rotation's norm off 1 by
-            more than ``ROTATION_TOL``), negative tree ids, ``pose_ids`` not
+            more than ``ROTATION_TOL``), a trajectory whose row 0 is not the
+            origin, negative tree ids, ``pose_ids`` not
             two integers, covariance not symmetric positive definite or
             ill-conditioned (:func:`mrslam.backend.factors.check_conditioning`);
             or any failure while the map is being added, named in the
@@ -840,7 +850,11 @@ class MapManager:
         matches) feeds the manager. A rejected or pending proposal leaves the
         map unchanged (a pending cross-graph pair is remembered).
         Whether an accepted same-graph match fuses the maps or becomes a loop
-        closure follows ``fuse_overlap``, as for overlap candidates.
+        closure follows ``fuse_overlap``, as for overlap candidates. Each
+        accepted proposal is a new measurement: its factor is added beside
+        those already on the edge, so proposing one match twice counts its
+        information twice (the manager cannot tell a repeat from a second,
+        independent match of the same pair).
 
         Raises :class:`~mrslam.errors.UnknownKeyError` (a ``KeyError``) for a key that
         was not submitted or is no map key (a ``MapKey`` of bool or float fields),

@@ -316,7 +316,7 @@ class RegionalMap:
     center : Hashable
         The centre node.
     nodes : tuple[Hashable, ...]
-        Basis nodes in the region.
+        Basis nodes in the region, in map-key order (r1:2 before r1:13).
     poses : Mapping[Hashable, gtsam.Pose2]
         Map references solved in the region, in the frame of the centre's graph.
     landmarks : Mapping[int, numpy.ndarray]

@@ -267,6 +267,22 @@ def test_backend_expmap_has_no_cancellation_near_zero_rotation(w):
     assert got[0] == pytest.approx(-3.0 * w / 2.0, rel=1e-6 if w < 1e-3 else 1e-1)
 
 
+def test_region_nodes_and_edges_come_in_map_key_order():
+    # a user's report: RegionalMap.nodes read r1:1, r1:13, r1:16, r1:2 (sorted as text)
+    from mrslam.keys import MapKey
+
+    keys = [MapKey(1, i) for i in (0, 2, 13, 1)] + [MapKey(2, 0)]
+    g = nx.path_graph(keys)
+    nx.set_edge_attributes(g, "branch", "kind")
+    r = select_region(g, [], MapKey(1, 2), set(keys))
+    assert [str(k) for k in r.nodes] == ["r1:0", "r1:1", "r1:2", "r1:13", "r2:0"]
+    assert r.edges == tuple(sorted(r.edges))
+    # keys of no common order keep a stable order (by repr), as before
+    g = nx.path_graph([1, "a", (2, 3)])
+    nx.set_edge_attributes(g, "branch", "kind")
+    assert select_region(g, [], 1, {1, "a", (2, 3)}).nodes == ("a", (2, 3), 1)
+
+
 def test_region_radius_includes_the_nodes_exactly_at_it():
     # mutant (a mutation run): `<=` became `<`; only a CLI test of radius 0 noticed
     g = nx.path_graph(6)

@@ -235,6 +235,61 @@ def test_interrupt_still_interrupts(monkeypatch, capsys):
     assert "interrupted" in capsys.readouterr().err
 
 
+def test_sigterm_unwinds_like_ctrl_c_and_leaves_no_partial_file(tmp_path, monkeypatch, capsys):
+    # a user's report: `timeout 5 mrslam replay ... --json out/run.json --save out/run.rrd` left
+    # .mrslam-*.rrd.partial and .json.partial files in out/ (SIGTERM killed it on the spot)
+    import signal
+
+    import mrslam.cli as cli
+
+    seen = []
+
+    def terminated(*args, **kwargs):
+        seen.extend(p.name for p in tmp_path.iterdir())  # the staged outputs exist by now
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("SIGTERM did not interrupt the replay")
+
+    def unhandled(signum, frame):  # what the test process gets if main() does not take SIGTERM
+        raise RuntimeError("main() left SIGTERM to its caller")
+
+    before = signal.signal(signal.SIGTERM, unhandled)
+    try:
+        monkeypatch.setattr(cli, "_run_replay", terminated)
+        argv = ["replay", "synthetic", "--viewer", "none", "-q", "--json", str(tmp_path / "run.json")]
+        assert main(argv + ["--g2o", str(tmp_path / "run.g2o")]) == 143
+        assert signal.getsignal(signal.SIGTERM) is unhandled  # the handler is the caller's again
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    assert capsys.readouterr().err == "mrslam: terminated (SIGTERM)\n"
+    assert any(name.endswith(".json.partial") for name in seen), seen
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_in_a_real_run_exits_143_and_cleans_up(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mrslam", "replay", "synthetic_large", "--viewer", "none", "-q",
+         "--json", str(out / "run.json"), "--save", str(out / "run.rrd")],
+        cwd=tmp_path, env=_ENV, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.name.endswith(".rrd.partial") for p in out.iterdir()):  # the run has started
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1] == "mrslam: terminated (SIGTERM)"
+    assert list(out.iterdir()) == []
+
+
 @pytest.mark.parametrize("opt", ["--json", "--save", "--g2o"])
 def test_outputs_that_are_directories_are_refused_before_the_replay(tmp_path, monkeypatch, capsys, opt):
     import mrslam.cli as cli
@@ -1109,6 +1164,32 @@ def test_web_port_without_serve_is_refused(capsys):
     assert main(["replay", "--web-port", "9091", "--steps", "1", "--quiet"]) == 2
     assert capsys.readouterr().err == ("mrslam: error: --web-port 9091: only --serve runs a web viewer; add --serve, "
                                        "or leave it out\n")
+
+
+def test_grpc_port_where_nothing_listens_on_it_is_refused(capsys):
+    # a user's report: --grpc-port was taken and ignored without --serve or a spawned viewer,
+    # where --web-port was refused
+    assert main(["replay", "--viewer", "none", "--grpc-port", "35253", "--steps", "1", "--quiet"]) == 2
+    assert capsys.readouterr().err == ("mrslam: error: --grpc-port 35253: only --serve or a spawned viewer listens "
+                                       "on it (here --viewer none); leave it out\n")
+    argv = ["replay", "--connect", "rerun+http://127.0.0.1:9/proxy", "--grpc-port", "35253", "--steps", "1", "-q"]
+    assert main(argv) == 2  # auto does not spawn beside --connect
+    assert "(here --viewer auto with --connect); leave it out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option", ["--g2o", "--save"])
+def test_dash_is_standard_output_for_json_only(tmp_path, monkeypatch, capsys, option):
+    # a user's report: --g2o - and --save - wrote a file named "-" (--json - is stdout)
+    monkeypatch.chdir(tmp_path)
+    assert main(["replay", "synthetic", "--steps", "1", "--viewer", "none", "-q", option, "-"]) == 2
+    assert capsys.readouterr().err == (f"mrslam: error: {option} -: only --json writes to standard output; "
+                                       "give a file name (./- for a file named -)\n")
+    if option == "--save":
+        assert main(["region", "synthetic", "--center", "r1:1", "-q", "--save", "-"]) == 2
+        assert "--save -: only --json" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    assert main(["replay", "synthetic", "--steps", "1", "--viewer", "none", "-q", option, "./-"]) == 0
+    assert (tmp_path / "-").stat().st_size > 0
 
 
 def test_set_overrides_a_setting_for_one_run(tmp_path):

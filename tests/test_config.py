@@ -505,6 +505,28 @@ def test_a_synthetic_config_gets_the_parks_defaults_where_it_says_nothing(tmp_pa
         config_from_dict({"data": {"source": "synthetic"}, "local_maps": 3})
 
 
+def test_python_overrides_take_numpy_numbers_and_must_be_a_mapping():
+    # a user's report: regional.hops=np.int64(3) was refused ("expected an integer, got int64")
+    # while np.float64 passed and the manager takes both; a str of overrides, or load_config(None),
+    # was a raw ValueError / TypeError from deep inside
+    import numpy as np
+    from fractions import Fraction
+
+    cfg = default_config("synthetic", {"regional.hops": np.int64(3), "fusion.confidence": np.float32(0.5),
+                                       "fusion.min_shared_ratio": Fraction(1, 4)})
+    assert type(cfg.regional.hops) is int and cfg.regional.hops == 3
+    assert type(cfg.fusion.confidence) is float and cfg.fusion.confidence == 0.5
+    assert cfg.fusion.min_shared_ratio == 0.25
+    for bad in (np.float64(3.0), np.bool_(True), True):
+        with pytest.raises(ConfigError, match=r"\[regional\]: hops: expected an integer"):
+            default_config("synthetic", {"regional.hops": bad})
+    for overrides in ("regional.hops=3", [("regional.hops", 3)]):
+        with pytest.raises(TypeError, match=r"^synthetic: overrides must be a mapping of dotted key -> value"):
+            default_config("synthetic", overrides)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"^load_config: path must be a file name \(str or path-like\), got NoneType$"):
+        load_config(None)  # type: ignore[arg-type]
+
+
 def test_switching_data_source_by_override_says_to_start_from_the_other_config(tmp_path, capsys):
     # the last session's note: --set data.source=synthetic on the Victoria Park file failed on
     # that file's six maps_per_robot counts with no word on why they were there

@@ -151,6 +151,9 @@ def _bad_inputs(stream, mgr):
         "bool key": (dataclasses.replace(nxt, key=MapKey(bool(nxt.robot == 1) or nxt.robot, float(nxt.index))),
                      "key fields must be integers"),
         "far trajectory": (dataclasses.replace(nxt, trajectory=np.full((2, 3), 1e300)), r"trajectory pose lies more than 1e\+06 m"),
+        # a user's report: a trajectory in another frame (row 0 not the origin) was taken
+        "shifted trajectory": (dataclasses.replace(nxt, trajectory=np.asarray(nxt.trajectory) + 5.0),
+                               r"trajectory row 0 must be the map's reference, the origin \(0, 0, 0\) within 0\.001; got \[5\.0"),
     }
 
 
@@ -162,6 +165,7 @@ BAD_SUBMISSIONS = [
     "nan trajectory", "flat trajectory", "nan distance", "text distance", "huge distance",
     "complex trajectory", "complex trees", "complex covariance", "complex tree covariances",
     "text covariance", "bool covariance", "bool key", "far trajectory", "pose-like to_next",
+    "shifted trajectory",
 ]
 
 

@@ -18,7 +18,7 @@ for comparison).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Hashable, Iterable, Sequence
+from typing import Any, Callable, Hashable, Iterable, Sequence
 
 import networkx as nx
 
@@ -180,9 +180,19 @@ def select_region(
     sub.add_node(center)
     sub.add_edges_from(chosen)
     keep = nx.node_connected_component(sub, center)
-    kept_edges = tuple(sorted((e for e in chosen if e[0] in keep), key=repr))
+    kept_edges = _ordered(e for e in chosen if e[0] in keep)
     kept_cycles = tuple(c for c in used if c[0] in keep)
-    return Region(center=center, nodes=tuple(sorted(keep, key=repr)), edges=kept_edges, cycles=kept_cycles)
+    return Region(center=center, nodes=_ordered(keep), edges=kept_edges, cycles=kept_cycles)
+
+
+def _ordered(items: Iterable[Any]) -> tuple[Any, ...]:
+    """``items`` sorted in their own order (map keys: r1:2 before r1:13), by ``repr`` when
+    they have none (keys of mixed types)."""
+    items = list(items)
+    try:
+        return tuple(sorted(items))
+    except TypeError:
+        return tuple(sorted(items, key=repr))
 
 
 def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
