@@ -14,6 +14,7 @@ __all__ = [
     "DataError",
     "GraphError",
     "UnknownKeyError",
+    "IncompleteUpdateError",
     "SubmitError",
 ]
 
@@ -91,6 +92,24 @@ class UnknownKeyError(MrslamError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its argument; keep the message readable
         return str(self.args[0]) if self.args else ""
+
+
+class IncompleteUpdateError(MrslamError, RuntimeError):
+    """A :class:`~mrslam.mcb.CycleBasis` update stopped part-way (Ctrl-C, a timeout's exception):
+    the basis is inconsistent and refuses every later call.
+
+    Restore a ``copy()`` taken before the update (the manager does so itself), or rebuild it.
+
+    Examples
+    --------
+    >>> from mrslam.mcb import CycleBasis
+    >>> b = CycleBasis(); b.add_node(0); b.add_node(1, parent=0, weight=1.0)
+    >>> b._broken = "add_edge(0, 1) stopped part-way (KeyboardInterrupt)"  # what an interrupt leaves
+    >>> b.weight()
+    Traceback (most recent call last):
+    ...
+    mrslam.errors.IncompleteUpdateError: CycleBasis.weight: add_edge(0, 1) stopped part-way (KeyboardInterrupt), so the basis is inconsistent; restore a copy() taken before the update, or rebuild it
+    """
 
 
 class SubmitError(MrslamError, ValueError):

@@ -149,6 +149,8 @@ def test_regression_weight_increase_theta_graph():
     assert paper.weight() == pytest.approx(3.0 + 4.0)
     paper.fuse("x1", "x2", weights={"p": 5.0, "q": 5.0})
     paper.check()
+    with pytest.raises(AssertionError, match=r"weighs 25\.0, a minimum one 17\.0"):
+        paper.check(minimum=True)  # the invariants hold; minimality is the batch comparison's
     G = paper.graph()
     assert sum(c.weight for c in depina(G)) == pytest.approx(17.0)
     assert paper.weight() == pytest.approx(25.0)  # not minimum: the case the issue asks to keep
@@ -312,6 +314,14 @@ def test_depina_on_slam_graph_and_errors():
     ok = nx.cycle_graph(3)
     nx.set_edge_attributes(ok, np.float32(1.5), "weight")
     assert [c.weight for c in depina(ok)] == [4.5]
+    # a user's report: weight="w" on a graph without it said "non-numeric weight None", and a
+    # list for the graph was an AttributeError from inside
+    with pytest.raises(ValueError, match=r"^edge \(0, 1\) has no 'w' attribute \(its attributes: \['weight'\]\)$"):
+        depina(ok, weight="w")
+    with pytest.raises(TypeError, match=r"^depina needs a networkx.Graph, got list$"):
+        depina([(0, 1), (1, 2), (2, 0)])  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"^depina: weight is the name of an edge attribute, got int 1$"):
+        depina(ok, weight=1)  # type: ignore[arg-type]
 
 
 def strip_basis(length: int, seed: int = 0) -> CycleBasis:
@@ -556,3 +566,123 @@ def test_the_exact_total_keeps_the_small_terms_a_float_sum_loses():
     for x in (1e16, 1.0, -1e16):
         s.add(x)
     assert s.value() == 1.0
+
+
+# ------------------------------------------------- interrupted updates, copies, check()
+def _interrupted(monkeypatch, basis: CycleBasis, call) -> None:
+    """Run ``call(basis)`` with an interrupt where a Ctrl-C can land: inside the repair."""
+
+    def interrupt(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(CycleBasis, "_repair", interrupt)
+        with pytest.raises(KeyboardInterrupt):
+            call(basis)
+
+
+def _theta_with_tail() -> CycleBasis:
+    b = theta_basis()
+    for i, parent in enumerate(["q"] + list(range(9))):
+        b.add_node(i, parent=parent, weight=1.0)
+    return b
+
+
+def test_an_interrupted_update_refuses_every_later_call(monkeypatch):
+    # a user's report: a fuse interrupted after the weights changed left cycles weighing 12
+    # and 13 reported as 3 and 4; check() passed, and later calls went on from that state
+    from mrslam.errors import IncompleteUpdateError
+
+    b = _theta_with_tail()
+    b.add_node("Z")
+    before = b.copy()
+    _interrupted(monkeypatch, b, lambda b: b.fuse("x1", "Z", weights={"p": 5.0, "x2": 5.0}))
+    message = r"fuse\('x1', 'Z'\) stopped part-way \(KeyboardInterrupt\), so the basis is inconsistent"
+    for read in (b.weight, b.cycles, b.graph, b.chords, b.copy, lambda: len(b), lambda: "p" in b,
+                 lambda: b.root("p"), lambda: b.add_edge(9, 5, 1.0), lambda: b.add_node("new")):
+        with pytest.raises(IncompleteUpdateError, match=message):
+            read()
+    with pytest.raises(AssertionError, match=r"stopped part-way \(KeyboardInterrupt\): the basis is inconsistent"):
+        b.check()
+    # the copy taken before is untouched and goes on as a minimum basis
+    before.fuse("x1", "Z", weights={"p": 5.0, "x2": 5.0})
+    before.check(minimum=True)
+    assert_minimum_basis(before, oracle="networkx")
+    # so does an add_edge or add_node stopped part-way
+    for call in (lambda b: b.add_edge(0, 9, 2.0), ):
+        c = _theta_with_tail()
+        _interrupted(monkeypatch, c, call)
+        with pytest.raises(IncompleteUpdateError, match=r"add_edge\(0, 9\) stopped part-way"):
+            c.weight()
+
+
+def test_a_manager_rolls_an_interrupted_update_back(monkeypatch):
+    # the manager restores its copy into the same object: the flag must not survive that
+    from mrslam.keys import MapKey
+    from mrslam.runner import demo_run
+
+    manager, _ = demo_run()
+    basis = manager.basis
+    weight, cycles = basis.weight(), [c.edge_set() for c in basis.cycles()]
+
+    def interrupt(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(CycleBasis, "_repair", interrupt)
+        with pytest.raises(KeyboardInterrupt):
+            with manager._transaction():
+                basis.fuse(MapKey(1, 0), MapKey(1, 2))
+    assert manager.basis is basis and basis.weight() == weight
+    assert [c.edge_set() for c in basis.cycles()] == cycles
+    basis.check(minimum=True)
+
+
+def test_copy_copy_is_an_independent_copy():
+    # a user's report: copy.copy shared the tables; the original then held the copy's
+    # hexagon, and one more call on it reused an edge id ("edge 0-5 corrupt")
+    import copy
+
+    b = CycleBasis()
+    chain(b, list(range(6)), [1.0] * 5)
+    s = copy.copy(b)
+    s.add_edge(0, 5, 1.0)
+    assert b.cycles() == [] and len(s.cycles()) == 1
+    b.add_edge(0, 3, 1.0)
+    b.check(minimum=True)
+    s.check(minimum=True)
+    assert [c.weight for c in b.cycles()] == [4.0] and [c.weight for c in s.cycles()] == [6.0]
+
+
+def test_check_sees_a_stale_cycle_weight_and_a_missing_cycle_object():
+    import dataclasses
+
+    b = CycleBasis()
+    chain(b, list(range(6)), [1.0] * 5)
+    b.add_edge(0, 5, 1.0)
+    (c,) = b._cobj
+    good = b._cobj[c]
+    b._cobj[c] = dataclasses.replace(good, weight=3.0)  # the edges sum to 6
+    with pytest.raises(AssertionError, match="Cycle weight stale"):
+        b.check()
+    del b._cobj[c]
+    with pytest.raises(AssertionError, match="cycle object missing"):  # was a KeyError
+        b.check()
+    b._cobj[c] = good
+    b.check(minimum=True)
+
+
+
+def test_cycles_compare_as_edge_sets_so_two_bases_compare_as_sets():
+    # a user's report: on a 300-node walk the basis and depina had 90 equal edge sets but
+    # only 42 equal Cycle objects (another start node or direction), so set(...) == set(...)
+    # was False for identical bases
+    from mrslam.mcb.random_graphs import build_incrementally, slam_graph
+
+    b = build_incrementally(slam_graph(300, seed=3))
+    ours, batch = b.cycles(), depina(b.graph())
+    assert set(ours) == set(batch) and len(set(ours)) == len(ours) == len(batch)
+    assert sum(c.nodes != d.nodes for c, d in zip(sorted(ours, key=hash), sorted(batch, key=hash))) > 0
+    c = ours[0]
+    flipped = Cycle(c.nodes[::-1], tuple((y, x) for x, y in c.edges[::-1]), c.weight)
+    assert flipped == c and hash(flipped) == hash(c) and flipped != ours[1]

@@ -29,6 +29,15 @@ def engine() -> float:
     basis.add_edge(0, 2, 2.0)
     new_weights: dict[int, float] = {0: 1.0}
     survivor = basis.fuse(1, 2, weights=new_weights)
+    # any real number is a weight at run time; so it is in the hints (numpy, Fraction)
+    from fractions import Fraction
+
+    basis.add_node(3, parent=0, weight=np.int64(2))
+    basis.add_node(4, parent=3, weight=Fraction(1, 3))
+    basis.add_edge(4, 0, np.float32(1.5))
+    numpy_weights: dict[int, np.float64] = {0: np.float64(0.5)}
+    basis.fuse(3, 4, weights=numpy_weights)
+    basis.check(minimum=True)
     cycles: list[Cycle] = basis.cycles()
     graph: nx.Graph = basis.graph()
     batch: list[Cycle] = depina(graph)

@@ -76,15 +76,17 @@ so the ints stay short); ``&`` and ``int.bit_count`` give inner products.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import heapq
 import math
 import numbers
-from typing import Any, Hashable, Iterable, Iterator, Mapping
+from typing import Any, Callable, Hashable, Iterable, Iterator, Mapping, SupportsFloat, TypeVar
 
 import networkx as nx
 import numpy as np
 
-from ..errors import GraphError, UnknownKeyError
+from ..errors import GraphError, IncompleteUpdateError, UnknownKeyError
 from ._search import MAX_WEIGHT, REL_TOL, bits, decompose, lightest_odd_loop, mask_of, min_odd_cycle
 from .cycle import Cycle, cycle_from_edges
 
@@ -157,6 +159,25 @@ def _valid_weight(w: Any, what: str) -> float:
     return x
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _usable(fn: _F) -> _F:
+    """``fn`` refuses to run on a basis an update left part-way (:class:`IncompleteUpdateError`)."""
+
+    @functools.wraps(fn)
+    def guarded(self: "CycleBasis", *args: Any, **kwargs: Any) -> Any:
+        broken = self.__dict__.get("_broken")
+        if broken is not None:
+            raise IncompleteUpdateError(
+                f"CycleBasis.{fn.__name__}: {broken}, so the basis is inconsistent; "
+                "restore a copy() taken before the update, or rebuild it"
+            )
+        return fn(self, *args, **kwargs)
+
+    return guarded  # type: ignore[return-value]
+
+
 class CycleBasis:
     """Minimum cycle basis of a forest of map graphs, updated incrementally.
 
@@ -194,7 +215,19 @@ class CycleBasis:
     around the changed node plus one bounded odd-cycle search per witness that
     can change; on SLAM graphs whose basis cycles are short that work is local
     (see ``stats`` and ``scripts/bench_mcb.py``). Fusions also shift the depths
-    of the swapped or contracted subtree, O(size of that subtree).
+    of the swapped or contracted subtree, O(size of that subtree); a fusion of
+    two graphs re-hangs the absorbed graph, O(its size).
+
+    A call refused for its arguments changes nothing. An update that stops
+    part-way (an exception from inside, such as ``KeyboardInterrupt``) is not
+    undone: the basis then refuses every call with
+    :class:`~mrslam.errors.IncompleteUpdateError` (``check()`` with
+    ``AssertionError``); take a ``copy()`` first where an update may be
+    interrupted (:class:`~mrslam.manager.MapManager` does).
+
+    ``stats`` counts the local work of the last call (reset by each): nodes
+    settled by the searches (``settled``, ``filter_settled``), cycles
+    re-examined, witnesses updated, cycles replaced.
     """
 
     def __init__(self) -> None:
@@ -236,29 +269,52 @@ class CycleBasis:
         self._dirty: set[int] = set()
         self._touched: set[int] = set()  # witnesses toggled by this operation
         self._sparse_len: dict[int, int] = {}  # witness size after its last dual-path search
+        # what stopped part-way, once an update raised after it began changing the tables
+        self._broken: str | None = None
+
+    def __copy__(self) -> "CycleBasis":
+        """``copy.copy`` is :meth:`copy` (a shallow copy would share the tables, then corrupt them)."""
+        return self.copy()
+
+    @contextlib.contextmanager
+    def _updating(self, what: Callable[[], str]) -> Iterator[None]:
+        """Mark the basis broken if the block raises: its tables may be half changed."""
+        try:
+            yield
+        except BaseException as exc:
+            self._broken = f"{what()} stopped part-way ({type(exc).__name__})"
+            raise
 
     # ------------------------------------------------------------------ reads
+    @_usable
     def __contains__(self, key: Hashable) -> bool:
+        """Whether ``key`` is a node."""
         return key in self._adj
 
+    @_usable
     def __len__(self) -> int:
+        """The number of nodes."""
         return len(self._adj)
 
+    @_usable
     def nodes(self) -> list[Hashable]:
         """All nodes, in insertion order."""
         return list(self._adj)
 
+    @_usable
     def cycles(self, root: Hashable | None = None) -> list[Cycle]:
-        """The basis cycles (of one graph if ``root`` is given), lightest first."""
+        """The basis cycles (of one graph if ``root``, its root or any of its nodes, is given), lightest first."""
         cids = self._cids(root)
         return [self._cobj[c] for c in cids]
 
+    @_usable
     def weight(self, root: Hashable | None = None) -> float:
-        """Total weight of the basis (of one graph if ``root`` is given)."""
+        """Total weight of the basis (of one graph if ``root``, its root or any of its nodes, is given)."""
         if root is None:
             return self._total.value()
         return math.fsum(self._cw[c] for c in self._cids(root))
 
+    @_usable
     def graph(self) -> nx.Graph:
         """The map graph as a new ``networkx.Graph`` (attributes ``weight``, ``kind``)."""
         G = nx.Graph()
@@ -267,40 +323,48 @@ class CycleBasis:
             G.add_edge(u, v, weight=self._w[e], kind="branch" if e in self._branches else "chord")
         return G
 
+    @_usable
     def chords(self) -> list[tuple[Hashable, Hashable]]:
         """Chord edges ``(u, v)``."""
         return [self._ends[e] for e in sorted(self._ends) if e not in self._branches]
 
+    @_usable
     def root(self, key: Hashable) -> Hashable:
         """Root (first map, kept through graph fusions) of the graph holding ``key``."""
         self._need(key)
         return self._graphs[self._gid[key]]["root"]
 
+    @_usable
     def parent(self, key: Hashable) -> Hashable | None:
         """Parent of ``key`` in its graph's spanning tree (``None`` for a root)."""
         self._need(key)
         return self._parent[key]
 
+    @_usable
     def depth(self, key: Hashable) -> int:
         """Number of branches between ``key`` and its root."""
         self._need(key)
         return self._depth[key]
 
+    @_usable
     def graphs(self) -> list[Hashable]:
         """Roots of the graphs, highest priority first."""
         gs = sorted(self._graphs.values(), key=lambda g: g["rank"])
         return [g["root"] for g in gs]
 
+    @_usable
     def members(self, root: Hashable) -> set[Hashable]:
-        """Nodes of the graph whose root is ``root``."""
+        """Nodes of the graph of ``root`` (its root or any of its nodes)."""
         self._need(root)
         return set(self._graphs[self._gid[root]]["nodes"])
 
+    @_usable
     def neighbors(self, key: Hashable) -> list[Hashable]:
         """Nodes adjacent to ``key``."""
         self._need(key)
         return list(self._adj[key])
 
+    @_usable
     def edge_weight(self, u: Hashable, v: Hashable) -> float:
         """Weight of the edge ``u``-``v`` (KeyError if there is none)."""
         self._need(u)
@@ -309,11 +373,13 @@ class CycleBasis:
             raise UnknownKeyError(f"no edge between {u!r} and {v!r}")
         return self._w[self._adj[u][v]]
 
+    @_usable
     def edge_kind(self, u: Hashable, v: Hashable) -> str:
         """``"branch"`` or ``"chord"`` for the edge ``u``-``v``."""
         self.edge_weight(u, v)
         return "branch" if self._adj[u][v] in self._branches else "chord"
 
+    @_usable
     def matrices(self, root: Hashable | None = None) -> tuple[list[tuple], np.ndarray, np.ndarray]:
         """The paper's representation: chords ``Ch`` and the N x N matrices C and S.
 
@@ -340,6 +406,7 @@ class CycleBasis:
                 S[i, j] = sum(1 for e in self._S[c] if (fc >> e) & 1) & 1
         return [self._ends[e] for e in chord_ids], C, S
 
+    @_usable
     def copy(self) -> "CycleBasis":
         """An independent copy (for what-if updates and undo); O(n + m + N).
 
@@ -356,15 +423,17 @@ class CycleBasis:
             d[k] = v
         d["_graphs"] = {g: {**info, "nodes": set(info["nodes"])} for g, info in self._graphs.items()}
         d["_ball"] = None  # per-operation scratch
+        d["_broken"] = None  # (a broken basis refuses copy()); set even for one unpickled from before the flag
         return new
 
     # ------------------------------------------------------------- mutations
+    @_usable
     def add_node(
         self,
         key: Hashable,
         parent: Hashable | None = None,
-        weight: float | None = None,
-        priority: float | None = None,
+        weight: SupportsFloat | None = None,
+        priority: SupportsFloat | None = None,
     ) -> None:
         """Add a local map.
 
@@ -404,16 +473,17 @@ class CycleBasis:
                 pr = _as_float(priority, f"add_node({key!r})", "priority")
                 if not math.isfinite(pr):
                     raise GraphError(f"add_node({key!r}): priority must be finite, got {priority!r}")
-            self._reset_stats()
-            seq = self._next_gid
-            self._next_gid += 1
-            rank = (pr if priority is not None else float(seq), seq)
-            self._graphs[seq] = {"root": key, "rank": rank, "nodes": {key}}
-            self._adj[key] = {}
-            self._parent[key] = None
-            self._children[key] = set()
-            self._depth[key] = 0
-            self._gid[key] = seq
+            with self._updating(lambda: f"add_node({key!r})"):
+                self._reset_stats()
+                seq = self._next_gid
+                self._next_gid += 1
+                rank = (pr if priority is not None else float(seq), seq)
+                self._graphs[seq] = {"root": key, "rank": rank, "nodes": {key}}
+                self._adj[key] = {}
+                self._parent[key] = None
+                self._children[key] = set()
+                self._depth[key] = 0
+                self._gid[key] = seq
             return
         self._need(parent)
         if weight is None:
@@ -421,19 +491,21 @@ class CycleBasis:
         if priority is not None:
             raise GraphError(f"add_node({key!r}): priority applies to a new graph (no parent) only")
         w = _valid_weight(weight, f"add_node({key!r}, parent={parent!r})")
-        self._reset_stats()
-        g = self._gid[parent]
-        self._adj[key] = {}
-        self._parent[key] = parent
-        self._children[key] = set()
-        self._children[parent].add(key)
-        self._depth[key] = self._depth[parent] + 1
-        self._gid[key] = g
-        self._graphs[g]["nodes"].add(key)
-        e = self._new_edge(parent, key, w)
-        self._branches.add(e)
+        with self._updating(lambda: f"add_node({key!r}, parent={parent!r})"):
+            self._reset_stats()
+            g = self._gid[parent]
+            self._adj[key] = {}
+            self._parent[key] = parent
+            self._children[key] = set()
+            self._children[parent].add(key)
+            self._depth[key] = self._depth[parent] + 1
+            self._gid[key] = g
+            self._graphs[g]["nodes"].add(key)
+            e = self._new_edge(parent, key, w)
+            self._branches.add(e)
 
-    def add_edge(self, u: Hashable, v: Hashable, weight: float) -> None:
+    @_usable
+    def add_edge(self, u: Hashable, v: Hashable, weight: SupportsFloat) -> None:
         """Add a loop closure: a chord ``u``-``v`` between two nodes of one graph.
 
         The new cycle space dimension is N + 1; the basis gains the lightest
@@ -460,13 +532,15 @@ class CycleBasis:
         if v in self._adj[u]:
             raise GraphError(f"add_edge: {u!r} and {v!r} are already adjacent")
         w = _valid_weight(weight, f"add_edge({u!r}, {v!r})")
-        self._begin()
-        e = self._new_edge(u, v, w)
-        self._add_cycle_for_chord(e, u)
-        self._repair(u, new_cycles=True)
-        self._end()
+        with self._updating(lambda: f"add_edge({u!r}, {v!r})"):
+            self._begin()
+            e = self._new_edge(u, v, w)
+            self._add_cycle_for_chord(e, u)
+            self._repair(u, new_cycles=True)
+            self._end()
 
-    def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Any, float] | None = None) -> Hashable:
+    @_usable
+    def fuse(self, u: Hashable, v: Hashable, weights: Mapping[Any, SupportsFloat] | None = None) -> Hashable:
         """Fuse local maps ``u`` and ``v`` into one node and return the survivor.
 
         Same graph: the paper's steps III-A..F (chord, edge swap with the branch
@@ -511,16 +585,17 @@ class CycleBasis:
                         f"fuse({u!r}, {v!r}): weights names {x!r}, which is not adjacent to the fused node"
                     )
                 new_w[x] = _valid_weight(wx, f"fuse({u!r}, {v!r}) weight to {x!r}")
-        self._begin()
-        if self._gid[u] == self._gid[v]:
-            survivor = self._fuse_same(u, v, new_w)
-        else:
-            survivor = self._fuse_graphs(u, v, new_w)
-        self._end()
+        with self._updating(lambda: f"fuse({u!r}, {v!r})"):
+            self._begin()
+            if self._gid[u] == self._gid[v]:
+                survivor = self._fuse_same(u, v, new_w)
+            else:
+                survivor = self._fuse_graphs(u, v, new_w)
+            self._end()
         return survivor
 
     # ------------------------------------------------------------ invariants
-    def check(self) -> None:
+    def check(self, minimum: bool = False) -> None:
         """Raise ``AssertionError`` if an invariant is broken.
 
         Checks: the trees span their graphs (parent links are branches, depths
@@ -528,8 +603,14 @@ class CycleBasis:
         a simple cycle of the graph with the stored weight; N = m - n + c;
         ``<S_j, C_k> = 0`` for ``k != j`` and ``<S_j, C_j> = 1`` (so in particular
         the paper's ``k < j`` conditions); the chord-coordinate matrices of
-        :meth:`matrices` satisfy ``S.T C = I``; the indexes agree with the vectors.
+        :meth:`matrices` satisfy ``S.T C = I`` (up to 400 cycles: it builds them
+        densely); the indexes agree with the vectors. With ``minimum=True`` also
+        that the total weight of each graph's basis is that of :func:`~mrslam.mcb.depina`
+        on the same graph (a batch computation: the test of minimality).
+        A basis an update left part-way fails at once.
         """
+        broken = self.__dict__.get("_broken")
+        _require(broken is None, f"{broken}: the basis is inconsistent")
         n = len(self._adj)
         m = len(self._ends)
         _require(len(self._branches) == n - len(self._graphs), "branch count != n - graphs")
@@ -557,6 +638,7 @@ class CycleBasis:
         for c in cids:
             es = bits(self._C[c])
             _require(es, "empty cycle")
+            _require(c in self._cobj, "cycle object missing")
             _require(self._cedges.get(c, tuple(es)) == tuple(es), "cycle edge cache stale")
             deg: dict = {}
             for e in es:
@@ -568,6 +650,7 @@ class CycleBasis:
             _require(len(obj.nodes) == len(es), "cycle is not connected")
             _require(math.isclose(obj.weight, self._cw[c], rel_tol=1e-9, abs_tol=0.0), "stored cycle weight stale")
             _require(self._cobj[c].edge_set() == obj.edge_set(), "Cycle object stale")
+            _require(math.isclose(self._cobj[c].weight, obj.weight, rel_tol=1e-9, abs_tol=0.0), "Cycle weight stale")
             for e in es:
                 _require(c in self._edge_cycles.get(e, ()), "edge->cycle index stale")
             for e in self._S[c]:
@@ -585,6 +668,16 @@ class CycleBasis:
             if C.size:
                 prod = (S.T.astype(np.int64) @ C.astype(np.int64)) % 2
                 _require(np.array_equal(prod, np.eye(len(cids), dtype=np.int64)), "S^T C != I in chord coordinates")
+        if minimum:
+            from .depina import depina
+
+            graph = self.graph()
+            for info in self._graphs.values():
+                root = info["root"]
+                batch = math.fsum(c.weight for c in depina(graph.subgraph(info["nodes"])))
+                ours = math.fsum(self._cw[c] for c in self._cids(root))
+                _require(math.isclose(ours, batch, rel_tol=1e-9, abs_tol=0.0),
+                         f"the basis of graph {root!r} weighs {ours!r}, a minimum one {batch!r}")
 
     # ------------------------------------------------------------- internals
     def _need(self, key: Hashable) -> Hashable:

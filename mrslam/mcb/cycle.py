@@ -9,9 +9,13 @@ from typing import Hashable, Sequence
 __all__ = ["Cycle"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Cycle:
     """A simple cycle of a map graph.
+
+    Two Cycles are equal (and hash alike) when they have the same edges: a
+    cycle does not depend on the node its list starts at or the way it runs,
+    so ``set(basis.cycles()) == set(depina(basis.graph()))`` compares two bases.
 
     Attributes
     ----------
@@ -28,6 +32,8 @@ class Cycle:
     >>> c = Cycle(nodes=(1, 2, 3), edges=((1, 2), (2, 3), (3, 1)), weight=3.0)
     >>> len(c), frozenset(c.edge_set()) == frozenset({frozenset((1, 2)), frozenset((2, 3)), frozenset((1, 3))})
     (3, True)
+    >>> c == Cycle(nodes=(3, 2, 1), edges=((3, 2), (2, 1), (1, 3)), weight=3.0)  # the same cycle, run backwards
+    True
     """
 
     nodes: tuple[Hashable, ...]
@@ -40,6 +46,14 @@ class Cycle:
     def edge_set(self) -> frozenset[frozenset]:
         """The edges as a set of unordered node pairs (for comparisons)."""
         return frozenset(frozenset(e) for e in self.edges)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Cycle):
+            return NotImplemented
+        return self.edge_set() == other.edge_set()
+
+    def __hash__(self) -> int:
+        return hash(self.edge_set())
 
 
 def cycle_from_edges(edge_ids: Sequence[int], ends, weight) -> Cycle:

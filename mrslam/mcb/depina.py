@@ -49,6 +49,15 @@ def depina(G: nx.Graph, weight: str = "weight") -> list[Cycle]:
         ``m - n + c`` simple cycles of minimum total weight, independent over GF(2),
         in the order de Pina's algorithm finds them.
 
+    Raises
+    ------
+    TypeError
+        ``G`` is not a networkx Graph, or ``weight`` is not an attribute name.
+    ValueError
+        A directed graph or a multigraph, a self-loop, an edge without the
+        ``weight`` attribute, or a weight that is not finite and positive
+        (or above ``MAX_WEIGHT``), naming the edge.
+
     Examples
     --------
     >>> import networkx as nx
@@ -77,6 +86,10 @@ def depina(G: nx.Graph, weight: str = "weight") -> list[Cycle]:
     .. [2] T. Kavitha, K. Mehlhorn, D. Michail, K. Paluch, "A faster algorithm for
        minimum cycle basis of graphs", ICALP 2004.
     """
+    if not isinstance(G, nx.Graph):
+        raise TypeError(f"depina needs a networkx.Graph, got {type(G).__name__}")
+    if not isinstance(weight, str):
+        raise TypeError(f"depina: weight is the name of an edge attribute, got {type(weight).__name__} {weight!r}")
     if G.is_directed() or G.is_multigraph():
         raise ValueError("depina needs a simple undirected networkx.Graph")
     nodes = list(G.nodes)
@@ -87,7 +100,9 @@ def depina(G: nx.Graph, weight: str = "weight") -> list[Cycle]:
     for u, v, data in G.edges(data=True):
         if u == v:
             raise ValueError(f"self-loop at {u!r}: a map graph has none")
-        w = _check_weight(data.get(weight), u, v)
+        if weight not in data:
+            raise ValueError(f"edge ({u!r}, {v!r}) has no {weight!r} attribute (its attributes: {sorted(data)})")
+        w = _check_weight(data[weight], u, v)
         e = len(ends)
         a, b = index[u], index[v]
         ends.append((a, b))
