@@ -399,11 +399,12 @@ class CycleBasis:
         n = len(chord_ids)
         C = np.zeros((n, len(cids)), dtype=np.uint8)
         S = np.zeros((n, len(cids)), dtype=np.uint8)
+        smask = [mask_of(self._S[c]) for c in cids]
+        cmask = [self._C[c] for c in cids]
         for i, e in enumerate(chord_ids):
             fc = self._fundamental_mask(e)
-            for j, c in enumerate(cids):
-                C[i, j] = (self._C[c] >> e) & 1
-                S[i, j] = sum(1 for e in self._S[c] if (fc >> e) & 1) & 1
+            C[i] = [(m >> e) & 1 for m in cmask]
+            S[i] = [(m & fc).bit_count() & 1 for m in smask]
         return [self._ends[e] for e in chord_ids], C, S
 
     @_usable
