@@ -91,20 +91,21 @@ def output_problem(path: str | os.PathLike, opt: str) -> str | None:
     """
     target = Path(path)
     try:
-        parent = target.resolve().parent
+        real = target.resolve()  # through symlinks: a dangling one names the file it would create
     except (OSError, RuntimeError) as exc:  # a symlink loop (RuntimeError before Python 3.13)
         return f"cannot write {opt} {path}: {exc}"
+    parent = real.parent
     if not parent.is_dir():
         return f"cannot write {opt} {path}: no such directory {parent}"
-    if target.is_dir():
+    if real.is_dir():
         return f"cannot write {opt} {path}: it is a directory"
-    existed = target.exists()
+    existed = real.exists()
     try:  # O_NONBLOCK: a FIFO without a reader fails instead of hanging
-        os.close(os.open(target, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o666))
+        os.close(os.open(real, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o666))
     except OSError as exc:
         return f"cannot write {opt} {path}: {exc.strerror or exc}"
     if not existed:
-        target.unlink(missing_ok=True)
+        real.unlink(missing_ok=True)  # the file made only to ask (a symlink to it stays)
     return None
 
 

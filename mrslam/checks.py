@@ -182,8 +182,14 @@ def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
     theta = getattr(value, "theta", None)
     if callable(theta):  # a gtsam Pose2 (duck-typed: this module does not import gtsam)
         value = (value.x(), value.y(), theta())  # type: ignore[attr-defined]
-    a = np.asarray(value, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.isfinite(a).all():
+    try:
+        raw = np.asarray(value)
+        # numbers only: float() took text ("1") and bools (a bool is not a number here)
+        numbers_only = raw.dtype.kind in "iuf" or (raw.dtype.kind == "O" and all(map(is_real, raw.reshape(-1))))
+        a = raw.astype(float).reshape(-1) if numbers_only else None
+    except (TypeError, ValueError):  # ragged nesting, a number too large for a float
+        a = None
+    if a is None or a.shape != (3,) or not np.isfinite(a).all():
         raise ValueError(f"{what} must be three finite numbers (x, y, theta), got {value!r}")
     return float(a[0]), float(a[1]), float(a[2])
 

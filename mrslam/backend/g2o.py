@@ -26,10 +26,12 @@ import numpy as np
 from ..checks import finite_xyt, is_integer
 from .factors import check_covariance
 
-__all__ = ["MAX_INDEX", "vertex_id", "write_g2o"]
+__all__ = ["MAX_INDEX", "MAX_ROBOT", "vertex_id", "write_g2o"]
 
 #: Map indices below this fit the ``robot * 1,000,000 + index`` ids (a robot's run has far fewer maps).
 MAX_INDEX = 1_000_000
+#: Robots up to this keep the ids within a signed 64-bit integer, as g2o readers (gtsam's) parse them.
+MAX_ROBOT = (2**63 - 1) // MAX_INDEX - 1
 
 
 def vertex_id(key: Any) -> int:
@@ -42,8 +44,11 @@ def vertex_id(key: Any) -> int:
     3000017
     """
     robot, index = getattr(key, "robot", None), getattr(key, "index", None)
-    if not (is_integer(robot) and is_integer(index)) or robot < 0 or not 0 <= index < MAX_INDEX:
-        raise ValueError(f"g2o: key {key!r} has no vertex id (a robot >= 0 and an index in [0, {MAX_INDEX:,}) needed)")
+    if not (is_integer(robot) and is_integer(index)) or not 0 <= robot <= MAX_ROBOT or not 0 <= index < MAX_INDEX:
+        raise ValueError(
+            f"g2o: key {key!r} has no vertex id (a robot in [0, {MAX_ROBOT:,}] and an index in "
+            f"[0, {MAX_INDEX:,}) needed: the id must fit in 64 bits)"
+        )
     return int(robot) * MAX_INDEX + int(index)
 
 
@@ -106,6 +111,8 @@ def write_g2o(
         for end in (a, b):
             if end not in poses:
                 raise ValueError(f"g2o: edge {a}–{b}: {end} is no vertex")
+        if a == b:
+            raise ValueError(f"g2o: edge {a}–{b} is a self-loop (a factor needs two poses)")
         z = finite_xyt(measured, f"g2o: the measurement of edge {a}–{b}")
         info = _information(covariance, f"edge {a}–{b}")
         upper = (info[0, 0], info[0, 1], info[0, 2], info[1, 1], info[1, 2], info[2, 2])

@@ -21,7 +21,8 @@ def wrap_angle(theta: float) -> float:
     >>> round(wrap_angle(3 * np.pi), 6)
     3.141593
     """
-    return float(np.pi - np.mod(np.pi - theta, 2.0 * np.pi))
+    out = float(np.pi - np.mod(np.pi - theta, 2.0 * np.pi))
+    return np.pi if out <= -np.pi else out  # just above pi, the mod rounds to 2 pi: -pi
 
 
 def rot(theta: float) -> np.ndarray:

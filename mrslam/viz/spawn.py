@@ -93,6 +93,8 @@ def x_display_problem(display: str, timeout: float = 0.5) -> str | None:
     if host.startswith("/"):  # a launchd-style socket path (macOS): trust it
         return None
     port = 6000 + int(number)
+    if port > 65535:  # display 59536 and up has no TCP port (the socket call wrapped or overflowed)
+        return f"DISPLAY={display!r} is not an X display (display {int(number)} has no TCP port: 6000 + N > 65535)"
     try:
         with socket.create_connection((host, port), timeout=timeout):
             return None
@@ -134,7 +136,10 @@ def viewer_listening(url: str, timeout: float = 1.0) -> tuple[bool, str]:
         return False, f"not a viewer URL ({exc})"
     if not host or scheme not in ("http", "https", "rerun"):
         return False, "not a viewer URL; expected e.g. rerun+http://127.0.0.1:9876/proxy"
-    port = port or {"https": 443, "http": 80}.get(scheme, 9876)
+    if port == 0:  # port 0 means "any" to a server; no viewer listens there (it probed 80)
+        return False, "not a viewer URL (port 0); expected e.g. rerun+http://127.0.0.1:9876/proxy"
+    if port is None:
+        port = {"https": 443, "http": 80}.get(scheme, 9876)
     try:
         conn = socket.create_connection((host, port), timeout=timeout)
     except socket.timeout:
