@@ -9,7 +9,6 @@ with rerun's own reader; no viewer window is opened.
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import textwrap
@@ -20,7 +19,7 @@ import pytest
 rr = pytest.importorskip("rerun")
 gtsam = pytest.importorskip("gtsam")
 
-from test_viz import _report, rrd_column
+from test_viz import _report, free_ports, rrd_column
 
 from mrslam.keys import MapKey
 from mrslam.mcb import CycleBasis
@@ -29,15 +28,11 @@ from mrslam.viz import Viewer, open_recording
 from mrslam.viz import layout as L
 
 
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
+def _saved(path):
+    """A recording saved to ``path`` (read back with ``rrd_column`` once disconnected)."""
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    return path, rec
 
 
 # --- viz/bridge.py: open_recording ----------------------------------------------------------
@@ -73,7 +68,7 @@ def test_serve_and_spawn_start_the_viewer_on_the_port_after_the_servers(tmp_path
             time.sleep(2)
     """))
     exe.chmod(0o755)
-    grpc, web = _free_ports(2)
+    grpc, web = free_ports(2)
     code = textwrap.dedent(f"""
         import os
         from mrslam.viz import bridge
@@ -113,9 +108,7 @@ def test_a_robot_is_redrawn_when_it_moves_more_than_the_resolution_only(tmp_path
     # kills viz/bridge.py:112 `RESOLUTION = 0.05` -> `0.5` (moves of decimetres were never redrawn)
     # kills viz/bridge.py:119 `a.dtype.kind == "f"` -> `== "i"` (float positions compared unrounded:
     # every millimetre of iSAM2 drift re-logged every robot)
-    path = tmp_path / "moves.rrd"
-    rec = rr.RecordingStream("mrslam_test")
-    rec.save(path)
+    path, rec = _saved(tmp_path / "moves.rrd")
     m = _Moving()
     viewer = Viewer(rec, robots=[1])
     for submission, shift in enumerate([0.0, 0.01, 0.11, 0.12]):  # 1 cm: below 5 cm; 10 cm: above
@@ -153,9 +146,7 @@ def test_trees_are_refreshed_after_a_graph_fusion_alone():
 def test_a_tree_refresh_redraws_the_robots_that_did_not_submit(tmp_path):
     # kills viz/bridge.py:345 `everyone = robot is None or self._stale is None` -> `robot is None`
     # (at a refresh only the submitting robot was redrawn: the others stayed where an older map had them)
-    path = tmp_path / "others.rrd"
-    rec = rr.RecordingStream("mrslam_test")
-    rec.save(path)
+    path, rec = _saved(tmp_path / "others.rrd")
     m = _world_manager()
     viewer = Viewer(rec, robots=[1, 2])
     viewer.on_step(_report(0, 0, MapKey(1, 0)), m)
@@ -170,9 +161,7 @@ def test_a_tree_refresh_redraws_the_robots_that_did_not_submit(tmp_path):
 def test_a_robot_first_seen_in_a_step_gets_its_annotation(tmp_path):
     # kills viz/bridge.py:368 (the `report.robot not in self._robots` branch dropped): a robot the viewer
     # was not told about was drawn without its name and colour
-    path = tmp_path / "new_robot.rrd"
-    rec = rr.RecordingStream("mrslam_test")
-    rec.save(path)
+    path, rec = _saved(tmp_path / "new_robot.rrd")
     viewer = Viewer(rec, robots=[1])
     viewer.on_step(_report(0, 0, MapKey(2, 0)), _world_manager())
     rec.disconnect()
@@ -206,9 +195,7 @@ def test_zero_regional_hops_are_accepted():
 def test_close_without_disconnect_keeps_the_viewer_logging(tmp_path):
     # kills viz/bridge.py:263 `self._closed = True` outside `if disconnect:` (close() alone, a flush,
     # made every later step an error: the documented way to keep logging to the recording)
-    path = tmp_path / "flushed.rrd"
-    rec = rr.RecordingStream("mrslam_test")
-    rec.save(path)
+    path, rec = _saved(tmp_path / "flushed.rrd")
     m = _world_manager()
     warnings = []
     viewer = Viewer(rec, robots=[1, 2], warn=warnings.append)
@@ -224,9 +211,7 @@ def test_close_without_disconnect_keeps_the_viewer_logging(tmp_path):
 def test_close_redraws_at_the_last_steps_time_whatever_the_recordings_time_is(tmp_path):
     # kills viz/bridge.py:333 (`V.set_step(...)` dropped from _log_final): the final redraw landed at
     # whatever time the recording was set to last, e.g. by the user's own logging after the replay
-    path = tmp_path / "final.rrd"
-    rec = rr.RecordingStream("mrslam_test")
-    rec.save(path)
+    path, rec = _saved(tmp_path / "final.rrd")
     m = _world_manager()
     viewer = Viewer(rec, robots=[1, 2])
     viewer.on_step(_report(0, 0, MapKey(1, 0)), m)
