@@ -75,6 +75,8 @@ def _integer_column(values: object, where: str, what: str) -> np.ndarray:
         return a.astype(np.int64)
     if a.dtype.kind not in "iu":
         fractional = a[~(np.isfinite(a) & (a == np.floor(a)))] if a.dtype.kind == "f" else a  # 1.0 is refused too
+        if not a.size:  # an empty column of another dtype: no example to show
+            raise DataError(f"{where}: {what} must be integers (an integer dtype), got dtype {a.dtype}")
         bad = fractional[0] if len(fractional) else a[0]
         raise DataError(
             f"{where}: {what} must be integers (an integer dtype), got dtype {a.dtype} (e.g. {shown(bad.item())})"

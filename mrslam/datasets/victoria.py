@@ -113,8 +113,15 @@ def victoria_park(path: str | os.PathLike | None = None) -> Dataset:
     return read_dataset(p, name="victoria_park")
 
 
+def _plain(tokens) -> bool:
+    """ASCII without ``_``: Python's int() and float() also read "1_0" and non-ASCII digits; the format does not."""
+    return all(t.isascii() and "_" not in t for t in tokens)
+
+
 def _floats(tokens, where: str, what: str) -> list[float]:
     try:
+        if not _plain(tokens):
+            raise ValueError
         values = [float(t) for t in tokens]
     except ValueError:
         raise DataError(f"{where}: {what} must be numbers, got {' '.join(tokens)!r}") from None
@@ -125,7 +132,7 @@ def _floats(tokens, where: str, what: str) -> list[float]:
 
 def _ints(tokens, where: str, what: str) -> list[int]:
     try:
-        if any("_" in t for t in tokens):  # int() takes "9_999"; the format does not
+        if not _plain(tokens):  # int() takes "9_999" and "\u0661"; the format does not
             raise ValueError
         values = [int(t) for t in tokens]
     except ValueError:
@@ -265,6 +272,9 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
         if not tokens or tokens[0].startswith("#"):
             continue
         where = f"{path}:{lineno}"
+        if not line.isascii():  # str.split() also splits at a no-break space; gtsam.load2D does not
+            at = next(i for i, ch in enumerate(line) if not ch.isascii())
+            raise DataError(f"{where}: a non-ASCII character {line[at]!r} at column {at + 1} (the format is ASCII)")
         tag = tokens[0]
         if tag == "ODOMETRY":
             if len(tokens) != _ODOMETRY_FIELDS:
