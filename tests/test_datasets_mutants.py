@@ -18,6 +18,7 @@ from mrslam.datasets import Dataset, make_observations, read_dataset, se2, synth
 from mrslam.datasets.dataset import MAX_ID
 from mrslam.datasets.synthetic import poses_problem
 from mrslam.errors import DataError
+from test_datasets import _toy  # the arguments of a small valid Dataset
 
 
 # --- synthetic park ---------------------------------------------------------------------------
@@ -347,17 +348,6 @@ def test_non_ascii_digits_are_refused(tmp_path):
 
 
 # --- Dataset and make_observations -----------------------------------------------------------
-
-
-def _toy(**change):
-    """The arguments of a small valid Dataset (3 poses, one sighting), with ``change`` applied."""
-    args = dict(
-        name="toy", source="test", pose_ids=[0, 1, 2], odometry=[[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]],
-        odometry_covariances=np.tile(np.eye(3) * 1e-4, (2, 1, 1)),
-        observations=make_observations([1], [9], [0.0], [5.0], [0.01], [0.1]),
-    )
-    args.update(change)
-    return args
 
 
 def _obs(pose, tree=None, **values):
