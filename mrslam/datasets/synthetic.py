@@ -216,7 +216,8 @@ def synthetic_park(
         :data:`MAX_POSES` (2,000,000), and all runs together at most
         :data:`MAX_TOTAL_POSES` (4,000,000).
     sensor_range, field_of_view : float
-        Trees closer than ``sensor_range`` m and within ``+-field_of_view / 2``
+        Trees closer than ``sensor_range`` m (and farther than 0.5 m: a trunk
+        the robot is on is not a sighting) and within ``+-field_of_view / 2``
         of the heading can be seen.
     observe_every : int
         Sightings are taken at every ``observe_every``-th pose.
