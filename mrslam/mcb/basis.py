@@ -167,10 +167,9 @@ def _usable(fn: _F) -> _F:
 
     @functools.wraps(fn)
     def guarded(self: "CycleBasis", *args: Any, **kwargs: Any) -> Any:
-        broken = self.__dict__.get("_broken")
-        if broken is not None:
+        if self._broken is not None:
             raise IncompleteUpdateError(
-                f"CycleBasis.{fn.__name__}: {broken}, so the basis is inconsistent; "
+                f"CycleBasis.{fn.__name__}: {self._broken}, so the basis is inconsistent; "
                 "restore a copy() taken before the update, or rebuild it"
             )
         return fn(self, *args, **kwargs)
@@ -230,6 +229,10 @@ class CycleBasis:
     re-examined, witnesses updated, cycles replaced.
     """
 
+    #: What stopped part-way, once an update raised after it began changing the tables
+    #: (a class default: a basis pickled before the flag existed reads None).
+    _broken: str | None = None
+
     def __init__(self) -> None:
         self._adj: dict[Hashable, dict[Hashable, int]] = {}
         self._ends: dict[int, tuple[Hashable, Hashable]] = {}
@@ -269,8 +272,6 @@ class CycleBasis:
         self._dirty: set[int] = set()
         self._touched: set[int] = set()  # witnesses toggled by this operation
         self._sparse_len: dict[int, int] = {}  # witness size after its last dual-path search
-        # what stopped part-way, once an update raised after it began changing the tables
-        self._broken: str | None = None
 
     def __copy__(self) -> "CycleBasis":
         """``copy.copy`` is :meth:`copy` (a shallow copy would share the tables, then corrupt them)."""
@@ -424,7 +425,7 @@ class CycleBasis:
             d[k] = v
         d["_graphs"] = {g: {**info, "nodes": set(info["nodes"])} for g, info in self._graphs.items()}
         d["_ball"] = None  # per-operation scratch
-        d["_broken"] = None  # (a broken basis refuses copy()); set even for one unpickled from before the flag
+        d["_broken"] = None  # in the copy's own dict: the manager's in-place restore must clear it
         return new
 
     # ------------------------------------------------------------- mutations
@@ -610,8 +611,7 @@ class CycleBasis:
         on the same graph (a batch computation: the test of minimality).
         A basis an update left part-way fails at once.
         """
-        broken = self.__dict__.get("_broken")
-        _require(broken is None, f"{broken}: the basis is inconsistent")
+        _require(self._broken is None, f"{self._broken}: the basis is inconsistent")
         n = len(self._adj)
         m = len(self._ends)
         _require(len(self._branches) == n - len(self._graphs), "branch count != n - graphs")
@@ -676,7 +676,7 @@ class CycleBasis:
             for info in self._graphs.values():
                 root = info["root"]
                 batch = math.fsum(c.weight for c in depina(graph.subgraph(info["nodes"])))
-                ours = math.fsum(self._cw[c] for c in self._cids(root))
+                ours = self.weight(root)
                 _require(math.isclose(ours, batch, rel_tol=1e-9, abs_tol=0.0),
                          f"the basis of graph {root!r} weighs {ours!r}, a minimum one {batch!r}")
 
