@@ -46,7 +46,7 @@ import time
 import types
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator, Literal, Mapping, cast
+from typing import Any, Hashable, Iterable, Iterator, Literal, Mapping, cast
 
 import gtsam
 import networkx as nx
@@ -55,7 +55,7 @@ import numpy as np
 from .backend.alignment import align_trees
 from .backend.chi2 import chi2_quantile
 from .backend.factors import PoseFactor, check_conditioning, well_conditioned
-from .backend.regions import check_region_arguments, fundamental_cycles, region_nodes, select_region
+from .backend.regions import check_region_arguments, fundamental_cycles_within, region_nodes, select_region
 from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
 from .checks import apart, is_finite_real, is_integer, robot_numbers
@@ -1397,17 +1397,18 @@ class MapManager:
         node = self._node_of[ckey]
         root = self._graph_of[ckey]
         gsolver = self._solvers[root]
-        graph = self._basis.graph()
 
         def distance(u, v):
             d = gsolver.estimate(u).between(gsolver.estimate(v))
             return math.hypot(d.x(), d.y())
 
+        # everything below is local to the region: the basis graph is not built whole
+        graph = self._region_graph(node, hops, radius, distance)
         nodes = region_nodes(graph, node, hops=hops, radius=radius, distance=distance)
         if cycle_basis == "fundamental":
-            cycles = fundamental_cycles(graph.subgraph(nx.node_connected_component(graph, node)))
+            cycles = fundamental_cycles_within(graph, nodes, self._basis.parent)
         else:
-            cycles = [tuple(c.nodes) for c in self._basis.cycles()]
+            cycles = [tuple(c.nodes) for c in self._basis.cycles_within(nodes)]
         # "all": every edge among the region's nodes too
         extra = graph.subgraph(nodes).edges() if cycle_basis == "all" else ()
         region = select_region(graph, cycles, node, nodes, extra)
@@ -1465,6 +1466,38 @@ class MapManager:
         )
 
     # --------------------------------------------------------------- helpers
+    def _region_graph(self, center: MapKey, hops: int | None, radius: float | None, distance) -> nx.Graph:
+        """The basis nodes a region around ``center`` can hold, with the basis edges among
+        them (attributes ``weight``, ``kind``), found by a breadth-first search from it.
+
+        With ``hops``: the nodes within that many hops (``region_nodes`` then applies a
+        radius); a shortest path of at most ``hops`` hops has all its nodes within them,
+        so hop counts are those of the whole graph. With a radius only: the nodes joined
+        to the centre through nodes within the radius; another node within it can never
+        be joined to the centre by the region's edges (all among its nodes), so
+        ``select_region`` would drop it. O(region), whatever the size of the map.
+        """
+        basis = self._basis
+        seen: set[Hashable] = {center}
+        frontier: list[Hashable] = [center]
+        depth = 0
+        while frontier and (hops is None or depth < hops):
+            depth += 1
+            reached: list[Hashable] = []
+            for x in frontier:
+                for y in basis.neighbors(x):
+                    if y not in seen and (hops is not None or distance(center, y) <= radius):
+                        seen.add(y)
+                        reached.append(y)
+            frontier = reached
+        graph = nx.Graph()
+        graph.add_nodes_from(seen)
+        for x in seen:
+            for y in basis.neighbors(x):
+                if y in seen and not graph.has_edge(x, y):
+                    graph.add_edge(x, y, weight=basis.edge_weight(x, y), kind=basis.edge_kind(x, y))
+        return graph
+
     def _tree_table(self) -> tuple[dict[MapKey, tuple[int, int]], np.ndarray, np.ndarray, np.ndarray]:
         """Every map's trees in one table: (rows of each map, positions, covariances, tree ids); cached."""
         if self._tree_cache is None or self._tree_cache[0] != len(self._maps):

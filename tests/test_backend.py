@@ -1063,3 +1063,42 @@ def test_check_conditioning_prints_a_value_beside_its_bound_with_the_digits_that
     with pytest.raises(ValueError) as info:
         factors.check_conditioning(cov, what="c")
     assert str(info.value) == message
+
+
+def _ring(cycle):
+    """A cycle given as a node sequence, whatever its start and direction."""
+    return sorted(tuple(sorted(p)) for p in zip(cycle, cycle[1:] + cycle[:1]))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_fundamental_cycles_within_are_the_fundamental_cycles_inside_the_nodes(seed):
+    """fundamental_cycles_within(local graph, nodes, parent) gives exactly the cycles of
+    fundamental_cycles(whole graph) whose nodes all lie in nodes (each once, as a path
+    between the chord's ends), from a graph that holds only the edges among those nodes."""
+    import random
+
+    from mrslam.backend.regions import fundamental_cycles_within
+
+    rng = random.Random(seed)
+    n = rng.randint(2, 60)
+    parent = {0: None}
+    g = nx.Graph()
+    g.add_node(0)
+    for x in range(1, n):
+        parent[x] = rng.randrange(x)
+        g.add_edge(parent[x], x, kind="branch")
+    for _ in range(rng.randint(0, 2 * n)):
+        u, v = rng.sample(range(n), 2)
+        if not g.has_edge(u, v):
+            g.add_edge(u, v, kind="chord")
+    whole = fundamental_cycles(g)
+    for _ in range(10):
+        center = rng.randrange(n)
+        nodes = set(nx.single_source_shortest_path_length(g, center, cutoff=rng.randint(0, 4)))
+        if rng.random() < 0.3:
+            nodes -= set(rng.sample(sorted(nodes), len(nodes) // 3))
+        local = g.subgraph(nodes)
+        got = fundamental_cycles_within(local, nodes, parent.get)
+        expected = [c for c in whole if set(c) <= nodes]
+        assert sorted(map(_ring, got)) == sorted(map(_ring, expected))
+        assert all(g.edges[c[0], c[-1]]["kind"] == "chord" for c in got)  # the chord closes the path

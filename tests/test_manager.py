@@ -1262,3 +1262,69 @@ def test_covariance_of_a_map_is_its_graphs_marginal_and_a_read_only_copy():
     assert mgr.covariance(root)[0, 0] < mgr.covariance(keys[-1])[0, 0]
     with pytest.raises(UnknownKeyError, match="map r9:0 has not been submitted"):
         mgr.covariance(MapKey(9, 0))
+
+
+@pytest.mark.parametrize("data, submitted", [("synthetic", 20), ("victoria_park", None)])
+def test_a_regional_map_is_selected_locally_as_from_the_whole_graph(data, submitted, request, monkeypatch):
+    """regional_map finds its nodes and cycles from the centre outwards (it built the whole basis
+    graph and listed every cycle, then every fundamental cycle of the component: O(map) per call);
+    the region is the one the whole graph gives, for hops, radii and both, in every basis."""
+    import math
+    from collections import Counter
+
+    import networkx as nx
+
+    from mrslam.backend.regions import fundamental_cycles, region_nodes, select_region
+    from mrslam.mcb import CycleBasis
+
+    stream = request.getfixturevalue("syn_stream" if data == "synthetic" else "vp_stream")
+    mgr = MapManager(default_config(data), robots=stream.maps_by_robot.keys())
+    for _, m in stream.order[:submitted]:
+        mgr.submit(m)
+    G = mgr.basis.graph()
+    assert submitted is None or len(mgr.graphs()) > 1  # several graphs, mid-replay
+
+    def whole_graph_region(center, hops, radius, basis):
+        est = mgr._solvers[mgr.root_of(center)].estimate
+        dist = lambda u, v: math.hypot(*(lambda d: (d.x(), d.y()))(est(u).between(est(v))))
+        nodes = region_nodes(G, center, hops=hops, radius=radius, distance=dist)
+        comp = G.subgraph(nx.node_connected_component(G, center))
+        cycles = fundamental_cycles(comp) if basis == "fundamental" else [c.nodes for c in mgr.basis.cycles()]
+        return select_region(G, cycles, center, nodes, G.subgraph(nodes).edges() if basis == "all" else ())
+
+    def ring(c):
+        return frozenset(frozenset(p) for p in zip(c, c[1:] + c[:1]))
+
+    monkeypatch.setattr(CycleBasis, "graph", lambda self: pytest.fail("regional_map built the whole basis graph"))
+    centres = list(G)[::4]
+    for center in centres:
+        for hops, radius in [(0, None), (1, None), (2, None), (None, 15.0), (None, 60.0), (3, 25.0)]:
+            for basis in ("minimum", "fundamental", "all"):
+                got = mgr.regional_map(center, radius=radius, hops=hops, covariances=False, cycle_basis=basis, cache=False)
+                want = whole_graph_region(center, hops, radius, basis)
+                assert got.nodes == want.nodes, (center, hops, radius, basis)
+                assert Counter(map(ring, got.cycles)) == Counter(map(ring, want.cycles))
+                assert set(got.poses) == {k for n in want.nodes for k in mgr.members(n)}
+                if basis != "fundamental":
+                    assert got.cycles == want.cycles  # the basis's order, lightest first
+
+
+def test_a_regions_hop_counts_go_through_nodes_beyond_its_radius():
+    """With hops and a radius, hops count in the whole graph (a shortest path may leave the
+    radius): the local search must not prune at the radius then, or it loses nodes the region keeps.
+    c-a1-a2-a3-a4-y are branches within 10 m of c; c-x-y is a short cut through x, 50 m away."""
+    from mrslam.backend.regions import region_nodes
+    from mrslam.mcb import CycleBasis
+
+    b = CycleBasis()
+    b.add_node("c")
+    for parent, key in [("c", "a1"), ("a1", "a2"), ("a2", "a3"), ("a3", "a4"), ("a4", "y"), ("c", "x")]:
+        b.add_node(key, parent=parent, weight=1.0)
+    b.add_edge("x", "y", 1.0)
+    far = {"x"}
+    mgr = MapManager(default_config("synthetic"))
+    mgr._basis = b
+    distance = lambda u, v: 50.0 if v in far else 1.0
+    local = mgr._region_graph("c", 3, 10.0, distance)
+    assert region_nodes(local, "c", hops=3, radius=10.0, distance=distance) == {"c", "a1", "a2", "a3", "a4", "y"}
+    assert set(mgr._region_graph("c", None, 10.0, distance)) == {"c", "a1", "a2", "a3", "a4", "y"}  # radius only

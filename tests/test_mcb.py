@@ -686,3 +686,27 @@ def test_cycles_compare_as_edge_sets_so_two_bases_compare_as_sets():
     c = ours[0]
     flipped = Cycle(c.nodes[::-1], tuple((y, x) for x, y in c.edges[::-1]), c.weight)
     assert flipped == c and hash(flipped) == hash(c) and flipped != ours[1]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_cycles_within_is_the_basis_cycles_inside_the_nodes_found_locally(seed):
+    """cycles_within(nodes) == the cycles of cycles() whose nodes are all in nodes, same order,
+    on random balls and random subsets after every few SLAM-like operations."""
+    rng = random.Random(seed)
+    w = SlamWorld(seed=seed, robots=2, park=20.0, p_edge_fuse=0.06)
+    b = w.basis
+    for step in range(120):
+        w.random_op()
+        if step % 10:
+            continue
+        G = b.graph()
+        center = rng.choice(b.nodes())
+        ball = set(nx.single_source_shortest_path_length(G, center, cutoff=rng.randint(0, 4)))
+        some = set(rng.sample(b.nodes(), rng.randint(0, len(b))))
+        for nodes in (ball, some, set(b.nodes())):
+            expected = [c for c in b.cycles() if set(c.nodes) <= nodes]
+            got = b.cycles_within(nodes)
+            assert [c.nodes for c in got] == [c.nodes for c in expected]
+            assert all(x is y for x, y in zip(got, expected))  # the basis's own Cycle objects
+    with pytest.raises(KeyError, match="unknown node 'nowhere'"):
+        b.cycles_within([b.nodes()[0], "nowhere"])

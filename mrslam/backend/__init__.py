@@ -15,7 +15,7 @@ from ..config import FACTORIZATIONS
 from .alignment import Alignment, align_trees
 from .chi2 import chi2_cdf, chi2_quantile
 from .factors import PoseFactor, check_conditioning, check_covariance
-from .regions import Region, fundamental_cycles, region_nodes, select_region
+from .regions import Region, fundamental_cycles, fundamental_cycles_within, region_nodes, select_region
 
 __all__ = [
     "Alignment",
@@ -29,6 +29,7 @@ __all__ = [
     "region_nodes",
     "select_region",
     "fundamental_cycles",
+    "fundamental_cycles_within",
     "IncrementalSolver",
     "SolverSettings",
     "FACTORIZATIONS",

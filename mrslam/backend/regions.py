@@ -24,7 +24,10 @@ import networkx as nx
 
 from ..checks import is_finite_real, is_integer
 
-__all__ = ["Region", "check_region_arguments", "region_nodes", "select_region", "fundamental_cycles"]
+__all__ = [
+    "Region", "check_region_arguments", "region_nodes", "select_region", "fundamental_cycles",
+    "fundamental_cycles_within",
+]
 
 
 @dataclass(frozen=True)
@@ -229,4 +232,48 @@ def fundamental_cycles(graph: nx.Graph) -> list[tuple[Hashable, ...]]:
                     f"fundamental_cycles: chord {u!r}–{v!r} joins two trees of branches; the branches must "
                     "span each component"
                 ) from None
+    return out
+
+
+def fundamental_cycles_within(
+    graph: nx.Graph, nodes: Iterable[Hashable], parent: Callable[[Hashable], Hashable | None]
+) -> list[tuple[Hashable, ...]]:
+    """The fundamental cycles whose nodes all lie in ``nodes``, found locally.
+
+    The cycles of :func:`fundamental_cycles` on the whole graph that lie inside
+    ``nodes`` (what :func:`select_region` keeps of them), from the chords of
+    ``graph`` among ``nodes`` and the spanning tree given by ``parent`` (a
+    node's parent, ``None`` at a root; e.g. ``CycleBasis.parent``): each
+    chord's tree path is followed up from both ends and dropped as soon as it
+    leaves ``nodes``. ``graph`` need only hold the edges among ``nodes``.
+    O(chords among ``nodes`` x ``len(nodes)``), whatever the size of the tree.
+
+    Examples
+    --------
+    >>> import networkx as nx
+    >>> g = nx.path_graph(5); nx.set_edge_attributes(g, "branch", "kind")
+    >>> g.add_edge(0, 2, kind="chord"); g.add_edge(0, 4, kind="chord")
+    >>> up = {0: None, 1: 0, 2: 1, 3: 2, 4: 3}.get
+    >>> fundamental_cycles_within(g, {0, 1, 2, 3}, up)  # the chord 0-4 leaves these nodes
+    [(2, 1, 0)]
+    """
+    inside = set(nodes)
+    out = []
+    for u, v, kind in graph.subgraph(inside).edges(data="kind"):
+        if kind != "chord":
+            continue
+        up_u = [u]  # u and its ancestors inside the region
+        x = parent(u)
+        while x is not None and x in inside:
+            up_u.append(x)
+            x = parent(x)
+        at = {x: i for i, x in enumerate(up_u)}
+        down = [v]  # v up to the first of them
+        while down[-1] not in at:
+            x = parent(down[-1])
+            if x is None or x not in inside:
+                break
+            down.append(x)
+        else:  # the tree path v .. lca .. u (the chord closes it)
+            out.append(tuple(down) + tuple(reversed(up_u[: at[down[-1]]])))
     return out

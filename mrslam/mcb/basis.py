@@ -309,6 +309,45 @@ class CycleBasis:
         return [self._cobj[c] for c in cids]
 
     @_usable
+    def cycles_within(self, nodes: Iterable[Hashable]) -> list[Cycle]:
+        """The basis cycles whose nodes all lie in ``nodes``, lightest first.
+
+        The same cycles, in the same order, as ``[c for c in b.cycles() if
+        set(c.nodes) <= set(nodes)]``, found locally: through the edges among
+        ``nodes`` (the constraints a regional map of those nodes can use).
+        O(sum of the lengths of the cycles through those edges), whatever the
+        size of the rest of the graph.
+
+        Raises
+        ------
+        UnknownKeyError
+            A node is not in the basis (named in the message).
+
+        Examples
+        --------
+        >>> b = CycleBasis()
+        >>> b.add_node(0); b.add_node(1, parent=0, weight=1.0); b.add_node(2, parent=1, weight=1.0)
+        >>> b.add_node(3, parent=2, weight=5.0); b.add_edge(0, 2, 1.0); b.add_edge(0, 3, 5.0)
+        >>> [c.nodes for c in b.cycles_within([0, 1, 2])]
+        [(0, 1, 2)]
+        >>> len(b.cycles_within([0, 1, 2, 3])), len(b.cycles_within([0, 3]))
+        (2, 0)
+        """
+        inside = set()
+        for x in nodes:
+            inside.add(self._need(x))
+        adj, ec = self._adj, self._edge_cycles
+        found: set[int] = set()
+        for x in inside:
+            for y, e in adj[x].items():
+                if y in inside:
+                    found.update(ec.get(e, ()))
+        cobj = self._cobj
+        keep = [c for c in found if inside.issuperset(cobj[c].nodes)]
+        keep.sort(key=lambda c: (self._cw[c], c))
+        return [cobj[c] for c in keep]
+
+    @_usable
     def weight(self, root: Hashable | None = None) -> float:
         """Total weight of the basis (of one graph if ``root``, its root or any of its nodes, is given)."""
         if root is None:
