@@ -17,7 +17,9 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["int_at_least", "positive_float", "non_negative_float", "output_problem", "check_output", "run_script"]
+__all__ = [
+    "int_at_least", "positive_float", "non_negative_float", "output_problem", "check_output", "script_parser", "run_script",
+]
 
 
 def int_at_least(minimum: int) -> Callable[[str], int]:
@@ -112,19 +114,43 @@ def output_problem(path: str | os.PathLike, opt: str) -> str | None:
 def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: str = "--json") -> None:
     """Refuse, before a long run, an output file that cannot be written (:func:`output_problem`).
 
+    ``-`` is refused too: a script prints its table on standard output, so ``-`` there
+    would mix the two (``./-`` is a file of that name).
+
     Examples
     --------
     >>> import argparse
     >>> check_output(argparse.ArgumentParser(), "out.json")  # a file in this folder: fine
     """
+    if os.fspath(path) == "-":
+        parser.error(f"{opt} -: the table goes to standard output; give a file name (./- for a file named -)")
     problem = output_problem(path, opt)
     if problem:
         parser.error(problem)
 
 
+def script_parser(doc: str | None) -> argparse.ArgumentParser:
+    """The argument parser of a script whose module docstring is ``doc``: ``--help``
+    shows the whole docstring (what the script measures, its columns, units), less its
+    ``usage:`` paragraph (argparse prints its own).
+
+    Examples
+    --------
+    >>> ap = script_parser("Time things.\\n\\nColumns: n, ms.\\n\\nusage: python t.py [--n 5]\\n")
+    >>> print(ap.description)
+    Time things.
+    <BLANKLINE>
+    Columns: n, ms.
+    """
+    paragraphs = (doc or "").strip().split("\n\n")
+    kept = [p for p in paragraphs if not p.lstrip().lower().startswith("usage:")]
+    return argparse.ArgumentParser(description="\n\n".join(kept), formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def run_script(main: Callable[[], object]) -> None:
     """Run a script's ``main``: an input error from mrslam (a bad config, data that
-    cannot be solved) becomes one line on stderr and exit code 2.
+    cannot be solved) becomes one line on stderr and exit code 2; Ctrl-C one line
+    (``SCRIPT: interrupted``) and exit code 130, as from the ``mrslam`` command.
 
     Examples
     --------
@@ -142,8 +168,12 @@ def run_script(main: Callable[[], object]) -> None:
     """
     from .errors import MrslamError, one_line
 
+    name = Path(sys.argv[0]).name
     try:
         main()
     except MrslamError as exc:
-        print(f"{Path(sys.argv[0]).name}: error: {one_line(exc)}", file=sys.stderr)
+        print(f"{name}: error: {one_line(exc)}", file=sys.stderr)
         sys.exit(2)
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        sys.exit(130)

@@ -10,7 +10,6 @@ Prints a table and writes the numbers as JSON. Not a timed test: run it by hand,
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -18,7 +17,7 @@ import statistics
 import time
 from pathlib import Path
 
-from mrslam.argtypes import check_output, int_at_least, run_script
+from mrslam.argtypes import check_output, int_at_least, run_script, script_parser
 from mrslam.config import default_config
 from mrslam.datasets import synthetic_park, victoria_park
 from mrslam.localmap import build_local_maps
@@ -87,7 +86,7 @@ def bench_synthetic(name: str, repeat: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = script_parser(__doc__)
     parser.add_argument("--repeat", type=int_at_least(1), default=3,
                         help="runs per case, min and median reported (default: %(default)s; "
                              "synthetic_large runs max(1, repeat // 3) times)")

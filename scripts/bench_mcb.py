@@ -10,26 +10,32 @@ followed by a read of ``weight()``; ``stats`` gives the local work.
 Baselines, measured in the same run on the same final graph: our batch
 ``depina`` and networkx's ``minimum_cycle_basis`` (at the ``--networkx`` sizes,
 by default 100 and 300, where it takes under a minute). Prints a table and
-writes JSON.
+writes JSON (after every size, with the arguments and the machine).
+
+Columns: n nodes; N basis cycles; add_edge and fuse: median milliseconds per
+update; depina: milliseconds of one batch run (median of 5 up to n = 1,000);
+networkx: seconds of one run; nx/upd and dp/upd: those baselines over the median
+update (the mean of the add_edge and fuse medians); settled: nodes settled by
+an add_edge's Dijkstras (median); reexam: witnesses it re-examined (median).
 
 usage: python scripts/bench_mcb.py [--sizes 100 300 1000 3000 10000] [--updates 40] [--json bench_mcb.json]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import os
+import platform
 import random
 import statistics
 import time
 
 import networkx as nx
 
-from mrslam.argtypes import check_output, int_at_least, run_script
+from mrslam.argtypes import check_output, int_at_least, run_script, script_parser
 from mrslam.mcb import depina
 from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph
-
 
 
 def revisit_pairs(G: nx.Graph, rng: random.Random, count: int) -> list[tuple[int, int, float]]:
@@ -74,7 +80,7 @@ def measure(n: int, updates: int, seed: int, nx_sizes: set[int], family: str = "
         stats[kind].append(dict(b.stats))
     last = b
     H = base.graph()
-    reps = 3 if n <= 1000 else 1
+    reps = 5 if n <= 1000 else 1  # about 10 ms at 300: one run is at the mercy of the machine
     dp = []
     for _ in range(reps):
         t = time.perf_counter()
@@ -108,13 +114,13 @@ def measure(n: int, updates: int, seed: int, nx_sizes: set[int], family: str = "
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--sizes", type=int_at_least(50), nargs="+", default=[100, 300, 1000, 3000, 10000],
                     help="graph sizes n (maps), at least 50 (default: %(default)s)")
     ap.add_argument("--updates", type=int_at_least(1), default=40,
                     help="timed add_edge and as many fuse updates per size (default: %(default)s)")
     ap.add_argument("--seed", type=int, default=1, help="seed of the graphs and revisits (default: %(default)s)")
-    ap.add_argument("--networkx", type=int, nargs="*", default=[100, 300],
+    ap.add_argument("--networkx", type=int_at_least(50), nargs="*", default=[100, 300],
                     help="sizes at which to time networkx (about 6.6 s at 300, 250 s at 1,000 here; "
                          "default: %(default)s)")
     ap.add_argument("--family", choices=["slam", "corridor"], default="slam",
@@ -123,8 +129,15 @@ def main() -> None:
     ap.add_argument("--json", default="bench_mcb.json", help="where to write the JSON (default: %(default)s, replaced)")
     args = ap.parse_args()
     check_output(ap, args.json)
-    rows = []
-    hdr = (f"{'n':>6} {'N':>5} {'add_edge':>9} {'fuse':>9} {'depina':>8} {'networkx':>9} "
+    rows: list[dict] = []
+    report = {
+        "arguments": {k: v for k, v in vars(args).items() if k != "json"},
+        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()},
+        "rows": rows,
+    }
+    # medians of the timed updates; N = basis cycles; settled = nodes the update's Dijkstras
+    # settled (median); reexam = witnesses re-examined (median)
+    hdr = (f"{'n':>6} {'N':>5} {'add_edge ms':>11} {'fuse ms':>9} {'depina ms':>10} {'networkx s':>10} "
            f"{'nx/upd':>8} {'dp/upd':>7} {'settled':>8} {'reexam':>6}")
     print(hdr)
     for n in args.sizes:
@@ -134,13 +147,17 @@ def main() -> None:
         r["update_median_s"] = upd
         nxs = r["networkx_s"]
         print(
-            f"{r['n']:>6} {r['cycles']:>5} {r['add_edge_median_s']*1e3:>7.2f}ms {r['fuse_median_s']*1e3:>7.2f}ms "
-            f"{r['depina_s']:>7.3f}s {('%8.2fs' % nxs) if nxs else '       --':>9} "
+            f"{r['n']:>6} {r['cycles']:>5} {r['add_edge_median_s']*1e3:>11.2f} {r['fuse_median_s']*1e3:>9.2f} "
+            f"{r['depina_s'] * 1e3:>10.1f} {('%10.2f' % nxs) if nxs else '        --':>10} "
             f"{('%8.0f' % (nxs / upd)) if nxs else '      --':>8} {r['depina_s'] / upd:>7.0f} "
             f"{r['add_edge_settled_median'] + r['add_edge_filter_settled_median']:>8.0f} "
             f"{r['add_edge_reexamined_median']:>6.0f}",
             flush=True,
         )
+        if r["add_edge_count"] < args.updates or r["fuse_count"] < args.updates:
+            print(f"       (n={r['n']}: only {r['add_edge_count']} add_edge and {r['fuse_count']} fuse revisits "
+                  f"in this graph, not {args.updates})", flush=True)
+        _write(args.json, report)  # after every size: an interrupted run keeps the rows it measured
     by_n = {r["n_target"]: r for r in rows}
     if 300 in by_n and 3000 in by_n:
         for kind in ("add_edge", "fuse"):
@@ -151,10 +168,17 @@ def main() -> None:
         print(f"n=300: networkx / median update = {r['networkx_s'] / r['update_median_s']:.0f}x (target >= 1000x); "
               f"depina / median update = {r['depina_s'] / r['update_median_s']:.0f}x (target >= 50x); "
               f"networkx / depina = {r['networkx_s'] / r['depina_s']:.0f}x (target >= 10x)")
-    print("max basis cycle weight by n: " + ", ".join(f"{r['n']}: {r['max_cycle_weight']:.0f}" for r in rows))
-    with open(args.json, "w") as f:
-        json.dump({"rows": rows}, f, indent=2)
+    print("max basis cycle weight by n: " + ", ".join(f"{r['n']}: {r['max_cycle_weight']:.0f} m" for r in rows))
+    _write(args.json, report)
     print(f"wrote {args.json}")
+
+
+def _write(path: str, report: dict) -> None:
+    """The JSON report, replacing ``path`` whole (written beside it, then moved)."""
+    tmp = f"{path}.partial"
+    with open(tmp, "w") as f:
+        json.dump(report, f, indent=2)
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,10 @@ fundamental cycle basis of the same graph, and compares
 
 - pose errors against ground truth, relative to the region's centre, with the
   full (global iSAM2) solve on the same poses;
-- the time of a regional solve (from scratch) with a full batch
-  Levenberg–Marquardt solve of the whole graph (same initial values).
+- the time of a regional solve (from scratch), and of the whole ``regional_map``
+  call (region selection, solve, landmarks), with a full batch
+  Levenberg–Marquardt solve of the whole graph (same initial values: the
+  converged global estimate, which the regional solve starts from too).
 
 A third row per park, ``all``, solves the same hop region from every basis edge
 among its nodes, whatever the cycles: the most a region of those nodes can
@@ -22,13 +24,11 @@ Usage: python scripts/bench_regional.py [--robots 8] [--distance 2600] [--size 7
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
 
 import numpy as np
 
 import mrslam
-from mrslam.argtypes import int_at_least, positive_float, run_script
+from mrslam.argtypes import int_at_least, positive_float, run_script, script_parser
 from mrslam.backend.se2 import compose, inverse
 from mrslam.backend.solver import as_xyt, batch_solve
 from mrslam.config import default_config
@@ -42,15 +42,15 @@ __all__ = ["park_config", "relative_errors", "evaluate", "run_world", "main"]
 
 
 def park_config(robots=4, distance=5200.0, size=500.0, trees=5000, sensor_range=8.0, seed=0):
-    """The synthetic config with a park of the given size (every map each run gives)."""
-    cfg = default_config("synthetic")
-    syn = dataclasses.replace(
-        cfg.data.synthetic, robots=robots, distance=float(distance), size=(float(size), float(size)),
-        trees=int(trees), sensor_range=float(sensor_range), seed=int(seed),
-    )
-    return dataclasses.replace(
-        cfg, data=dataclasses.replace(cfg.data, synthetic=syn), protocol=dataclasses.replace(cfg.protocol, maps_per_robot=())
-    )
+    """The synthetic config with a park of the given size (every map each run gives).
+
+    Built through the config's own checks: a park it refuses (``robots=2000``) is a
+    ``ConfigError`` naming the setting, one line from the command line.
+    """
+    park = {"robots": robots, "distance": float(distance), "size": [float(size), float(size)],
+            "trees": trees, "sensor_range": float(sensor_range), "seed": seed}
+    overrides = {f"data.synthetic.{k}": v for k, v in park.items()}
+    return default_config("synthetic", overrides={**overrides, "protocol.maps_per_robot": []})
 
 
 def relative_errors(poses, truth, center):
@@ -74,12 +74,13 @@ def evaluate(manager, truth, centres, hops=2):
     for c in centres:
         row = {"center": str(c)}
         for basis in BASES:
-            manager._regions.clear()  # time a solve from scratch
-            reg = manager.regional_map(c, hops=hops, covariances=False, cycle_basis=basis)
+            # a solve from scratch (cache=False), timed alone and as the whole call
+            reg = manager.regional_map(c, hops=hops, covariances=False, cycle_basis=basis, cache=False)
             err = relative_errors(reg.poses, truth, reg.center)
             glob = relative_errors({k: gm.poses[k] for k in reg.poses}, truth, reg.center)
             row[basis] = {
                 "poses": len(reg.poses), "cycles": len(reg.cycles), "seconds": reg.seconds,
+                "total_seconds": reg.total_seconds,
                 "error": float(np.mean(list(err.values()))) if err else 0.0,
                 "global_error": float(np.mean(list(glob.values()))) if glob else 0.0,
             }
@@ -113,7 +114,7 @@ def run_world(a, sensor_range):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--robots", type=int_at_least(1), default=8, help="robots in the park (default: %(default)s)")
     ap.add_argument("--distance", type=positive_float, default=2600.0,
                     help="metres each robot drives (default: %(default)s)")
@@ -136,19 +137,27 @@ def main(argv=None):
     def mean(rows, basis, field):
         return float(np.mean([r[basis][field] for r in rows]))
 
+    centres = sorted({len(rows) for _, rows, _ in results})
     print(f"\n{a.robots} robots x {a.distance:g} m in a {a.size:g} m park with {a.trees} trees; "
-          f"{a.hops}-hop regions around {a.centres} random centres\n")
+          f"{a.hops}-hop regions around {'/'.join(map(str, centres))} random centres; "
+          "solve = the region's fresh iSAM2, call = all of regional_map (selection, solve, landmarks)\n")
     print("| sensor range (m) | cycle basis | poses per region | cycles per region | regional error (m) | "
-          "global error, same poses (m) | ratio | regional solve (ms) | speed-up vs batch |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "global error, same poses (m) | ratio | regional solve (ms) | whole call (ms) | "
+          "speed-up vs batch (solve / call) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for sr, rows, batch in results:
         for basis in BASES:
             err, gerr = mean(rows, basis, "error"), mean(rows, basis, "global_error")
-            sec = mean(rows, basis, "seconds")
+            sec, call = mean(rows, basis, "seconds"), mean(rows, basis, "total_seconds")
             print(f"| {sr:g} | {basis} | {mean(rows, basis, 'poses'):.1f} | {mean(rows, basis, 'cycles'):.1f} | "
                   f"{err:.3f} | {gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | "
-                  f"{batch / sec:.0f}x |")
+                  f"{call * 1e3:.1f} | {_times(batch / sec)} / {_times(batch / call)} |")
     return results
+
+
+def _times(ratio):
+    """A speed-up as text: 24x, 3.1x, 0.40x (never a bare 0x)."""
+    return f"{ratio:.0f}x" if ratio >= 10 else f"{ratio:.1f}x" if ratio >= 1 else f"{ratio:.2f}x"
 
 
 if __name__ == "__main__":

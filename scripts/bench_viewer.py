@@ -12,7 +12,6 @@ usage: python scripts/bench_viewer.py [CONFIG] [--repeat 3] [--steps N]
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import statistics
@@ -22,7 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from mrslam.argtypes import int_at_least
+from mrslam.argtypes import int_at_least, run_script, script_parser
+from mrslam.config import DEFAULT_CONFIG_NAMES, default_config, load_config
 
 def run(args: list[str], workdir: Path) -> tuple[float, dict]:
     env = dict(os.environ)  # the mrslam this Python imports (installed, or on the caller's PYTHONPATH)
@@ -34,21 +34,26 @@ def run(args: list[str], workdir: Path) -> tuple[float, dict]:
         cwd=workdir, env=env, capture_output=True, text=True,
     )
     wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        sys.exit(f"mrslam replay {' '.join(args)} failed:\n{proc.stderr}")
+    if proc.returncode != 0:  # the command's own one-line error, and its exit code
+        print(f"{Path(sys.argv[0]).name}: mrslam replay {' '.join(args)}: {proc.stderr.strip()}", file=sys.stderr)
+        sys.exit(proc.returncode)
     return wall, json.loads((workdir / "bench.json").read_text())["summary"]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("config", nargs="?", default=None,
                     help="a config TOML or a built-in name (default: the six-robot Victoria Park)")
     ap.add_argument("--repeat", type=int_at_least(1), default=3, help="runs per variant (default: %(default)s)")
     ap.add_argument("--steps", type=int_at_least(1), default=None, help="only the protocol's first N steps")
     opts = ap.parse_args()
     config = opts.config
-    if config and Path(config).exists():  # the runs happen in a scratch folder: name the file absolutely
-        config = str(Path(config).resolve())
+    # a config mrslam refuses is one line and exit code 2 now, not after a first run
+    if config is None or (config in DEFAULT_CONFIG_NAMES and not Path(config).exists()):
+        default_config(*([config] if config else []))
+    else:
+        load_config(config)
+        config = str(Path(config).resolve())  # the runs happen in a scratch folder: name the file absolutely
     common = ([config] if config else []) + (["--steps", str(opts.steps)] if opts.steps is not None else [])
     variants = {"--viewer none": ["--viewer", "none"], "--save (all logging)": ["--viewer", "none", "--save", "bench.rrd"]}
     walls: dict[str, list[float]] = {k: [] for k in variants}
@@ -74,4 +79,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -23,16 +23,16 @@ Usage: python scripts/calibrate_odometry.py [CONFIG] [--scales 1 2 4 6 8 10 12 1
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
+import math
 
 import gtsam
 import numpy as np
 
-from mrslam.argtypes import positive_float, run_script
+from mrslam.argtypes import positive_float, run_script, script_parser
 from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_quantile
-from mrslam.config import DEFAULT_CONFIG_NAMES, default_config, load_config
+from mrslam.config import DEFAULT_CONFIG_NAMES, SIGMA_SCALE_RANGE, default_config, load_config
 from mrslam.protocol import load_stream
 
 __all__ = ["chain", "revisit_nees", "main"]
@@ -70,11 +70,15 @@ def revisit_nees(maps_by_robot, min_shared_trees=4, min_shared_ratio=0.3):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("config", nargs="?", default="victoria_park", help="a built-in config name or a TOML file")
     ap.add_argument("--scales", type=positive_float, nargs="+", default=[1, 2, 4, 6, 8, 10, 12, 15],
                     help="odometry sigma scales to try (default: %(default)s)")
     a = ap.parse_args(argv)
+    low, high = SIGMA_SCALE_RANGE
+    for s in a.scales:  # the config's own range: each scale is a config a replay would take
+        if not low <= s <= high:
+            ap.error(f"--scales: {s:g} is outside [{low:g}, {high:g}], the range of [local_maps] odometry_sigma_scale")
     cfg = default_config(a.config) if a.config in DEFAULT_CONFIG_NAMES else load_config(a.config)
     bound = chi2_quantile(cfg.fusion.confidence, 3)
     print(f"{cfg.name}: configured odometry_sigma_scale = {cfg.local_maps.odometry_sigma_scale:g}\n")
@@ -85,8 +89,15 @@ def main(argv=None):
         c = dataclasses.replace(cfg, local_maps=dataclasses.replace(cfg.local_maps, odometry_sigma_scale=float(s)))
         res = revisit_nees(load_stream(c).maps_by_robot, cfg.fusion.min_shared_trees, cfg.fusion.min_shared_ratio)
         n = np.array([r[3] for r in res])
+        if not len(n):  # no two maps of one robot share enough trees: nothing to measure
+            rows.append((s, 0, math.nan, math.nan, math.nan))
+            print(f"| {s:g} | 0 | - | - | - |")
+            continue
         rows.append((s, len(n), n.mean() / 3, np.median(n), np.mean(n > bound)))
         print(f"| {s:g} | {len(n)} | {n.mean() / 3:.2f} | {np.median(n):.2f} | {np.mean(n > bound):.0%} |")
+    if rows and not any(r[1] for r in rows):
+        print("\nno revisit pairs: no robot sees the same trees from two of its maps (a longer drive or a "
+              "smaller park would)")
     return rows
 
 

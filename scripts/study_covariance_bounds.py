@@ -25,14 +25,13 @@ usage: python scripts/study_covariance_bounds.py [--bounds 1e-12 1e12 1e10 --bou
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import time
 from types import SimpleNamespace
 
 import numpy as np
 
-from mrslam.argtypes import positive_float, run_script
+from mrslam.argtypes import positive_float, run_script, script_parser
 from mrslam.backend.factors import MAX_CONDITION, MAX_VARIANCE, MIN_VARIANCE
 from mrslam.config import FACTORIZATIONS
 from mrslam.datasets import synthetic_park
@@ -78,7 +77,7 @@ def study(low: float, high: float, cond: float, factorizations: list[str], secon
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--bounds", type=positive_float, nargs=3, action="append", metavar=("LOW", "HIGH", "COND"),
                     help="eigenvalue range and largest condition number to sample (repeatable; default: the "
                          f"current bounds {MIN_VARIANCE:g} {MAX_VARIANCE:g} {MAX_CONDITION:g}, then 1e-8 1e3 1e6)")
@@ -89,6 +88,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="seed of the random covariances (default: %(default)s)")
     args = ap.parse_args()
     args.factorizations = list(dict.fromkeys(args.factorizations))  # each once: a repeat would count twice
+    for low, high, cond in args.bounds or ():
+        if not low < high:
+            ap.error(f"--bounds {low:g} {high:g} {cond:g}: LOW must be below HIGH")
+        if cond < 1:  # no covariance has a condition number below 1: nothing would be drawn
+            ap.error(f"--bounds {low:g} {high:g} {cond:g}: COND must be at least 1")
     bounds = args.bounds or [[MIN_VARIANCE, MAX_VARIANCE, MAX_CONDITION], [1e-8, 1e3, 1e6]]
     print(f"{'low':>8} {'high':>8} {'cond':>8} {'factorization':>13} | {'trials':>7} {'accepted':>9} {'refused':>8} "
           f"{'stuck':>7} {'stuck %':>8}")

@@ -36,7 +36,6 @@ usage: python scripts/study_cycleset_radius.py [--family slam] [--sizes 300 3000
 
 from __future__ import annotations
 
-import argparse
 import heapq
 import math
 import os
@@ -48,7 +47,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from bench_mcb import revisit_pairs  # noqa: E402
 
-from mrslam.argtypes import int_at_least, run_script  # noqa: E402
+from mrslam.argtypes import int_at_least, run_script, script_parser  # noqa: E402
 from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph  # noqa: E402
 
 
@@ -192,7 +191,7 @@ def study(n: int, family: str, updates: int, seed: int) -> dict:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = script_parser(__doc__)
     ap.add_argument("--sizes", type=int_at_least(50), nargs="+", default=[300, 3000],
                     help="graph sizes n (maps), at least 50 (default: %(default)s)")
     ap.add_argument("--updates", type=int_at_least(1), default=40,
@@ -205,9 +204,14 @@ def main() -> None:
           f"{'lambda, 1-edge':>14} {'share':>6} | {'semi-private':>12} {'share':>6} {'wrong':>5}")
     for n in args.sizes:
         r = study(n, args.family, args.updates, args.seed)
-        print(f"{r['n']:>6} {r['N']:>5} {r['eps']:>5.1f}m | {r['now']:>9.1f}m {r['now_share']:>6.0%} | "
-              f"{r['all']:>10.1f}m {r['all_share']:>6.0%} | {r['one']:>13.1f}m {r['one_share']:>6.0%} | "
-              f"{r['semi']:>11.1f}m {r['semi_share']:>6.0%} {r['wrong']:>5}", flush=True)
+        print(f"{r['n']:>6} {r['N']:>5} {_m(r['eps'], 6)} | {_m(r['now'], 10)} {r['now_share']:>6.0%} | "
+              f"{_m(r['all'], 11)} {r['all_share']:>6.0%} | {_m(r['one'], 14)} {r['one_share']:>6.0%} | "
+              f"{_m(r['semi'], 12)} {r['semi_share']:>6.0%} {r['wrong']:>5}", flush=True)
+
+
+def _m(metres: float, width: int) -> str:
+    """A radius in metres, right-aligned; ``inf`` (no unit) when the ball is the whole component."""
+    return f"{metres:.1f}m".rjust(width) if math.isfinite(metres) else "inf".rjust(width)
 
 
 if __name__ == "__main__":

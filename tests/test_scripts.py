@@ -61,6 +61,15 @@ def test_help_explains_every_option(name, tmp_path):
         ("study_covariance_bounds.py", ["--seconds", "-1"], "--seconds"),
         ("study_covariance_bounds.py", ["--bounds", "1e-8", "x", "1e6"], "--bounds"),
         ("calibrate_odometry.py", ["nosuch.toml"], "configuration file not found"),
+        # a value the config refuses is its one-line error (they were tracebacks: dataclasses.replace
+        # skipped the checks), and so is one the study cannot draw
+        ("bench_regional.py", ["--robots", "2000"], "robots: must be in [1, 1000], got 2000"),
+        ("bench_regional.py", ["--distance", "1e12", "--robots", "1"], "poses per robot"),
+        ("calibrate_odometry.py", ["synthetic", "--scales", "1e300"], "outside [0.01, 1000]"),
+        ("calibrate_odometry.py", ["synthetic", "--scales", "1e-9"], "outside [0.01, 1000]"),
+        ("study_covariance_bounds.py", ["--bounds", "1e3", "1e-8", "1e6"], "LOW must be below HIGH"),
+        ("study_covariance_bounds.py", ["--bounds", "1e-3", "1e-2", "0.5"], "COND must be at least 1"),
+        ("bench_viewer.py", ["nosuch"], "configuration file not found"),
     ],
 )
 def test_bad_options_are_one_line(name, args, needle, tmp_path):
@@ -78,3 +87,25 @@ def test_the_radius_study_runs(tmp_path):
     assert row[0] == "120", proc.stdout
     now, lam_all, lam_one = (float(row[i].rstrip("m")) for i in (3, 5, 7))
     assert now > 0 and lam_all <= lam_one, proc.stdout  # single-edge witnesses only: never better
+
+
+def test_ctrl_c_ends_a_script_in_one_line(tmp_path):
+    """Ctrl-C printed a KeyboardInterrupt traceback in every script: one line and exit 130 now."""
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, str(SCRIPTS / "study_covariance_bounds.py"), "--seconds", "30"],
+                            cwd=tmp_path, env=_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        line = proc.stdout.readline()  # the table's header: the study is under way
+        assert "factorization" in line, line
+        time.sleep(0.5)
+        assert proc.poll() is None and time.monotonic() < deadline
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, (proc.returncode, err)
+    assert err.strip() == "study_covariance_bounds.py: interrupted", err
