@@ -1376,7 +1376,11 @@ class MapManager:
         region is cached by (centre, radius, hops, basis): asked again after
         new maps arrived, only new factors are added and vanished ones removed.
         The cache keeps the :data:`REGION_CACHE_SIZE` (32) most recently used
-        regions; a region whose solve raises is dropped from it.
+        regions; a region whose solve raises is dropped from it. The region is
+        found from the centre outwards (its nodes, the basis cycles among them:
+        :meth:`CycleBasis.cycles_within`), so a call costs O(region), not O(map)
+        (but for the table of every map's trees, rebuilt once after new maps arrive);
+        ``RegionalMap.seconds`` is the solve, ``total_seconds`` the whole call.
         """
         t0 = time.perf_counter()
         ckey = self._known(center)

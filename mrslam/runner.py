@@ -296,7 +296,7 @@ def replay(
         "graph_fusions": int(c["graph_fusions"]),
         "graphs": len(manager.graphs()),
         "graphs_qr": sum(f == "qr" for f in manager.factorizations().values()),
-        "nodes": len(manager.basis.graph()),
+        "nodes": len(manager.basis),
         "cycles": len(manager.basis.cycles()),
         "basis_weight": float(manager.basis.weight()),
         "verify_checks": checks,
