@@ -719,3 +719,42 @@ def test_a_tls_viewer_url_is_checked_for_tcp_only():
             assert viewer_listening(f"{scheme}://127.0.0.1:{port}/proxy") == (True, ""), scheme
         ok, why = viewer_listening(f"rerun+http://127.0.0.1:{port}/proxy", timeout=0.3)
         assert not ok and "gives no gRPC answer within 0.3 s" in why, why
+
+
+def test_every_robots_references_follow_the_map_at_every_submission(tmp_path):
+    """A loop closure moves the other robots' references too: only the submitting robot was
+    redrawn between tree refreshes, and at the end of a Victoria Park step a reference sat
+    2.3 m from where the manager had it (and from its own graph edges). Now each reference
+    in the recording is within the change threshold of the manager's estimate at every
+    submission."""
+    import mrslam
+    from mrslam.viz.bridge import RESOLUTION
+
+    path = tmp_path / "vp.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path, default_blueprint=blueprint())
+    viewer = Viewer(rec)
+    truth: dict[int, dict[str, np.ndarray]] = {}
+
+    def hook(report, manager):
+        viewer.on_step(report, manager)
+        truth[report.submission] = {str(k): np.array([manager.estimate(k).x(), manager.estimate(k).y()])
+                                    for k in manager.maps}
+
+    mrslam.replay(mrslam.default_config("victoria_park"), on_step=hook)
+    viewer.close(disconnect=True)
+    assert viewer.errors == 0
+    worst = 0.0
+    for robot in range(1, 7):
+        entity = L.robot_path(robot) + "/references"
+        labels = dict(rrd_column(path, entity, "Points2D:labels"))
+        logged = dict(rrd_column(path, entity, "Points2D:positions"))
+        current = None
+        for sub in sorted(truth):
+            if sub in logged:
+                current = dict(zip(labels.get(sub, current and current.keys()), map(np.array, logged[sub])))
+            for key, xy in truth[sub].items():
+                if key.startswith(f"r{robot}:"):
+                    assert current is not None and key in current, (sub, key)
+                    worst = max(worst, float(np.linalg.norm(current[key] - xy)))
+    assert worst <= 2 * RESOLUTION, worst

@@ -338,9 +338,8 @@ class Viewer:
     def _log_final(self, report, manager) -> None:
         """Redraw what moved since the last full read (after the last step), at that step's time.
 
-        Between tree refreshes only the submitting robot was redrawn; the last
-        submissions also moved the other robots' references (by up to half a
-        metre on Victoria Park) and the trees.
+        Between tree refreshes the trees come from the last full read; the last
+        submissions moved them (and the references, redrawn at every step).
         """
         V.set_step(self.recording, report.step, report.submission)
         self._trees = manager.global_map()
@@ -348,18 +347,19 @@ class Viewer:
         graph = basis.graph()
         scene = build_scene(self._trees, basis, self._members(manager, graph), graph=graph)
         self._stale = None
-        self._log_geometry(scene, None)
+        self._log_geometry(scene)
 
-    def _log_geometry(self, scene, robot: int | None) -> None:
-        """Log the map's parts that changed: every robot's references (only ``robot``'s
-        unless None or the trees were just read), trees, the world graph, the cycles."""
+    def _log_geometry(self, scene) -> None:
+        """Log the map's parts that changed by more than :data:`RESOLUTION`: each robot's
+        references, the trees, the world graph, the cycles.
+
+        Every robot is compared at every step: a loop closure or a fusion moves the
+        other robots' references too (only the submitting robot's were redrawn between
+        tree refreshes once, and a reference then sat 2.3 m from its own graph node at the
+        end of a Victoria Park step; the edges are redrawn whenever they change).
+        """
         rec = self.recording
-        everyone = robot is None or self._stale is None
-        changed_robots = {
-            r
-            for r, (keys, pts) in scene.trajectories.items()
-            if (everyone or r == robot) and self._changed(f"robot/{r}", pts)
-        }
+        changed_robots = {r for r, (keys, pts) in scene.trajectories.items() if self._changed(f"robot/{r}", pts)}
         if changed_robots:
             V.log_robots(rec, scene, changed_robots)
         if self._changed("landmarks", scene.landmark_xy, scene.landmark_robot):
@@ -385,9 +385,9 @@ class Viewer:
         basis = manager.basis
         graph = basis.graph()
         scene = build_scene(self._global_map(report, manager), basis, self._members(manager, graph), graph=graph)
-        # every robot's poses drift a little with each iSAM2 update: the submitting
-        # robot is redrawn every step, all of them when the trees are refreshed (and at close)
-        self._log_geometry(scene, int(report.robot))
+        # every robot's poses drift a little with each iSAM2 update: each is redrawn once
+        # it moved by more than RESOLUTION
+        self._log_geometry(scene)
         # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
         if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)
