@@ -758,3 +758,24 @@ def test_every_robots_references_follow_the_map_at_every_submission(tmp_path):
                     assert current is not None and key in current, (sub, key)
                     worst = max(worst, float(np.linalg.norm(current[key] - xy)))
     assert worst <= 2 * RESOLUTION, worst
+
+
+def test_a_cycle_keeps_its_colour_when_others_come_and_go(tmp_path):
+    """Cycle hues were spread over the strips in order, so every colour changed whenever the
+    number of cycles did (493 of 759 unchanged cycles changed colour over the Victoria Park
+    replay): they come from the cycle's key now, the same in every run."""
+    from mrslam.viz.log import log_cycles, set_step
+
+    path = tmp_path / "cycles.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    tri = [np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]]) + i for i in range(3)]
+    for step, keys in enumerate([["a b c", "d e f"], ["a b c", "d e f", "g h i"], ["d e f"]]):
+        set_step(rec, step, step)
+        log_cycles(rec, tri[: len(keys)], keys=keys)
+    with pytest.raises(ValueError, match="log_cycles: 1 keys for 2 strips"):
+        log_cycles(rec, tri[:2], keys=["a b c"])
+    rec.disconnect()
+    colours = [list(c) for _, c in rrd_column(path, L.CYCLES, "LineStrips2D:colors")]
+    assert colours[0][0] == colours[1][0] and colours[0][1] == colours[1][1] == colours[2][0]
+    assert colours[0][0] != colours[0][1]

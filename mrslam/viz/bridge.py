@@ -367,7 +367,7 @@ class Viewer:
         if self._changed("world_graph", scene.branch_segments, scene.chord_segments, scene.fused_xy):
             V.log_world_graph(rec, scene)
         if self._changed("cycles", *scene.cycle_strips):
-            V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
+            V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels, scene.cycle_keys or None)
 
     def _automatic_region(self, manager, center):
         """The regional map around ``center``, solved outside the manager's cache: a

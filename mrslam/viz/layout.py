@@ -8,9 +8,9 @@ tests agree on one hierarchy::
       landmark/trees            tree positions, coloured by graph
       robot/robot_<i>/trajectory     map references of robot i, in order
       robot/robot_<i>/references     the same, as points (hover for the key)
-      graph/branches            spanning-tree edges  (thin, robot colour)
+      graph/branches            spanning-tree edges  (thin, grey)
       graph/chords              chords               (thick, orange)
-      graph/fused               fused nodes          (large, white ring)
+      graph/fused               fused nodes          (large white points)
       basis/cycle               every basis cycle as a closed line strip
       regional/                 the latest regional map (poses, trees, cycle)
     graph/                      graph view of the map graph

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import inspect
+import zlib
 from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
@@ -211,8 +212,14 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
 
 
 @_checked
-def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[str] | None = None) -> None:
+def log_cycles(
+    rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[str] | None = None, keys: list[str] | None = None
+) -> None:
     """Every basis cycle as one closed line strip, all in one batch.
+
+    Each cycle's colour comes from its ``keys`` entry (``Scene.cycle_keys``: the same
+    cycle keeps its colour from step to step); without keys, hues are spread over the
+    strips in order (then a colour changes whenever the number of cycles does).
 
     Examples
     --------
@@ -229,8 +236,13 @@ def log_cycles(rec: rr.RecordingStream, strips: list[np.ndarray], labels: list[s
     """
     n = len(strips)
     colors = None
+    if keys is not None and len(keys) != n:
+        raise ValueError(f"log_cycles: {len(keys)} keys for {n} strips")
     if n:
-        hues = np.linspace(0.0, 1.0, n, endpoint=False)
+        if keys is None:
+            hues = np.linspace(0.0, 1.0, n, endpoint=False)
+        else:  # a hash that is the same in every run (str hashes are salted per process)
+            hues = np.array([zlib.crc32(k.encode()) / 2**32 for k in keys])
         colors = (255 * np.stack([0.5 + 0.5 * np.cos(2 * np.pi * (hues + s)) for s in (0, 1 / 3, 2 / 3)], 1)).astype(np.uint8)
     rec.log(
         L.CYCLES,
@@ -426,5 +438,5 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
     log_robots(rec, scene)
     log_landmarks(rec, scene)
     log_world_graph(rec, scene)
-    log_cycles(rec, scene.cycle_strips, scene.cycle_labels)
+    log_cycles(rec, scene.cycle_strips, scene.cycle_labels, scene.cycle_keys or None)
     log_graph_view(rec, scene)

@@ -9,7 +9,7 @@ half is tested without a viewer and the logging half never touches the manager.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Callable, Collection, Hashable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -32,6 +32,7 @@ __all__ = [
     "split_edges",
     "orient_branches",
     "closed_strip",
+    "cycle_key",
     "side_by_side",
     "build_scene",
     "build_region_scene",
@@ -273,6 +274,22 @@ class Scene:
     node_labels: list[str]
     directed_branches: list[tuple[str, str]]
     chords: list[tuple[str, str]]
+    #: one text identity per cycle strip (its node names, sorted): what keeps a cycle's colour
+    cycle_keys: list[str] = field(default_factory=list)
+
+
+def cycle_key(nodes: Iterable[Hashable]) -> str:
+    """A cycle's identity as text, whatever its start and direction: its node names, sorted.
+
+    Examples
+    --------
+    >>> from mrslam.keys import MapKey
+    >>> cycle_key([MapKey(1, 2), MapKey(1, 0), MapKey(2, 5)]) == cycle_key([MapKey(2, 5), MapKey(1, 2), MapKey(1, 0)])
+    True
+    >>> cycle_key(["b", "a", "c"])
+    'a b c'
+    """
+    return " ".join(sorted(map(str, nodes)))
 
 
 def _segments(pairs: Iterable[tuple], pos: Mapping) -> np.ndarray:
@@ -343,6 +360,7 @@ def build_scene(
         fused_xy=np.array([pos[n] for n in fused if n in pos], dtype=float).reshape(-1, 2),
         cycle_strips=[closed_strip(c.nodes, pos) for c in cycles],
         cycle_labels=[f"w={float(c.weight):g}" for c in cycles],
+        cycle_keys=[cycle_key(c.nodes) for c in cycles],
         node_ids=[str(n) for n in nodes],
         node_xy=np.array([gpos[n] for n in nodes], dtype=float).reshape(-1, 2),
         node_robot=np.array([robot_of(n) for n in nodes], dtype=np.uint16),
