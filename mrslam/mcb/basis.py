@@ -1284,92 +1284,48 @@ class CycleBasis:
     def _ball_search(self, k: int, bound: float) -> tuple[float, list[int]] | None:
         """Lightest odd cycle of S_k through the ball's center lighter than ``bound``.
 
-        Same result as ``min_odd_cycle`` from the center, but the even-parity
-        layer is the ball's shortest-path tree (a plain shortest path to x has
-        parity ``pot[x]`` bit k) and only the other parity is searched, seeded
-        by the odd non-tree edges of witness k. Meet in the middle as there.
+        Same result as ``min_odd_cycle`` from the center, read off the ball's
+        shortest-path tree alone: an odd cycle D through the center is the sum of
+        the fundamental closed walks of its non-tree edges, each weighing at most
+        ``length(D)`` (Horton's argument, as in ``_cycleset``), and at least one of
+        them is odd for S_k. So the lightest odd fundamental walk of the ball's
+        non-tree edges has an odd loop no heavier than the lightest odd cycle
+        through the center, and every cycle lighter than ``bound`` lies in the ball
+        (``_repair`` calls this only when ``2 * radius >= bound``). An earlier
+        version went on with a Dijkstra over the walks' other parity layer, seeded
+        by these edges; it never settled a node (a seed ``dist[x] + w`` is never
+        below half of the best walk ``dist[x] + w + dist[y]``, since
+        ``dist[y] <= dist[x] + w``) and was removed.
         """
         ball = self._ball
         assert ball is not None, "_ball_search runs on the ball _cycleset just built"
-        dist, pot, nontree = ball["dist"], ball["pot"], ball["nontree"]
-        wgt, adj, S = self._w, self._adj, self._S[k]
+        dist, nontree = ball["dist"], ball["nontree"]
+        wgt, S = self._w, self._S[k]
         # S_k as a sum of the witnesses the potentials were computed for
         M = ball["combo"].get(k, 1 << k)
         rel = REL_TOL
         best = bound
         lim = best - rel * best
         meet = None
-        heap: list = []
-        seq = 0
-        wrong: dict[Hashable, float] = {}
-        pred: dict[Hashable, tuple[Hashable, int, int]] = {}  # node -> (prev node, prev layer, edge)
         for x, y, e, odd in nontree:
             if not (odd & M).bit_count() & 1:
                 continue
-            dx, dy, w = dist[x], dist[y], wgt[e]
-            if dx + w + dy < lim:
-                best = dx + w + dy
+            walk = dist[x] + wgt[e] + dist[y]
+            if walk < lim:
+                best = walk
                 lim = best - rel * best
-                meet = (x, 0, e, y, 0)
-            for a, b, da in ((x, y, dx), (y, x, dy)):
-                nd = da + w
-                if 2.0 * nd < best and nd < wrong.get(b, math.inf):
-                    wrong[b] = nd
-                    pred[b] = (a, 0, e)
-                    heapq.heappush(heap, (nd, seq, b))
-                    seq += 1
-        done: dict[Hashable, float] = {}
-        settled = 0
-        while heap:
-            d, _, y = heapq.heappop(heap)
-            if y in done:
-                continue
-            if d + d >= lim:
-                break
-            done[y] = d
-            settled += 1
-            py = ((pot[y] & M).bit_count() & 1) ^ 1  # y is in the odd layer
-            for z, e in adj[y].items():
-                dz = dist.get(z)
-                if dz is None:
-                    continue  # beyond the ball: any walk through z is too heavy
-                w = wgt[e]
-                land = py ^ (1 if e in S else 0)
-                nd = d + w
-                if land == (pot[z] & M).bit_count() & 1:  # lands on z's tree parity
-                    od = done.get(z)  # odd + edge + odd(z) is odd
-                    if od is not None and nd + od < lim:
-                        best = nd + od
-                        lim = best - rel * best
-                        meet = (y, 1, e, z, 1)
-                else:  # lands on z's other parity: odd + edge + tree path of z is odd
-                    if nd + dz < lim:
-                        best = nd + dz
-                        lim = best - rel * best
-                        meet = (y, 1, e, z, 0)
-                    if 2.0 * nd < best and nd < wrong.get(z, math.inf):
-                        wrong[z] = nd
-                        pred[z] = (y, 1, e)
-                        heapq.heappush(heap, (nd, seq, z))
-                        seq += 1
-        self.stats["settled"] += settled
+                meet = (x, e, y)
         if meet is None:
             return None
         tree_edge, ends, center = ball["tree_edge"], self._ends, ball["center"]
-        walk = [meet[2]]
-        for node, layer in ((meet[0], meet[1]), (meet[3], meet[4])):
-            while True:
-                if layer == 1:
-                    node, layer, pe = pred[node]
-                    walk.append(pe)
-                    continue
-                if node == center:
-                    break
+        walk_edges = [meet[1]]
+        for node in (meet[0], meet[2]):
+            while node != center:
                 pe = tree_edge[node]
-                walk.append(pe)
+                walk_edges.append(pe)
                 a_, b_ = ends[pe]
                 node = b_ if a_ == node else a_
-        cyc = lightest_odd_loop(walk, ends, wgt, S)
+        cyc = lightest_odd_loop(walk_edges, ends, wgt, S)
         assert cyc is not None, "odd walk without an odd cycle"
         if cyc[0] >= bound - rel * bound:
             return None
