@@ -53,8 +53,9 @@ fused node is inverted (IV). Three things differ:
    cycle through ``n_f`` is the sum of the fundamental closed walks of its
    non-tree edges in that shortest-path tree, none heavier than the cycle
    (Horton), so a witness none of whose fundamental walks lighter than
-   ``length(C_i)`` is odd has no lighter odd cycle through ``n_f``. The
-   searches then reuse that shortest-path tree as their even-parity layer. Changed functional or heavier cycle -> a search
+   ``length(C_i)`` is odd has no lighter odd cycle through ``n_f``, and for
+   the others the lightest odd fundamental walk holds the lightest odd cycle
+   through ``n_f``, read off the same tree. Changed functional or heavier cycle -> a search
    from the witness's own edges, bounded by ``length(C_i)`` (local to the
    witness, not to ``n_f``); a lower bound per witness on its odd cycles that
    avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. A
@@ -1205,8 +1206,8 @@ class CycleBasis:
         its tree paths are shortest paths). So if no non-tree edge of the ball
         whose fundamental walk is lighter than ``length(C_k)`` is odd for S_k, no
         odd cycle through the center can replace C_k. The remaining witnesses are
-        returned; the exact search decides for them, reusing the tree
-        (``self._ball``) as its even-parity layer.
+        returned; ``_ball_search`` decides for them, reading the lightest odd
+        fundamental walk off the same tree (``self._ball``).
         """
         rel = REL_TOL
         wm = self._edge_wmask
