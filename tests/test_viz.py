@@ -325,8 +325,8 @@ def test_blueprint_is_stored_with_the_recording(tmp_path):
     out = subprocess.run([sys.executable, "-m", "rerun", "rrd", "print", "-vvv", str(path)],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert "Blueprint" in out
-    # the three views the viewer opens on: the 2D map, the graph, the time series
-    for view, origin in (("2D", L.WORLD), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES)):
+    # the views the viewer opens on: the 2D map, the graph, the time series (one of three)
+    for view, origin in (("2D", L.WORLD), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES_UPDATE)):
         assert f"[{view}]" in out and f"[{origin}]" in out
 
 
@@ -779,3 +779,31 @@ def test_a_cycle_keeps_its_colour_when_others_come_and_go(tmp_path):
     colours = [list(c) for _, c in rrd_column(path, L.CYCLES, "LineStrips2D:colors")]
     assert colours[0][0] == colours[1][0] and colours[0][1] == colours[1][1] == colours[2][0]
     assert colours[0][0] != colours[0][1]
+
+
+def test_the_update_time_is_logged_where_the_basis_was_updated_and_each_series_has_its_view(tmp_path):
+    """Submissions that fused nothing and closed no loop logged a 0 ms update (the series lay
+    flat at 0 under a few spikes), and the three series, hundreds of cycles, kilometres of
+    weight and milliseconds, shared one view, where the last two are unreadable."""
+    import mrslam
+
+    path = tmp_path / "vp.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path, default_blueprint=blueprint())
+    viewer = Viewer(rec)
+    reports = []
+
+    def hook(report, manager):
+        viewer.on_step(report, manager)
+        reports.append(report)
+
+    mrslam.replay(mrslam.default_config("victoria_park"), on_step=hook)
+    viewer.close(disconnect=True)
+    updated = {r.submission for r in reports if r.timings["basis"] > 0}
+    assert 0 < len(updated) < len(reports)  # both kinds of submission happen
+    logged = rrd_column(path, L.SERIES_UPDATE, "Scalars:scalars")
+    assert {s for s, _ in logged} == updated
+    assert all(v[0] > 0 for _, v in logged)
+    assert len(rrd_column(path, L.SERIES_SIZE, "Scalars:scalars")) == len(reports)
+    series = blueprint().root_container.contents[1].contents[1]
+    assert [str(v.origin) for v in series.contents] == [L.SERIES_SIZE, L.SERIES_WEIGHT, L.SERIES_UPDATE]

@@ -391,7 +391,9 @@ class Viewer:
         # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
         if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)
-        V.log_basis_series(rec, report.cycles_after, report.basis_weight, report.timings.get("basis"))
+        # the update time only where the basis was updated: a submission that fused nothing
+        # and closed no loop spends no time there, and its 0 ms would pull the series flat
+        V.log_basis_series(rec, report.cycles_after, report.basis_weight, report.timings.get("basis") or None)
         V.log_events(rec, report)
 
         if self.regional_hops is not None and report.fusions:

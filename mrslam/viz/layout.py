@@ -16,7 +16,7 @@ tests agree on one hierarchy::
     graph/                      graph view of the map graph
       branches                  nodes + directed tree edges (root -> leaves)
       chords                    the same nodes + undirected chords
-    series/basis/               time series: size, weight, update time
+    series/basis/               time series, one view each: size, weight, update time
     events                      one text line per fusion / graph fusion
 """
 
@@ -116,7 +116,7 @@ def robot_color(robot: int) -> tuple[int, int, int]:
 
 
 def blueprint():
-    """The viewer layout: the 2D map on the left, the graph and the time series on the right.
+    """The viewer layout: the 2D map on the left, the graph and the three time series on the right.
 
     Returns
     -------
@@ -124,9 +124,12 @@ def blueprint():
 
     Examples
     --------
-    >>> columns = blueprint().root_container.contents
-    >>> [[(type(view).__name__, str(view.origin)) for view in column.contents] for column in columns]
-    [[('Spatial2DView', 'world'), ('TextLogView', 'events')], [('GraphView', 'graph'), ('TimeSeriesView', 'series/basis')]]
+    >>> left, right = blueprint().root_container.contents
+    >>> [(type(view).__name__, str(view.origin)) for view in left.contents]
+    [('Spatial2DView', 'world'), ('TextLogView', 'events')]
+    >>> graph, series = right.contents
+    >>> str(graph.origin), [str(view.origin) for view in series.contents]
+    ('graph', ['series/basis/cycles', 'series/basis/weight', 'series/basis/update_ms'])
     """
     import rerun.blueprint as rrb
 
@@ -139,7 +142,13 @@ def blueprint():
             ),
             rrb.Vertical(
                 rrb.GraphView(origin=GRAPH, name="Map graph (branches ->, chords -)"),
-                rrb.TimeSeriesView(origin=SERIES, name="Cycle basis"),
+                # one view per series: their scales differ by orders of magnitude (hundreds of
+                # cycles, kilometres of weight, milliseconds), so in one view two lie flat
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(origin=SERIES_SIZE, name="Basis cycles"),
+                    rrb.TimeSeriesView(origin=SERIES_WEIGHT, name="Basis weight (m)"),
+                    rrb.TimeSeriesView(origin=SERIES_UPDATE, name="Basis update (ms)"),
+                ),
                 row_shares=[3, 2],
             ),
             column_shares=[3, 2],
