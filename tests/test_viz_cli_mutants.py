@@ -254,7 +254,13 @@ def test_events_log_rejections_as_warnings_with_chi2_and_graph_fusions_the_right
     assert len(texts) == len(accepted) + 2  # no line for the pending candidate
     lines = dict(zip(texts, levels))
     assert lines["rejected: r1:2 ~ r2:0 (cross-graph, 4 trees chi2=40.00/11.34) chi2 too large"] == "WARN"
-    assert all(lines[t] == "INFO" for t in texts if t.startswith("accepted: "))
+    assert all(lines[t] == "INFO" for t in texts if t.startswith("accepted"))
+    # each accepted line says what the candidate became (the log did not tell a fusion of two
+    # maps from a loop closure: an accepted fusion's reason is empty)
+    assert sorted(t.split(":")[0] for t in texts if t.startswith("accepted")) == sorted(
+        f"accepted {c.action}" for c in accepted
+    )
+    assert {c.action for c in accepted} <= {"fusion", "loop closure"} and accepted
     assert lines[f"graph fusion: {gf.absorbed_root} into {gf.kept_root} ({len(gf.pairs)} pairs)"] == "INFO"
     assert str(gf.kept_root) == "r1:0" and str(gf.absorbed_root) == "r2:0"
 

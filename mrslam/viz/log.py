@@ -310,6 +310,10 @@ def log_basis_series(rec: rr.RecordingStream, cycles: int, weight: float, update
 def log_events(rec: rr.RecordingStream, report) -> None:
     """One text line per accepted or rejected fusion and per graph fusion of a step.
 
+    An accepted candidate's line says what it became: ``accepted fusion: r1:1 ~ r2:1 ...``
+    (the two maps' nodes fused) or ``accepted loop closure: ...`` (a partial overlap); a
+    rejected one's line, at WARN level, says why.
+
     Examples
     --------
     >>> import rerun as rr
@@ -332,9 +336,10 @@ def log_events(rec: rr.RecordingStream, report) -> None:
         chi2 = "" if c.chi2 is None else f" chi2={c.chi2:.2f}"
         thr = "" if c.threshold is None else f"/{c.threshold:.2f}"
         level = rr.TextLogLevel.INFO if c.decision == "accepted" else rr.TextLogLevel.WARN
+        what = f"{c.decision} {c.action}" if c.action else c.decision  # "accepted fusion", "accepted loop closure"
         rec.log(
             L.EVENTS,
-            rr.TextLog(f"{c.decision}: {c.a} ~ {c.b} ({c.kind}, {c.shared_trees} trees{chi2}{thr}) {c.reason}".rstrip(), level=level),
+            rr.TextLog(f"{what}: {c.a} ~ {c.b} ({c.kind}, {c.shared_trees} trees{chi2}{thr}) {c.reason}".rstrip(), level=level),
         )
     for g in report.graph_fusions:
         rec.log(
