@@ -11,14 +11,17 @@ Examples
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import platform
 import sys
 from pathlib import Path
 from typing import Callable
 
 __all__ = [
     "int_at_least", "positive_float", "non_negative_float", "output_problem", "check_output", "script_parser", "run_script",
+    "machine", "write_json",
 ]
 
 
@@ -127,6 +130,36 @@ def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: 
     problem = output_problem(path, opt)
     if problem:
         parser.error(problem)
+
+
+def machine() -> dict:
+    """What a benchmark's JSON says about the machine it ran on: Python, platform, CPUs.
+
+    Examples
+    --------
+    >>> sorted(machine())
+    ['cpus', 'platform', 'python']
+    """
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()}
+
+
+def write_json(path: str | os.PathLike, report: object) -> None:
+    """Write ``report`` as JSON to ``path``, replacing the file whole: written beside it
+    (``PATH.partial``), then moved, so an interrupted write never leaves half a file.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     write_json(f"{tmp}/r.json", {"rows": [1, 2]})
+    ...     print(json.load(open(f"{tmp}/r.json")))
+    {'rows': [1, 2]}
+    """
+    tmp = f"{os.fspath(path)}.partial"
+    with open(tmp, "w") as f:
+        json.dump(report, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
 
 
 def script_parser(doc: str | None) -> argparse.ArgumentParser:

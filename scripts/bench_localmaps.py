@@ -10,14 +10,11 @@ Prints a table and writes the numbers as JSON. Not a timed test: run it by hand,
 
 from __future__ import annotations
 
-import json
-import os
-import platform
 import statistics
 import time
 from pathlib import Path
 
-from mrslam.argtypes import check_output, int_at_least, run_script, script_parser
+from mrslam.argtypes import check_output, int_at_least, machine, run_script, script_parser, write_json
 from mrslam.config import default_config
 from mrslam.datasets import synthetic_park, victoria_park
 from mrslam.localmap import build_local_maps
@@ -110,11 +107,11 @@ def main(argv=None) -> int:
             f"{r['build_s_median']:>10.3f}"
         )
     report = {
-        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": machine(),
         "repeat": args.repeat,
         "results": rows,
     }
-    args.json.write_text(json.dumps(report, indent=2) + "\n")
+    write_json(args.json, report)
     print(f"\nwrote {args.json}")
     return 0
 

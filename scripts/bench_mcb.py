@@ -23,17 +23,14 @@ usage: python scripts/bench_mcb.py [--sizes 100 300 1000 3000 10000] [--updates 
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import platform
 import random
 import statistics
 import time
 
 import networkx as nx
 
-from mrslam.argtypes import check_output, int_at_least, run_script, script_parser
+from mrslam.argtypes import check_output, int_at_least, machine, run_script, script_parser, write_json
 from mrslam.mcb import depina
 from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph
 
@@ -132,7 +129,7 @@ def main() -> None:
     rows: list[dict] = []
     report = {
         "arguments": {k: v for k, v in vars(args).items() if k != "json"},
-        "machine": {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": machine(),
         "rows": rows,
     }
     # medians of the timed updates; N = basis cycles; settled = nodes the update's Dijkstras
@@ -157,7 +154,7 @@ def main() -> None:
         if r["add_edge_count"] < args.updates or r["fuse_count"] < args.updates:
             print(f"       (n={r['n']}: only {r['add_edge_count']} add_edge and {r['fuse_count']} fuse revisits "
                   f"in this graph, not {args.updates})", flush=True)
-        _write(args.json, report)  # after every size: an interrupted run keeps the rows it measured
+        write_json(args.json, report)  # after every size: an interrupted run keeps the rows it measured
     by_n = {r["n_target"]: r for r in rows}
     if 300 in by_n and 3000 in by_n:
         for kind in ("add_edge", "fuse"):
@@ -169,16 +166,8 @@ def main() -> None:
               f"depina / median update = {r['depina_s'] / r['update_median_s']:.0f}x (target >= 50x); "
               f"networkx / depina = {r['networkx_s'] / r['depina_s']:.0f}x (target >= 10x)")
     print("max basis cycle weight by n: " + ", ".join(f"{r['n']}: {r['max_cycle_weight']:.0f} m" for r in rows))
-    _write(args.json, report)
+    write_json(args.json, report)
     print(f"wrote {args.json}")
-
-
-def _write(path: str, report: dict) -> None:
-    """The JSON report, replacing ``path`` whole (written beside it, then moved)."""
-    tmp = f"{path}.partial"
-    with open(tmp, "w") as f:
-        json.dump(report, f, indent=2)
-    os.replace(tmp, path)
 
 
 if __name__ == "__main__":

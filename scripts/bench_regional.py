@@ -20,6 +20,7 @@ hence how many loop closures and cycles a region holds).
 
 Usage: python scripts/bench_regional.py [--robots 8] [--distance 2600] [--size 700]
        [--trees 10000] [--sensor-range 8 10 12 14] [--centres 20] [--hops 2] [--seed 0]
+       [--json bench_regional.json]
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 import mrslam
-from mrslam.argtypes import int_at_least, positive_float, run_script, script_parser
+from mrslam.argtypes import check_output, int_at_least, machine, positive_float, run_script, script_parser, write_json
 from mrslam.backend.se2 import compose, inverse
 from mrslam.backend.solver import as_xyt, batch_solve
 from mrslam.config import default_config
@@ -110,7 +111,7 @@ def run_world(a, sensor_range):
         f"({s['chords']} chords), {s['fusions_rejected']} rejected; submit {s['seconds_submit']:.1f} s; "
         f"full batch solve ({len(keys)} poses, {len(factors)} factors) {batch * 1e3:.1f} ms"
     )
-    return line, rows, batch
+    return line, rows, batch, s
 
 
 def main(argv=None):
@@ -127,12 +128,21 @@ def main(argv=None):
                     help="random region centres per park (default: %(default)s)")
     ap.add_argument("--hops", type=int_at_least(0), default=2, help="region size in cycle-graph hops (default: %(default)s)")
     ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the park and the centres (default: %(default)s)")
+    ap.add_argument("--json", default=None,
+                    help="also write every park's summary and per-centre rows there as JSON "
+                         "(replaced after every park; default: no file)")
     a = ap.parse_args(argv)
+    if a.json is not None:
+        check_output(ap, a.json)
     results = []
+    report: dict = {"arguments": {k: v for k, v in vars(a).items() if k != "json"}, "machine": machine(), "parks": []}
     for sr in a.sensor_range:
-        line, rows, batch = run_world(a, sr)
+        line, rows, batch, summary = run_world(a, sr)
         print(line, flush=True)
         results.append((sr, rows, batch))
+        report["parks"].append({"sensor_range": sr, "summary": summary, "batch_seconds": batch, "rows": rows})
+        if a.json is not None:  # after every park: an interrupted run keeps the parks it measured
+            write_json(a.json, report)
 
     def mean(rows, basis, field):
         return float(np.mean([r[basis][field] for r in rows]))
@@ -152,6 +162,8 @@ def main(argv=None):
             print(f"| {sr:g} | {basis} | {mean(rows, basis, 'poses'):.1f} | {mean(rows, basis, 'cycles'):.1f} | "
                   f"{err:.3f} | {gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | "
                   f"{call * 1e3:.1f} | {_times(batch / sec)} / {_times(batch / call)} |")
+    if a.json is not None:
+        print(f"\nwrote {a.json}")
     return results
 
 

@@ -70,6 +70,8 @@ def test_help_explains_every_option(name, tmp_path):
         ("study_covariance_bounds.py", ["--bounds", "1e3", "1e-8", "1e6"], "LOW must be below HIGH"),
         ("study_covariance_bounds.py", ["--bounds", "1e-3", "1e-2", "0.5"], "COND must be at least 1"),
         ("bench_viewer.py", ["nosuch"], "configuration file not found"),
+        ("bench_regional.py", ["--json", "-"], "--json -: the table goes to standard output"),
+        ("bench_regional.py", ["--json", "nosuch/r.json"], "--json"),
     ],
 )
 def test_bad_options_are_one_line(name, args, needle, tmp_path):
@@ -109,3 +111,19 @@ def test_ctrl_c_ends_a_script_in_one_line(tmp_path):
         proc.kill()
     assert proc.returncode == 130, (proc.returncode, err)
     assert err.strip() == "study_covariance_bounds.py: interrupted", err
+
+
+def test_the_regional_benchmark_writes_its_json(tmp_path):
+    """bench_regional printed its table only (the other benchmarks write JSON too)."""
+    import json
+
+    proc = script("bench_regional.py", "--robots", "2", "--distance", "400", "--size", "120", "--trees", "800",
+                  "--sensor-range", "10", "--centres", "3", "--json", "r.json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["arguments"]["centres"] == 3 and report["machine"]["cpus"] >= 1
+    (park,) = report["parks"]
+    assert park["sensor_range"] == 10.0 and park["summary"]["maps"] == 26 and park["batch_seconds"] > 0
+    assert len(park["rows"]) == 3 and {"minimum", "fundamental", "all"} <= set(park["rows"][0])
+    rows = [ln for ln in proc.stdout.splitlines() if ln.startswith("| 10 |")]
+    assert len(rows) == 3 and not (tmp_path / "r.json.partial").exists()
