@@ -1,4 +1,4 @@
-"""Option types and the one-line error rule of mrslam's command line and of ``scripts/``.
+"""Option types, the one-line error rule and the JSON reports of mrslam's command line and of ``scripts/``.
 
 Examples
 --------
