@@ -539,8 +539,9 @@ def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regiona
     from . import viz
 
     try:
+        name = f"mrslam {getattr(args, 'command', 'replay')} {_config_origin(getattr(args, 'config', None))}"
         sinks = viz.open_recording(spawn=want_spawn, save=save_to or save, connect=connect, serve=serve,
-                                   grpc_port=_grpc_port(args), web_port=_web_port(args))
+                                   grpc_port=_grpc_port(args), web_port=_web_port(args), name=name)
     except Exception as exc:  # a viewer that cannot start must not stop the replay
         if save or connect or serve:
             raise _ViewerError(f"cannot open the viewer: {one_line(exc)}") from exc

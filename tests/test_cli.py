@@ -639,6 +639,14 @@ def test_region_logs_only_the_requested_region(tmp_path):
     center = json.loads((tmp_path / "reg.json").read_text())["center"]
     labels = [v for _, v in rrd_column(tmp_path / "reg.rrd", "world/regional/center", "Points2D:labels")]
     assert labels == [[f"centre {center}"]]
+    # the recording is named after the command and the config (it had no name in the viewer's list)
+    assert [v for _, v in rrd_column(tmp_path / "reg.rrd", "__properties", "RecordingInfo:name")] == [["mrslam region synthetic"]]
+
+
+def test_a_replay_recording_is_named_after_the_command_and_the_config(tmp_path):
+    proc = mrslam("replay", "--steps", "1", "--viewer", "none", "--save", "r.rrd", "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert [v for _, v in rrd_column(tmp_path / "r.rrd", "__properties", "RecordingInfo:name")] == [["mrslam replay victoria_park"]]
 
 
 def test_region_unknown_center_is_one_line(tmp_path):

@@ -68,6 +68,7 @@ def open_recording(
     grpc_port: int = DEFAULT_GRPC_PORT,
     web_port: int = DEFAULT_WEB_PORT,
     application_id: str = "mrslam",
+    name: str | None = None,
 ) -> Sinks:
     """A recording stream sending to every requested sink, with :func:`layout.blueprint` as default.
 
@@ -81,6 +82,9 @@ def open_recording(
         A running viewer's gRPC URL, e.g. ``rerun+http://127.0.0.1:9876/proxy``.
     serve : bool
         Host rerun's gRPC server and the web viewer; ``Sinks.serving`` is the address to open.
+    name : str, optional
+        The recording's name, shown in the viewer's list of recordings (the ``mrslam``
+        command names it after itself and the config, e.g. ``mrslam replay victoria_park``).
 
     Examples
     --------
@@ -110,6 +114,8 @@ def open_recording(
         sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{port}/proxy"))
     if sinks:
         rec.set_sinks(*sinks, default_blueprint=L.blueprint())
+    if name is not None:
+        rec.send_recording_name(str(name))
     return out
 
 
