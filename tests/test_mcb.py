@@ -710,3 +710,17 @@ def test_cycles_within_is_the_basis_cycles_inside_the_nodes_found_locally(seed):
             assert all(x is y for x, y in zip(got, expected))  # the basis's own Cycle objects
     with pytest.raises(KeyError, match="unknown node 'nowhere'"):
         b.cycles_within([b.nodes()[0], "nowhere"])
+
+
+def test_fusing_two_nodes_at_equal_depth_keeps_the_first():
+    """The docstring said only "the node nearer the root"; at equal depth ``u`` survives,
+    joined by a branch-free pair (siblings, cousins) or by a chord."""
+    for u, v in (("b", "c"), ("c", "b"), ("d", "e"), ("e", "d")):
+        b = CycleBasis()
+        b.add_node("a")
+        for parent, key in (("a", "b"), ("a", "c"), ("b", "d"), ("c", "e")):
+            b.add_node(key, parent=parent, weight=1.0)
+        if {u, v} == {"d", "e"}:
+            b.add_edge("d", "e", 1.0)  # a chord between them
+        assert b.fuse(u, v) == u
+        assert_minimum_basis(b, oracle="networkx")

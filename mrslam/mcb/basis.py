@@ -587,8 +587,8 @@ class CycleBasis:
 
         Same graph: the paper's steps III-A..F (chord, edge swap with the branch
         of the node further from the root, branch contraction, elimination of
-        parallel pairs, local repair); the survivor is the node nearer the root.
-        Different graphs: section IV; the survivor is the node of the
+        parallel pairs, local repair); the survivor is the node nearer the root
+        (fewer branches from it; at equal depth, ``u``). Different graphs: section IV; the survivor is the node of the
         higher-priority graph, whose root is kept; the other graph's tree path
         from its root to the fused node is inverted; the bases concatenate.
 
