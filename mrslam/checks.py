@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import re
 from typing import TypeGuard
 
 import numpy as np
@@ -138,8 +139,12 @@ def shown(value: object) -> str:
     "'3' (str)"
     >>> len(shown(list(range(100))))
     67
+    >>> shown(np.eye(2))  # one line, whatever the repr's line breaks (numpy, gtsam's Pose2)
+    'array([[1., 0.], [0., 1.]]) (ndarray)'
     """
-    text = repr(value)
+    # a message is one line: a line break before a closing bracket, a comma or the end
+    # goes, any other becomes one space (gtsam's Pose2 repr ends with one)
+    text = re.sub(r"\s*\n\s*", " ", re.sub(r"\s*\n\s*(?=[\])},]|$)", "", repr(value)))
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({type(value).__name__})"

@@ -265,6 +265,9 @@ class IncrementalSolver:
         self._factors: dict[int, PoseFactor] = {}
         self._estimate: dict[Hashable, gtsam.Pose2] = {}
         self._failure: str | None = None  # why iSAM2 is unusable (an update threw inside it)
+        # iSAM2's own count of its updates (it relinearizes at every relinearize_skip-th):
+        # a pickle's rebuilt iSAM2 is brought to the same count modulo the skip
+        self._isam_updates = 0
 
     # -- reads -----------------------------------------------------------
     @property
@@ -344,6 +347,7 @@ class IncrementalSolver:
         new._factors = dict(self._factors)
         new._estimate = dict(self._estimate)
         new._failure = None
+        new._isam_updates = self._isam_updates
         return new
 
     def __reduce__(self):
@@ -353,11 +357,17 @@ class IncrementalSolver:
         estimates exactly and gives the same covariances (to about 1e-12: the same
         linearization); its Bayes tree is built afresh, so later updates can differ from the
         original's in their last digits (iSAM2's partial updates are not a batch solve).
-        ``copy.deepcopy`` uses :meth:`copy`, which is exact."""
+        The rebuilt iSAM2 has counted as many updates as the original, modulo
+        ``relinearize_skip``, so it relinearizes at the same later updates (it counted
+        afresh once: with a skip of 3 a pickle's estimates drifted 0.02 from the
+        original's within three updates). ``copy.deepcopy`` uses :meth:`copy`, which is exact."""
         self._check_usable("pickle")
         point = self._isam.getLinearizationPoint()
         linearized = {k: gtsam.Pose2(point.atPose2(i)) for k, i in self._index.items()}
-        return (_rebuilt_solver, (tuple(self._settings), dict(self._factors), dict(self._estimate), linearized, self._qr))
+        return (
+            _rebuilt_solver,
+            (tuple(self._settings), dict(self._factors), dict(self._estimate), linearized, self._qr, self._isam_updates),
+        )
 
     def __deepcopy__(self, memo: dict) -> "IncrementalSolver":
         return self.copy()  # exact (iSAM2's copy constructor), unlike a round trip through pickle
@@ -484,6 +494,7 @@ class IncrementalSolver:
         extra = bool(iterate or (iterate is None and (closes_loop or remove)))
         try:
             result = self._isam.update(graph, values, [self._slot[fid] for fid in remove])
+            self._isam_updates += 1
         except BaseException as e:  # KeyboardInterrupt too: iSAM2 may be half-way
             staying = {fid: f for fid, f in self._factors.items() if fid not in removed}
             self._rebuild_with_qr(e, index, {**staying, **factors}, initial, extra)
@@ -501,6 +512,7 @@ class IncrementalSolver:
             if extra:
                 for _ in range(self._settings.extra_iterations):
                     self._isam.update()
+                    self._isam_updates += 1
             self._refresh()
         except BaseException as e:
             after = dict(self._factors)
@@ -542,7 +554,7 @@ class IncrementalSolver:
         except BaseException as again:  # qr's own _failed wrapped gtsam's error: report that one
             cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
             self._failed(cause, index, "with Cholesky, then with QR after a rebuild")
-        self._isam, self._index, self._slot = qr._isam, qr._index, qr._slot
+        self._isam, self._index, self._slot, self._isam_updates = qr._isam, qr._index, qr._slot, qr._isam_updates
         self._factors, self._estimate, self._qr = qr._factors, qr._estimate, True
 
     def _failed(self, e: BaseException, index: Mapping[Hashable, int], how: str = "") -> NoReturn:
@@ -577,17 +589,26 @@ def _rebuilt_solver(
     estimates: Mapping[Any, gtsam.Pose2],
     linearized: Mapping[Any, gtsam.Pose2],
     qr: bool = False,
+    updates: int | None = None,
 ) -> IncrementalSolver:
     """An :class:`IncrementalSolver` with these factors, linearized where the pickled one was
     (pickle's way back), factoring as it did (``qr``: it used QR); its reads give the pickled
     estimates. A pickle from before ``factorization`` existed (three settings, no ``qr``) loads
-    as ``"auto"`` with Cholesky."""
+    as ``"auto"`` with Cholesky. ``updates``: how many updates the pickled iSAM2 had counted
+    (a pickle from before it was saved counts afresh)."""
     threshold, skip, extra, factorization = (*settings, "auto")[:4]
     solver = IncrementalSolver(threshold, skip, extra, factorization="qr" if qr else factorization)
     solver._settings = SolverSettings(threshold, skip, extra, factorization)
     if factors:
+        if updates:
+            # empty updates of the still empty iSAM2 (nothing to relinearize) first, so the
+            # batch factorization below is its update number `updates` modulo the skip
+            for _ in range((updates - 1) % skip):
+                solver._isam.update()
         solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
+        if updates:
+            solver._isam_updates = updates
     return solver
 
 
