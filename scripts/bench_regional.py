@@ -7,7 +7,7 @@ fundamental cycle basis of the same graph, and compares
 - pose errors against ground truth, relative to the region's centre, with the
   full (global iSAM2) solve on the same poses;
 - the time of a regional solve (from scratch), and of the whole ``regional_map``
-  call (region selection, solve, landmarks), with a full batch
+  call (region selection, solve, landmarks), medians over the centres, with a full batch
   Levenberg–Marquardt solve of the whole graph (same initial values: the
   converged global estimate, which the regional solve starts from too).
 
@@ -90,7 +90,7 @@ def evaluate(manager, truth, centres, hops=2):
 
 
 def run_world(a, sensor_range):
-    """Replay one park and measure it: (summary line, table rows, batch seconds)."""
+    """Replay one park and measure it: (summary line, table rows, batch seconds, summary)."""
     cfg = park_config(a.robots, a.distance, a.size, a.trees, sensor_range, a.seed)
     stream = load_stream(cfg)
     res = mrslam.replay(cfg, stream=stream)
@@ -100,6 +100,9 @@ def run_world(a, sensor_range):
     nodes = sorted((n for n in mgr.basis.graph() if mgr.root_of(n) == root), key=str)
     rng = np.random.default_rng(a.seed)
     centres = [nodes[i] for i in sorted(rng.choice(len(nodes), min(a.centres, len(nodes)), replace=False))]
+    # the first regional_map after new maps rebuilds the manager's tree table (once, O(maps)):
+    # timed apart, so that it does not land on whichever row happens to come first
+    first = mgr.regional_map(centres[0], hops=a.hops, covariances=False, cache=False).total_seconds
     rows = evaluate(mgr, stream.truth, centres, a.hops)
     keys = [k for k in mgr.global_map().poses if mgr.root_of(k) == root]
     factors = [f for f in mgr.factors.values() if mgr.root_of(f.a) == root]
@@ -109,8 +112,10 @@ def run_world(a, sensor_range):
         f"sensor range {sensor_range:g} m: maps {s['maps']}, basis nodes {s['nodes']}, cycles {s['cycles']}, "
         f"graphs {s['graphs']}; {s['fusions_accepted']} fusions, {s['loop_closures']} loop closures "
         f"({s['chords']} chords), {s['fusions_rejected']} rejected; submit {s['seconds_submit']:.1f} s; "
-        f"full batch solve ({len(keys)} poses, {len(factors)} factors) {batch * 1e3:.1f} ms"
+        f"full batch solve ({len(keys)} poses, {len(factors)} factors) {batch * 1e3:.1f} ms; "
+        f"first regional_map after the replay {first * 1e3:.1f} ms (builds the tree table)"
     )
+    s = {**s, "first_regional_map_seconds": first}
     return line, rows, batch, s
 
 
@@ -147,10 +152,14 @@ def main(argv=None):
     def mean(rows, basis, field):
         return float(np.mean([r[basis][field] for r in rows]))
 
+    def median(rows, basis, field):  # times: one call slowed by the machine does not move it
+        return float(np.median([r[basis][field] for r in rows]))
+
     centres = sorted({len(rows) for _, rows, _ in results})
     print(f"\n{a.robots} robots x {a.distance:g} m in a {a.size:g} m park with {a.trees} trees; "
           f"{a.hops}-hop regions around {'/'.join(map(str, centres))} random centres; "
-          "solve = the region's fresh iSAM2, call = all of regional_map (selection, solve, landmarks)\n")
+          "solve = the region's fresh iSAM2, call = all of regional_map (selection, solve, landmarks); "
+          "sizes and errors are means over the centres, times medians\n")
     print("| sensor range (m) | cycle basis | poses per region | cycles per region | regional error (m) | "
           "global error, same poses (m) | ratio | regional solve (ms) | whole call (ms) | "
           "speed-up vs batch (solve / call) |")
@@ -158,7 +167,7 @@ def main(argv=None):
     for sr, rows, batch in results:
         for basis in BASES:
             err, gerr = mean(rows, basis, "error"), mean(rows, basis, "global_error")
-            sec, call = mean(rows, basis, "seconds"), mean(rows, basis, "total_seconds")
+            sec, call = median(rows, basis, "seconds"), median(rows, basis, "total_seconds")
             print(f"| {sr:g} | {basis} | {mean(rows, basis, 'poses'):.1f} | {mean(rows, basis, 'cycles'):.1f} | "
                   f"{err:.3f} | {gerr:.3f} | {err / gerr if gerr else float('nan'):.2f} | {sec * 1e3:.1f} | "
                   f"{call * 1e3:.1f} | {_times(batch / sec)} / {_times(batch / call)} |")
