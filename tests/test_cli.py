@@ -24,6 +24,15 @@ from mrslam.errors import MrslamError
 
 from test_viz import free_ports, rrd_chunks, rrd_column
 
+
+def default_sigint() -> None:
+    """In a child about to be sent Ctrl-C: SIGINT at its default. A shell starts background
+    jobs with SIGINT ignored, the children inherit that, and Python then installs no
+    KeyboardInterrupt handler, so the Ctrl-C tests failed when the suite ran in the background."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 #: Headless, whatever the machine: the default --viewer must fall back to none.
 _ENV = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
 _ENV["PYTHONPATH"] = str(Path(__file__).resolve().parents[1]) + os.pathsep + _ENV.get("PYTHONPATH", "")
@@ -671,6 +680,7 @@ def test_serve_prints_the_address_and_connect_sends_to_it(tmp_path):
         [sys.executable, "-m", "mrslam", "replay", "--serve", "--steps", "1", "--quiet",
          "--grpc-port", str(grpc), "--web-port", str(web)],
         cwd=tmp_path, env=_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL,
+        preexec_fn=default_sigint,
     )
     try:
         first = server.stderr.readline()

@@ -13,6 +13,15 @@ from pathlib import Path
 
 import pytest
 
+
+def default_sigint() -> None:
+    """In a child about to be sent Ctrl-C: SIGINT at its default. A shell starts background
+    jobs with SIGINT ignored, the children inherit that, and Python then installs no
+    KeyboardInterrupt handler, so the Ctrl-C tests failed when the suite ran in the background."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 _ENV = dict(os.environ, PYTHONPATH=str(SCRIPTS.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
@@ -98,7 +107,7 @@ def test_ctrl_c_ends_a_script_in_one_line(tmp_path):
 
     proc = subprocess.Popen([sys.executable, str(SCRIPTS / "study_covariance_bounds.py"), "--seconds", "30"],
                             cwd=tmp_path, env=_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+                            stdin=subprocess.DEVNULL, preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + 120
         line = proc.stdout.readline()  # the table's header: the study is under way
