@@ -144,7 +144,7 @@ def shown(value: object) -> str:
     """
     # a message is one line: a line break before a closing bracket, a comma or the end
     # goes, any other becomes one space (gtsam's Pose2 repr ends with one)
-    text = re.sub(r"\s*\n\s*", " ", re.sub(r"\s*\n\s*(?=[\])},]|$)", "", repr(value)))
+    text = re.sub(r"\s*[\r\n]\s*", " ", re.sub(r"\s*[\r\n]\s*(?=[\])},]|$)", "", repr(value)))
     if len(text) > 60:
         text = text[:57] + "..."
     return f"{text} ({type(value).__name__})"

@@ -100,8 +100,9 @@ def run_world(a, sensor_range):
     nodes = sorted((n for n in mgr.basis.graph() if mgr.root_of(n) == root), key=str)
     rng = np.random.default_rng(a.seed)
     centres = [nodes[i] for i in sorted(rng.choice(len(nodes), min(a.centres, len(nodes)), replace=False))]
-    # the first regional_map after new maps rebuilds the manager's tree table (once, O(maps)):
-    # timed apart, so that it does not land on whichever row happens to come first
+    # the first regional_map after the replay is a cold call (several times a later one's
+    # time, only part of it the manager's tree table): timed apart, so that it does not
+    # land on whichever row happens to come first
     first = mgr.regional_map(centres[0], hops=a.hops, covariances=False, cache=False).total_seconds
     rows = evaluate(mgr, stream.truth, centres, a.hops)
     keys = [k for k in mgr.global_map().poses if mgr.root_of(k) == root]
@@ -113,7 +114,7 @@ def run_world(a, sensor_range):
         f"graphs {s['graphs']}; {s['fusions_accepted']} fusions, {s['loop_closures']} loop closures "
         f"({s['chords']} chords), {s['fusions_rejected']} rejected; submit {s['seconds_submit']:.1f} s; "
         f"full batch solve ({len(keys)} poses, {len(factors)} factors) {batch * 1e3:.1f} ms; "
-        f"first regional_map after the replay {first * 1e3:.1f} ms (builds the tree table)"
+        f"first regional_map after the replay {first * 1e3:.1f} ms (cold; timed apart)"
     )
     s = {**s, "first_regional_map_seconds": first}
     return line, rows, batch, s

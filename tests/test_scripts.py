@@ -80,7 +80,7 @@ def test_help_explains_every_option(name, tmp_path):
         ("study_covariance_bounds.py", ["--bounds", "1e-3", "1e-2", "0.5"], "COND must be at least 1"),
         ("bench_viewer.py", ["nosuch"], "configuration file not found"),
         ("bench_regional.py", ["--json", "-"], "--json -: the table goes to standard output"),
-        ("bench_regional.py", ["--json", "nosuch/r.json"], "--json"),
+        ("bench_regional.py", ["--json", "nosuch/r.json"], "no such directory"),
     ],
 )
 def test_bad_options_are_one_line(name, args, needle, tmp_path):

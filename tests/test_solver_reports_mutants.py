@@ -386,7 +386,7 @@ def test_a_long_complex_becomes_the_string_a_python_complex_gives():
 def test_a_pickled_solver_relinearizes_at_the_same_updates_as_the_original(skip, before):
     """Defect found by the mutation run: a pickle's rebuilt iSAM2 counted its updates afresh,
     so with relinearize_skip > 1 it relinearized at other updates than the original and the
-    two drifted apart (up to 0.38 in an estimate after four updates, skip 5; 0.05 with skip 3).
+    two drifted apart (up to 2.6 in an estimate after one update at skip 5, 0.15 at skip 3).
     Now it is brought to the original's count modulo the skip: the same to about 1e-12."""
     s = _bent_chain(relinearize_skip=skip)
     s.update(_BENDING_LOOP)
@@ -409,3 +409,41 @@ def test_an_error_that_shows_a_pose_is_one_line():
     with pytest.raises(TypeError) as info:
         IncrementalSolver().update({0: _prior()}, [("a", gtsam.Pose2())])
     assert str(info.value).endswith("got [('a', (0, 0, 0))] (list)") and "\n" not in str(info.value)
+
+
+
+class _CholeskyFailsOnce:
+    """A Cholesky iSAM2 whose first update with factors throws as an indeterminate system does."""
+
+    def __init__(self, isam):
+        self.isam = isam
+
+    def update(self, *args):
+        self.isam.update(*args)
+        if args and args[0].size():
+            raise RuntimeError("Indeterminate linear system detected while working near variable 2 (Symbol: 2).")
+
+    def __getattr__(self, name):
+        return getattr(self.isam, name)
+
+
+@pytest.mark.parametrize("skip", [3, 5])
+def test_a_pickle_whose_rebuild_falls_back_to_qr_still_relinearizes_in_step(skip, monkeypatch):
+    """Found by a review: when the rebuild's Cholesky factorization failed, the update rebuilt
+    the copy with QR, unpadded, while its count said otherwise: it drifted again (2.6 after one
+    update at skip 5). The rebuild starts over with QR, padded."""
+    from mrslam.backend import solver as S
+
+    s = _bent_chain(relinearize_skip=skip)
+    s.update(_BENDING_LOOP)
+    data = pickle.dumps(s)
+    real = S._new_isam
+    monkeypatch.setattr(S, "_new_isam", lambda t, k, qr: real(t, k, qr) if qr else _CholeskyFailsOnce(real(t, k, qr)))
+    twin = pickle.loads(data)
+    monkeypatch.setattr(S, "_new_isam", real)
+    assert twin.factorization == "qr" and s.factorization == "cholesky"
+    for solver in (s, twin):
+        solver.update({10: _step("e", "f")}, {"f": gtsam.Pose2(0.0, 0.0, 0.0)})
+        solver.update({11: _step("f", "b", z=(-1.0, -1.0, -1.5), kind="loop")})
+    ours, theirs = _estimates(s), _estimates(twin)
+    assert max(np.abs(np.subtract(ours[k], theirs[k])).max() for k in ours) < 1e-6  # QR and Cholesky round apart

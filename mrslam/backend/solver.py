@@ -359,8 +359,8 @@ class IncrementalSolver:
         original's in their last digits (iSAM2's partial updates are not a batch solve).
         The rebuilt iSAM2 has counted as many updates as the original, modulo
         ``relinearize_skip``, so it relinearizes at the same later updates (it counted
-        afresh once: with a skip of 3 a pickle's estimates drifted 0.02 from the
-        original's within three updates). ``copy.deepcopy`` uses :meth:`copy`, which is exact."""
+        afresh once: a pickle's estimates then drifted from the original's, by up to 2.6
+        after one update at a skip of 5, 0.15 at 3). ``copy.deepcopy`` uses :meth:`copy`, which is exact."""
         self._check_usable("pickle")
         point = self._isam.getLinearizationPoint()
         linearized = {k: gtsam.Pose2(point.atPose2(i)) for k, i in self._index.items()}
@@ -606,6 +606,10 @@ def _rebuilt_solver(
             for _ in range((updates - 1) % skip):
                 solver._isam.update()
         solver.update(factors, linearized, iterate=False)  # one batch factorization at that point
+        if updates and solver._qr and not qr:
+            # Cholesky failed and the update rebuilt the solver with QR, unpadded: rebuild with
+            # QR from the start, padded (else the copy would relinearize out of step again)
+            return _rebuilt_solver(settings, factors, estimates, linearized, True, updates)
         solver._estimate = {k: gtsam.Pose2(p) for k, p in estimates.items()}
         if updates:
             solver._isam_updates = updates

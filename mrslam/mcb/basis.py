@@ -54,8 +54,8 @@ fused node is inverted (IV). Three things differ:
    non-tree edges in that shortest-path tree, none heavier than the cycle
    (Horton), so a witness none of whose fundamental walks lighter than
    ``length(C_i)`` is odd has no lighter odd cycle through ``n_f``, and for
-   the others the lightest odd fundamental walk holds the lightest odd cycle
-   through ``n_f``, read off the same tree. Changed functional or heavier cycle -> a search
+   the others the lightest odd fundamental walk, read off the same tree, has
+   an odd loop no heavier than the lightest odd cycle through ``n_f``. Changed functional or heavier cycle -> a search
    from the witness's own edges, bounded by ``length(C_i)`` (local to the
    witness, not to ``n_f``); a lower bound per witness on its odd cycles that
    avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. A
