@@ -569,11 +569,11 @@ def _config_robots(config) -> list[int]:
     return []
 
 
-def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callable, progress=None):
+def _run_replay(config, *, verify: bool, max_steps: int | None, on_step: Callable, progress=None, on_start=None):
     """Call :func:`mrslam.replay` (which stops after ``max_steps`` protocol steps itself)."""
     from . import replay
 
-    return replay(config, verify=verify, on_step=on_step, max_steps=max_steps, progress=progress)
+    return replay(config, verify=verify, on_step=on_step, max_steps=max_steps, progress=progress, on_start=on_start)
 
 
 def _replay_config(origin: str, run: Callable[[], Any]) -> Any:
@@ -611,7 +611,8 @@ def _replay_with_progress(out: _Out, config, viewer, *, steps: int | None, verif
     with progress:
         local = progress.add_task("local maps", total=None)
         maps = progress.add_task("submitting", total=total)
-        result = _run_replay(config, verify=verify, max_steps=steps, on_step=on_step, progress=on_local_map)
+        result = _run_replay(config, verify=verify, max_steps=steps, on_step=on_step, progress=on_local_map,
+                             on_start=None if viewer is None else viewer.on_start)  # the ground truth, if any
         progress.update(maps, total=len(result.steps), completed=len(result.steps), description="replayed")
     return result
 

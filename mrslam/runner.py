@@ -132,8 +132,9 @@ def _check_config(config: Any, need_sections: bool) -> None:
 _STREAM_FIELDS = ("maps_by_robot", "order", "source")
 
 
-def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any) -> None:
-    """Raise TypeError unless replay's ``verify``, ``on_step``, ``progress`` and ``stream`` are usable.
+def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_start: Any = None) -> None:
+    """Raise TypeError unless replay's ``verify``, ``on_step``, ``progress``, ``stream`` and
+    ``on_start`` are usable.
 
     Run before any work: a bad hook used to fail only when first called, after
     maps were built and submitted, and a non-bool ``verify`` was taken as true.
@@ -142,7 +143,8 @@ def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any) -> N
 
     if not isinstance(verify, (bool, np.bool_)):
         raise TypeError(f"replay: verify must be True or False, got {shown(verify)}")
-    hooks = (("on_step", on_step, "(StepReport, MapManager)"), ("progress", progress, "(done, total)"))
+    hooks = (("on_step", on_step, "(StepReport, MapManager)"), ("progress", progress, "(done, total)"),
+             ("on_start", on_start, "(Stream)"))
     for name, hook, signature in hooks:
         if hook is not None and not callable(hook):
             raise TypeError(f"replay: {name} must be None or a callable{signature}, got {shown(hook)}")
@@ -163,6 +165,7 @@ def replay(
     max_steps: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     stream: Any = None,
+    on_start: Callable[[Any], None] | None = None,
 ) -> ReplayResult:
     """Replay a protocol: every local map submitted, in order, to a new :class:`MapManager`.
 
@@ -184,6 +187,10 @@ def replay(
         Passed to :func:`mrslam.protocol.load_stream` while local maps are built.
     stream : mrslam.protocol.Stream, optional
         Use these maps instead of building them (tests reuse one stream).
+    on_start : callable(Stream), optional
+        Called once with the stream of local maps, before the first submission
+        (:meth:`mrslam.viz.Viewer.on_start` takes a synthetic park's ground truth,
+        ``stream.truth``, from it). Its exceptions propagate.
 
     Returns
     -------
@@ -249,7 +256,7 @@ def replay(
     from .protocol import load_stream
 
     _check_config(config, need_sections=stream is None)
-    _check_arguments(verify, on_step, progress, stream)
+    _check_arguments(verify, on_step, progress, stream, on_start)
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"replay: max_steps must be a positive integer, got {max_steps!r}")
     t0 = time.perf_counter()
@@ -257,6 +264,8 @@ def replay(
     if stream is None:
         stream = load_stream(config, progress=progress, max_steps=max_steps)  # builds only what is replayed
     manager = MapManager(config, robots=stream.maps_by_robot.keys())
+    if on_start is not None:
+        on_start(stream)
     steps = []
     checks = mismatches = identical = 0
     t_submit = t_verify = 0.0

@@ -1079,7 +1079,7 @@ def test_the_submitting_bar_takes_its_total_from_the_maps_built(monkeypatch):
             totals.append((self._tasks[task_id].description, kwargs["total"]))
         return update(self, task_id, **kwargs)
 
-    def fake_replay(config, *, verify, max_steps, on_step, progress):
+    def fake_replay(config, *, verify, max_steps, on_step, progress, on_start=None):
         progress(7, 7)  # seven local maps built
         return SimpleNamespace(steps=[])
 

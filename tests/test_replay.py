@@ -335,6 +335,7 @@ _STREAM = object()  # stands for the one_step_stream fixture in the parameters b
     ({"stream": object()}, r"stream must be None or a mrslam\.protocol\.Stream .*\(object\) "
                            r"\(it has no maps_by_robot, order, source\)"),
     ({"stream": {"order": []}}, r"stream must be .*\(dict\) \(it has no maps_by_robot, order, source\)"),
+    ({"on_start": 5, "stream": _STREAM}, r"on_start must be None or a callable\(Stream\), got 5 \(int\)"),
 ])
 def test_replay_checks_its_arguments_before_any_work(kwargs, message, one_step_stream, monkeypatch):
     # regression: verify="no" ran the verification; on_step=5 / progress=5 raised a bare
@@ -447,3 +448,14 @@ def test_the_summary_counts_the_graphs_solved_with_qr():
     assert qr["graphs"] >= 2 and qr["graphs_qr"] == qr["graphs"]
     cholesky = mrslam.replay(default_config("synthetic", {"solver.factorization": "cholesky"}), max_steps=2).summary
     assert cholesky["graphs"] == qr["graphs"] and cholesky["graphs_qr"] == 0
+
+
+def test_on_start_gets_the_stream_once_before_the_first_submission(one_step_stream):
+    """The viewer takes a synthetic park's ground truth from the stream (Viewer.on_start)."""
+    calls = []
+    mrslam.replay(mrslam.default_config("synthetic"), stream=one_step_stream,
+                  on_start=lambda stream: calls.append(("start", stream)),
+                  on_step=lambda report, manager: calls.append(("step", report.submission)))
+    assert calls[0] == ("start", one_step_stream) and [c for c, _ in calls].count("start") == 1
+    assert [c for c, _ in calls[1:]] == ["step"] * (len(calls) - 1) and len(calls) > 1
+    assert one_step_stream.truth  # what the viewer takes from it

@@ -807,3 +807,68 @@ def test_the_update_time_is_logged_where_the_basis_was_updated_and_each_series_h
     assert len(rrd_column(path, L.SERIES_SIZE, "Scalars:scalars")) == len(reports)
     series = blueprint().root_container.contents[1].contents[1]
     assert [str(v.origin) for v in series.contents] == [L.SERIES_SIZE, L.SERIES_WEIGHT, L.SERIES_UPDATE]
+
+
+
+# --- the ground truth over the map (synthetic parks) ----------------------------------------
+
+
+def test_truth_overlay_fits_each_graph_on_its_own_and_skips_maps_without_truth():
+    from mrslam.viz.scene import truth_overlay
+
+    rng = np.random.default_rng(3)
+    truth = {f"a{i}": (*rng.uniform(0, 50, 2), 0.0) for i in range(5)}
+    truth.update({f"b{i}": (*rng.uniform(0, 50, 2), 0.0) for i in range(4)})
+    # graph A is the truth turned by 0.7 rad and moved, graph B moved elsewhere; b3 a bit off
+    c, s_ = np.cos(0.7), np.sin(0.7)
+    poses = {k: (c * x - s_ * y + 100.0, s_ * x + c * y - 20.0, 0.7) for k, (x, y, _) in truth.items() if k[0] == "a"}
+    poses.update({k: (x - 300.0, y + 5.0, 0.0) for k, (x, y, _) in truth.items() if k[0] == "b"})
+    poses["b3"] = (poses["b3"][0] + 0.8, poses["b3"][1], 0.0)
+    poses["c0"] = (0.0, 0.0, 0.0)  # no truth: not drawn
+    graph_of = {k: k[0] for k in poses}
+    keys, xy, segments = truth_overlay(poses, truth, graph_of)
+    assert sorted(keys) == sorted(truth)
+    err = {k: float(np.hypot(*(seg[1] - seg[0]))) for k, seg in zip(keys, segments)}
+    assert max(err[k] for k in keys if k[0] == "a") < 1e-9  # a rigid motion of the truth fits exactly
+    assert 0.5 < err["b3"] < 0.8 and all(0 < err[k] < 0.3 for k in ("b0", "b1", "b2"))  # the fit spreads b3's error
+    for k, p, seg in zip(keys, xy, segments):
+        assert np.allclose(seg[0], poses[k][:2]) and np.allclose(seg[1], p)
+    # one graph for all: the two frames cannot both fit, and every error is large
+    _, _, together = truth_overlay(poses, truth)
+    assert min(float(np.hypot(*(seg[1] - seg[0]))) for seg in together) > 1.0
+    with pytest.raises(ValueError, match=r"^truth_overlay: the true pose of a0 must be three finite numbers"):
+        truth_overlay(poses, {**truth, "a0": (np.nan, 0.0, 0.0)}, graph_of)
+    assert truth_overlay({}, truth)[1].shape == (0, 2) and truth_overlay({}, truth)[2].shape == (0, 2, 2)
+
+
+def test_a_synthetic_replay_draws_its_ground_truth_and_the_error_the_summary_reports(tmp_path):
+    """The map's error (summary map_error_rmse) was a number only: the recording now draws the
+    true map references, fitted per graph, with a segment from each estimate to its true place;
+    at the end those segments give the summary's error. Victoria Park has no truth: nothing drawn."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "mrslam", "replay", "synthetic", "--viewer", "none", "--save", "s.rrd",
+                          "--json", "s.json", "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                         stdin=subprocess.DEVNULL)
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads((tmp_path / "s.json").read_text())["summary"]
+    rows = rrd_column(tmp_path / "s.rrd", L.TRUTH_ERRORS, "LineStrips2D:strips")
+    assert len(rows) > 10  # redrawn as the estimates move
+    segments = np.array(rows[-1][1], dtype=float)
+    assert len(segments) == summary["maps"]
+    rmse = float(np.sqrt(np.mean(np.sum((segments[:, 1] - segments[:, 0]) ** 2, axis=1))))
+    assert rmse == pytest.approx(summary["map_error_rmse"], rel=1e-4)  # float32 in the recording
+    labels = rrd_column(tmp_path / "s.rrd", L.TRUTH, "Points2D:labels")[-1][1]
+    assert len(labels) == summary["maps"] and all(t.endswith(" (truth)") for t in labels)
+
+    out = subprocess.run([sys.executable, "-m", "mrslam", "replay", "--steps", "2", "--viewer", "none", "--save", "v.rrd",
+                          "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert not any("truth" in c["entity"] for c in rrd_chunks(tmp_path / "v.rrd"))
+
+
+def test_viewer_truth_must_be_a_mapping():
+    with pytest.raises(TypeError, match=r"^Viewer: truth must be None or a mapping of map keys to true poses, got 5 \(int\)"):
+        Viewer(rr.RecordingStream("mrslam_test"), truth=5)

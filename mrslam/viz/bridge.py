@@ -15,7 +15,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping
 
 import numpy as np
 import rerun as rr
@@ -24,7 +24,7 @@ from . import layout as L
 from . import log as V
 from ..checks import is_integer, robot_numbers, shown
 from ..reports import GlobalMap, RegionalMap, StepReport
-from .scene import RegionScene, build_region_scene, build_scene
+from .scene import RegionScene, build_region_scene, build_scene, truth_overlay
 from .spawn import can_spawn, rerun_executable
 
 if TYPE_CHECKING:  # for annotations only: the manager (and gtsam) are the caller's
@@ -152,13 +152,19 @@ class Viewer:
         (see Notes).
     warn : callable, optional
         Where the single logging-failure message goes (default: stderr).
+    truth : mapping, optional
+        Ground truth of the map references (key -> true pose, one world frame; a
+        synthetic park's ``stream.truth``): drawn over the map, fitted to each graph
+        (:func:`~mrslam.viz.scene.truth_overlay`), with a red segment from each
+        estimate to its true place. :meth:`on_start` takes it from a replay's stream.
 
     Raises
     ------
     TypeError
         ``recording`` is not a :class:`rerun.RecordingStream`, ``robots`` is not
-        an iterable of ints, ``regional_hops`` is neither ``None`` nor an int, or
-        ``warn`` is neither ``None`` nor callable (named in the message).
+        an iterable of ints, ``regional_hops`` is neither ``None`` nor an int,
+        ``warn`` is neither ``None`` nor callable, or ``truth`` is neither ``None``
+        nor a mapping (named in the message).
     ValueError
         A robot is below 1 or ``regional_hops`` is negative. Nothing is logged then.
 
@@ -199,6 +205,7 @@ class Viewer:
         robots: Iterable[int] = (),
         regional_hops: int | None = None,
         warn: Callable[[str], None] | None = None,
+        truth: Mapping[Any, Any] | None = None,
     ) -> None:
         if not isinstance(recording, rr.RecordingStream):
             raise TypeError(f"Viewer: recording must be a rerun.RecordingStream, got {shown(recording)}")
@@ -209,6 +216,9 @@ class Viewer:
             raise ValueError(f"Viewer: regional_hops must be None or an int >= 0, got {regional_hops!r}")
         if warn is not None and not callable(warn):
             raise TypeError(f"Viewer: warn must be None or a callable taking one str, got {shown(warn)}")
+        if truth is not None and not isinstance(truth, Mapping):
+            raise TypeError(f"Viewer: truth must be None or a mapping of map keys to true poses, got {shown(truth)}")
+        self.truth: Mapping[Any, Any] | None = truth
         self.recording = recording
         self.regional_hops = None if regional_hops is None else int(regional_hops)
         self.errors = 0
@@ -232,6 +242,18 @@ class Viewer:
         self._guard(lambda: self._log_step(report, manager), lambda: _step_name(report))
 
     __call__ = on_step
+
+    def on_start(self, stream: Any) -> None:
+        """Take the ground truth of a replay's local maps (``stream.truth``, the synthetic
+        parks' true reference poses; Victoria Park has none) to draw it over the map.
+
+        Pass it as :func:`mrslam.replay`'s ``on_start``, as ``mrslam replay`` does::
+
+            mrslam.replay(config, on_step=viewer.on_step, on_start=viewer.on_start)
+        """
+        truth = getattr(stream, "truth", None)
+        if truth:
+            self.truth = truth
 
     def log_regional_map(self, region: RegionalMap | RegionScene) -> None:
         """Highlight a :class:`mrslam.reports.RegionalMap` (or a ready :class:`~mrslam.viz.scene.RegionScene`).
@@ -354,6 +376,7 @@ class Viewer:
         scene = build_scene(self._trees, basis, self._members(manager, graph), graph=graph)
         self._stale = None
         self._log_geometry(scene)
+        self._log_truth(self._trees, manager)
 
     def _log_geometry(self, scene) -> None:
         """Log the map's parts that changed by more than :data:`RESOLUTION`: each robot's
@@ -375,6 +398,17 @@ class Viewer:
         if self._changed("cycles", *scene.cycle_strips):
             V.log_cycles(rec, scene.cycle_strips, scene.cycle_labels, scene.cycle_keys or None)
 
+    def _log_truth(self, world: GlobalMap, manager) -> None:
+        """The ground truth over the map (with ``truth``), fitted to each graph as it is now
+        (``manager.root_of``: the graphs of maps submitted since the last full read too)."""
+        if not self.truth:
+            return
+        root_of = getattr(manager, "root_of", None)
+        graph_of = {k: root_of(k) for k in world.poses} if callable(root_of) else world.graph_of
+        keys, truth_xy, segments = truth_overlay(world.poses, self.truth, graph_of)
+        if self._changed("truth", truth_xy, segments):
+            V.log_truth(self.recording, keys, truth_xy, segments)
+
     def _automatic_region(self, manager, center):
         """The regional map around ``center``, solved outside the manager's cache: a
         cached solve would make the user's own later ``regional_map`` calls
@@ -390,10 +424,12 @@ class Viewer:
 
         basis = manager.basis
         graph = basis.graph()
-        scene = build_scene(self._global_map(report, manager), basis, self._members(manager, graph), graph=graph)
+        world = self._global_map(report, manager)
+        scene = build_scene(world, basis, self._members(manager, graph), graph=graph)
         # every robot's poses drift a little with each iSAM2 update: each is redrawn once
         # it moved by more than RESOLUTION
         self._log_geometry(scene)
+        self._log_truth(world, manager)
         # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
         if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)

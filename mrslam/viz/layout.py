@@ -12,6 +12,8 @@ tests agree on one hierarchy::
       graph/chords              chords               (thick, orange)
       graph/fused               fused nodes          (large white points)
       basis/cycle               every basis cycle as a closed line strip
+      truth/references          ground truth of the map references (synthetic parks), fitted per graph
+      truth/errors              a segment from each map's estimate to its true place
       regional/                 the latest regional map (poses, trees, cycle)
     graph/                      graph view of the map graph
       branches                  nodes + directed tree edges (root -> leaves)
@@ -33,6 +35,8 @@ __all__ = [
     "WORLD_FUSED",
     "CYCLES",
     "REGIONAL",
+    "TRUTH",
+    "TRUTH_ERRORS",
     "GRAPH",
     "GRAPH_BRANCHES",
     "GRAPH_CHORDS",
@@ -46,6 +50,8 @@ __all__ = [
     "CHORD_COLOR",
     "FUSED_COLOR",
     "REGIONAL_COLOR",
+    "TRUTH_COLOR",
+    "ERROR_COLOR",
     "blueprint",
 ]
 
@@ -62,6 +68,8 @@ WORLD_CHORDS = "world/graph/chords"
 WORLD_FUSED = "world/graph/fused"
 CYCLES = "world/basis/cycle"
 REGIONAL = "world/regional"
+TRUTH = "world/truth/references"
+TRUTH_ERRORS = "world/truth/errors"
 GRAPH = "graph"
 GRAPH_BRANCHES = "graph/branches"
 GRAPH_CHORDS = "graph/chords"
@@ -87,6 +95,8 @@ _PALETTE = (
 CHORD_COLOR = (255, 170, 0)
 FUSED_COLOR = (255, 255, 255)
 REGIONAL_COLOR = (0, 255, 200)
+TRUTH_COLOR = (235, 235, 235)
+ERROR_COLOR = (230, 50, 50)
 
 
 def robot_path(robot: int) -> str:

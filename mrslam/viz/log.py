@@ -29,6 +29,7 @@ __all__ = [
     "log_landmarks",
     "log_world_graph",
     "log_cycles",
+    "log_truth",
     "log_graph_view",
     "log_basis_series",
     "log_events",
@@ -209,6 +210,30 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
             scene.fused_xy, radii=3.0, colors=L.FUSED_COLOR, labels=[str(n) for n in scene.fused_nodes]
         ),
     )
+
+
+@_checked
+def log_truth(rec: rr.RecordingStream, keys: list, truth_xy: np.ndarray, segments: np.ndarray) -> None:
+    """Ground truth over the map (:func:`mrslam.viz.scene.truth_overlay`): the true map
+    references as small light points, and a red segment from each estimate to its true place.
+
+    Written to :data:`~mrslam.viz.layout.TRUTH` and :data:`~mrslam.viz.layout.TRUTH_ERRORS`.
+
+    Examples
+    --------
+    >>> import rerun as rr
+    >>> from mrslam.keys import MapKey
+    >>> xy = np.array([[0.0, 0.0], [10.25, 0.0]])
+    >>> segments = np.array([[[0.0, 0.0], [0.0, 0.0]], [[10.0, 0.0], [10.25, 0.0]]])
+    >>> log_truth(rr.RecordingStream("doc"), [MapKey(1, 0), MapKey(1, 1)], xy, segments)
+    """
+    truth_xy = np.asarray(truth_xy, dtype=float).reshape(-1, 2)
+    segments = np.asarray(segments, dtype=float).reshape(-1, 2, 2)
+    if not len(keys) == len(truth_xy) == len(segments):
+        raise ValueError(f"log_truth: {len(keys)} keys, {len(truth_xy)} positions and {len(segments)} segments")
+    rec.log(L.TRUTH, rr.Points2D(truth_xy, radii=1.0, colors=L.TRUTH_COLOR, labels=[f"{k} (truth)" for k in keys],
+                                 show_labels=False, draw_order=9))
+    rec.log(L.TRUTH_ERRORS, rr.LineStrips2D(segments, radii=0.3, colors=L.ERROR_COLOR, draw_order=9))
 
 
 @_checked

@@ -36,6 +36,7 @@ __all__ = [
     "side_by_side",
     "build_scene",
     "build_region_scene",
+    "truth_overlay",
     "demo_scene",
 ]
 
@@ -371,6 +372,52 @@ def build_scene(
         directed_branches=[(str(u), str(v)) for u, v in directed if u in gpos and v in gpos],
         chords=[(str(u), str(v)) for u, v in chords if u in gpos and v in gpos],
     )
+
+
+def truth_overlay(
+    poses: Mapping[Any, Any], truth: Mapping[Any, Any], graph_of: Mapping[Any, Any] | None = None
+) -> tuple[list, np.ndarray, np.ndarray]:
+    """Ground truth drawn in the map's frames: each graph's true map references, moved onto
+    its estimates by the rigid fit :func:`mrslam.evaluation.align_se2` finds (the fit after
+    which :func:`mrslam.evaluation.map_accuracy` measures the map's error).
+
+    ``poses``: the estimates (key -> ``Pose2`` or ``(x, y, theta)``), each in its graph's
+    frame; ``graph_of``: key -> graph (all in one when omitted); ``truth``: key -> true pose,
+    one world frame. Returns ``(keys, truth_xy, segments)``: the maps that have a true pose,
+    their true positions (k, 2) in their graph's frame, and one segment (k, 2, 2) per map
+    from its estimate to its true position (its error after the fit).
+
+    Examples
+    --------
+    >>> poses = {"a": (0.0, 0.0, 0.0), "b": (10.0, 0.0, 0.0)}
+    >>> truth = {"a": (5.0, 5.0, 1.57), "b": (5.0, 15.5, 1.57)}  # the same two maps, 0.5 m further apart
+    >>> keys, xy, segments = truth_overlay(poses, truth)
+    >>> keys, (np.round(xy, 2) + 0.0).tolist()  # + 0.0: no -0.0
+    (['a', 'b'], [[-0.25, 0.0], [10.25, 0.0]])
+    >>> (np.round(segments[1], 2) + 0.0).tolist()  # from the estimate of b to its true place
+    [[10.0, 0.0], [10.25, 0.0]]
+    """
+    from ..checks import finite_xyt
+    from ..evaluation import align_se2
+
+    groups: dict[Any, list] = {}
+    for k in poses:
+        if k in truth:
+            groups.setdefault(None if graph_of is None else graph_of[k], []).append(k)
+    keys: list = []
+    moved: list[np.ndarray] = []
+    estimated: list[np.ndarray] = []
+    for members in groups.values():
+        est = np.array([finite_xyt(poses[k], f"truth_overlay: the pose of {k}")[:2] for k in members])
+        tru = np.array([finite_xyt(truth[k], f"truth_overlay: the true pose of {k}")[:2] for k in members])
+        theta, t = align_se2(est, tru)  # R est + t ~ truth, so truth in the graph's frame is R^T (truth - t)
+        c, s = np.cos(theta), np.sin(theta)
+        keys += members
+        moved.append((tru - t) @ np.array([[c, -s], [s, c]]))
+        estimated.append(est)
+    truth_xy = np.concatenate(moved) if moved else np.zeros((0, 2))
+    est_xy = np.concatenate(estimated) if estimated else np.zeros((0, 2))
+    return keys, truth_xy, np.stack([est_xy, truth_xy], axis=1)
 
 
 @dataclass(frozen=True, eq=False)
