@@ -17,6 +17,9 @@ from mrslam.backend.factors import PoseFactor
 from mrslam.backend.solver import IncrementalSolver, as_xyt, batch_solve, gtsam_factor, relative_covariance
 from mrslam.keys import MapKey
 from mrslam.reports import FusionCandidate, GlobalMap, RegionalMap, ReplayResult, StepReport, to_jsonable
+# _bent_chain: a..e on a prior at a, each step 1 m ahead and turning 0.5 rad; _BENDING_LOOP: a loop
+# closure far from the chain's own guess (one Gauss-Newton step is well off the optimum)
+from test_backend import _BENDING_LOOP, _bent_chain
 
 # ---------------------------------------------------------------------------------------------
 # backend/solver.py (tests/test_backend.py)
@@ -30,19 +33,6 @@ def _prior(key="a"):
     return PoseFactor("prior", key, None, np.zeros(3), np.eye(3) * 1e-6)
 
 
-def _bent_chain(**settings):
-    """a..e, each step 1 m ahead and turning 0.5 rad, on a prior at a (a tree: the estimate is exact)."""
-    s = IncrementalSolver(**settings)
-    s.update({0: _prior()}, {"a": gtsam.Pose2()})
-    prev = "a"
-    for i, k in enumerate("bcde"):
-        s.update({i + 1: _step(prev, k, z=(1.0, 0, 0.5))}, {k: s.estimate(prev).compose(gtsam.Pose2(1, 0, 0.5))})
-        prev = k
-    return s
-
-
-#: a loop closure far from the chain's own guess: one Gauss-Newton step is well off the optimum
-_BENDING_LOOP = {9: _step("a", "e", z=(0.5, 2.5, -0.5), kind="loop")}
 
 
 def _off_batch(s):
