@@ -450,12 +450,21 @@ def test_the_summary_counts_the_graphs_solved_with_qr():
     assert cholesky["graphs"] == qr["graphs"] and cholesky["graphs_qr"] == 0
 
 
-def test_on_start_gets_the_stream_once_before_the_first_submission(one_step_stream):
+def test_on_start_gets_the_stream_once_before_the_first_submission(one_step_stream, monkeypatch):
     """The viewer takes a synthetic park's ground truth from the stream (Viewer.on_start)."""
+    import mrslam.manager
+
     calls = []
+    submit = mrslam.manager.MapManager.submit
+
+    def recorded(self, *args, **kwargs):
+        calls.append(("submit", None))
+        return submit(self, *args, **kwargs)
+
+    monkeypatch.setattr(mrslam.manager.MapManager, "submit", recorded)
     mrslam.replay(mrslam.default_config("synthetic"), stream=one_step_stream,
                   on_start=lambda stream: calls.append(("start", stream)),
                   on_step=lambda report, manager: calls.append(("step", report.submission)))
     assert calls[0] == ("start", one_step_stream) and [c for c, _ in calls].count("start") == 1
-    assert [c for c, _ in calls[1:]] == ["step"] * (len(calls) - 1) and len(calls) > 1
+    assert [c for c, _ in calls[1:]] == ["submit", "step"] * ((len(calls) - 1) // 2) and len(calls) > 1
     assert one_step_stream.truth  # what the viewer takes from it

@@ -825,9 +825,14 @@ def test_truth_overlay_fits_each_graph_on_its_own_and_skips_maps_without_truth()
     poses.update({k: (x - 300.0, y + 5.0, 0.0) for k, (x, y, _) in truth.items() if k[0] == "b"})
     poses["b3"] = (poses["b3"][0] + 0.8, poses["b3"][1], 0.0)
     poses["c0"] = (0.0, 0.0, 0.0)  # no truth: not drawn
+    truth["d0"] = poses["d0"] = (1.0, 2.0, 0.0)  # the only map of its graph: fits exactly, left out
     graph_of = {k: k[0] for k in poses}
     keys, xy, segments = truth_overlay(poses, truth, graph_of)
-    assert sorted(keys) == sorted(truth)
+    assert sorted(keys) == sorted(k for k in truth if k != "d0")
+    from mrslam.evaluation import map_accuracy
+
+    rms = float(np.sqrt(np.mean(np.sum((segments[:, 1] - segments[:, 0]) ** 2, axis=1))))
+    assert rms == pytest.approx(map_accuracy(poses, truth, graph_of).rmse, rel=1e-9)
     err = {k: float(np.hypot(*(seg[1] - seg[0]))) for k, seg in zip(keys, segments)}
     assert max(err[k] for k in keys if k[0] == "a") < 1e-9  # a rigid motion of the truth fits exactly
     assert 0.5 < err["b3"] < 0.8 and all(0 < err[k] < 0.3 for k in ("b0", "b1", "b2"))  # the fit spreads b3's error
@@ -838,6 +843,8 @@ def test_truth_overlay_fits_each_graph_on_its_own_and_skips_maps_without_truth()
     assert min(float(np.hypot(*(seg[1] - seg[0]))) for seg in together) > 1.0
     with pytest.raises(ValueError, match=r"^truth_overlay: the true pose of a0 must be three finite numbers"):
         truth_overlay(poses, {**truth, "a0": (np.nan, 0.0, 0.0)}, graph_of)
+    with pytest.raises(ValueError, match=r"^truth_overlay: pose a1 has no graph in graph_of$"):
+        truth_overlay(poses, truth, {k: g for k, g in graph_of.items() if k != "a1"})
     assert truth_overlay({}, truth)[1].shape == (0, 2) and truth_overlay({}, truth)[2].shape == (0, 2, 2)
 
 
@@ -853,7 +860,9 @@ def test_a_synthetic_replay_draws_its_ground_truth_and_the_error_the_summary_rep
                           "--json", "s.json", "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=600,
                          stdin=subprocess.DEVNULL)
     assert out.returncode == 0, out.stderr[-2000:]
+    assert "viewer: logging" not in out.stderr  # no step's logging failed
     summary = json.loads((tmp_path / "s.json").read_text())["summary"]
+    assert "viewer_errors" not in summary
     rows = rrd_column(tmp_path / "s.rrd", L.TRUTH_ERRORS, "LineStrips2D:strips")
     assert len(rows) > 10  # redrawn as the estimates move
     segments = np.array(rows[-1][1], dtype=float)
@@ -869,6 +878,45 @@ def test_a_synthetic_replay_draws_its_ground_truth_and_the_error_the_summary_rep
     assert not any("truth" in c["entity"] for c in rrd_chunks(tmp_path / "v.rrd"))
 
 
-def test_viewer_truth_must_be_a_mapping():
+def test_viewer_truth_is_checked_where_it_is_given_and_a_stream_without_truth_clears_it():
+    """A review: on_start took any truth (a list, an array), and a bad value then failed the
+    logging of every step after the truth was drawn; a stream without truth kept the old one."""
+    from types import SimpleNamespace
+
+    rec = rr.RecordingStream("mrslam_test")
     with pytest.raises(TypeError, match=r"^Viewer: truth must be None or a mapping of map keys to true poses, got 5 \(int\)"):
-        Viewer(rr.RecordingStream("mrslam_test"), truth=5)
+        Viewer(rec, truth=5)
+    with pytest.raises(ValueError, match=r"^Viewer: the true pose of r1:0 must be three finite numbers"):
+        Viewer(rec, truth={MapKey(1, 0): ("x", 0.0, 0.0)})
+    viewer = Viewer(rec, truth={MapKey(1, 0): (1.0, 2.0, 0.5)})
+    assert viewer.truth == {MapKey(1, 0): (1.0, 2.0, 0.5)}
+    for bad, exc in ((np.zeros((2, 3)), TypeError), ([(0.0, 0.0, 0.0)], TypeError), ({MapKey(1, 0): (np.inf, 0, 0)}, ValueError)):
+        with pytest.raises(exc, match=r"^Viewer.on_start: "):
+            viewer.on_start(SimpleNamespace(truth=bad))
+    viewer.on_start(SimpleNamespace(truth={}))  # Victoria Park's stream has none
+    assert viewer.truth is None
+    viewer.on_start(SimpleNamespace())
+    assert viewer.truth is None
+
+
+def test_without_root_of_the_truth_is_drawn_for_the_maps_of_the_last_full_read():
+    """A review: without manager.root_of the graphs come from the last full read, which lacks
+    the maps submitted since: truth_overlay raised a bare KeyError and every such step's
+    logging failed (25 of the synthetic replay's 80)."""
+    import mrslam
+    from mrslam.protocol import load_stream
+
+    class NoRootOf:
+        def __init__(self, manager):
+            self._m = manager
+
+        def __getattr__(self, name):
+            if name == "root_of":
+                raise AttributeError(name)
+            return getattr(self._m, name)
+
+    cfg = mrslam.default_config("synthetic")
+    stream = load_stream(cfg, max_steps=6)
+    viewer = Viewer(rr.RecordingStream("mrslam_test"))
+    mrslam.replay(cfg, stream=stream, on_start=viewer.on_start, on_step=lambda r, m: viewer.on_step(r, NoRootOf(m)))
+    assert viewer.truth and viewer.errors == 0

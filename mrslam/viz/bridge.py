@@ -216,9 +216,7 @@ class Viewer:
             raise ValueError(f"Viewer: regional_hops must be None or an int >= 0, got {regional_hops!r}")
         if warn is not None and not callable(warn):
             raise TypeError(f"Viewer: warn must be None or a callable taking one str, got {shown(warn)}")
-        if truth is not None and not isinstance(truth, Mapping):
-            raise TypeError(f"Viewer: truth must be None or a mapping of map keys to true poses, got {shown(truth)}")
-        self.truth: Mapping[Any, Any] | None = truth
+        self.truth: Mapping[Any, Any] | None = _checked_truth(truth, "Viewer")
         self.recording = recording
         self.regional_hops = None if regional_hops is None else int(regional_hops)
         self.errors = 0
@@ -250,10 +248,12 @@ class Viewer:
         Pass it as :func:`mrslam.replay`'s ``on_start``, as ``mrslam replay`` does::
 
             mrslam.replay(config, on_step=viewer.on_step, on_start=viewer.on_start)
+
+        Raises ``TypeError`` or ``ValueError`` for a truth that is not a mapping of map keys
+        to finite poses (before the replay's first submission); a stream without truth
+        clears the viewer's.
         """
-        truth = getattr(stream, "truth", None)
-        if truth:
-            self.truth = truth
+        self.truth = _checked_truth(getattr(stream, "truth", None), "Viewer.on_start")
 
     def log_regional_map(self, region: RegionalMap | RegionScene) -> None:
         """Highlight a :class:`mrslam.reports.RegionalMap` (or a ready :class:`~mrslam.viz.scene.RegionScene`).
@@ -400,12 +400,19 @@ class Viewer:
 
     def _log_truth(self, world: GlobalMap, manager) -> None:
         """The ground truth over the map (with ``truth``), fitted to each graph as it is now
-        (``manager.root_of``: the graphs of maps submitted since the last full read too)."""
+        (``manager.root_of``: the graphs of maps submitted since the last full read too;
+        without it, the maps of the last full read only)."""
         if not self.truth:
             return
         root_of = getattr(manager, "root_of", None)
-        graph_of = {k: root_of(k) for k in world.poses} if callable(root_of) else world.graph_of
-        keys, truth_xy, segments = truth_overlay(world.poses, self.truth, graph_of)
+        poses: Mapping[Any, Any] = world.poses
+        graph_of: Mapping[Any, Any]
+        if callable(root_of):
+            graph_of = {k: root_of(k) for k in poses}
+        else:
+            graph_of = world.graph_of
+            poses = {k: p for k, p in poses.items() if k in graph_of}
+        keys, truth_xy, segments = truth_overlay(poses, self.truth, graph_of)
         if self._changed("truth", truth_xy, segments):
             V.log_truth(self.recording, keys, truth_xy, segments)
 
@@ -429,7 +436,6 @@ class Viewer:
         # every robot's poses drift a little with each iSAM2 update: each is redrawn once
         # it moved by more than RESOLUTION
         self._log_geometry(scene)
-        self._log_truth(world, manager)
         # the graph view is a diagram: re-laid out when its structure changes, not as estimates move
         if self._changed("graph_view", scene.node_fused, np.array(scene.node_ids), np.array(scene.chords)):
             V.log_graph_view(rec, scene)
@@ -441,6 +447,20 @@ class Viewer:
         if self.regional_hops is not None and report.fusions:
             region = self._automatic_region(manager, report.fusions[-1][2])
             V.log_regional_map(rec, build_region_scene(region))
+        self._log_truth(world, manager)  # last: it draws an extra, never what the others need
+
+
+def _checked_truth(truth: Any, where: str) -> dict | None:
+    """``truth`` as key -> (x, y, theta), each checked (``None`` or empty: ``None``); a
+    TypeError or ValueError naming ``where`` and the key otherwise, before any logging."""
+    from ..checks import finite_xyt
+
+    if truth is None:
+        return None
+    if not isinstance(truth, Mapping):
+        raise TypeError(f"{where}: truth must be None or a mapping of map keys to true poses, got {shown(truth)}")
+    checked = {k: finite_xyt(p, f"{where}: the true pose of {k}") for k, p in truth.items()}
+    return checked or None
 
 
 def _step_name(report) -> str:

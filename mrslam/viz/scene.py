@@ -383,9 +383,11 @@ def truth_overlay(
 
     ``poses``: the estimates (key -> ``Pose2`` or ``(x, y, theta)``), each in its graph's
     frame; ``graph_of``: key -> graph (all in one when omitted); ``truth``: key -> true pose,
-    one world frame. Returns ``(keys, truth_xy, segments)``: the maps that have a true pose,
-    their true positions (k, 2) in their graph's frame, and one segment (k, 2, 2) per map
-    from its estimate to its true position (its error after the fit).
+    one world frame. Returns ``(keys, truth_xy, segments)``: the maps that have a true pose
+    in graphs of at least two such maps (one map's frame fits it exactly: as in
+    ``map_accuracy``, those are left out), their true positions (k, 2) in their graph's
+    frame, and one segment (k, 2, 2) per map from its estimate to its true position (its
+    error after the fit: their RMS is ``map_accuracy(poses, truth, graph_of).rmse``).
 
     Examples
     --------
@@ -403,7 +405,10 @@ def truth_overlay(
     groups: dict[Any, list] = {}
     for k in poses:
         if k in truth:
+            if graph_of is not None and k not in graph_of:
+                raise ValueError(f"truth_overlay: pose {k} has no graph in graph_of")
             groups.setdefault(None if graph_of is None else graph_of[k], []).append(k)
+    groups = {g: members for g, members in groups.items() if len(members) >= 2}
     keys: list = []
     moved: list[np.ndarray] = []
     estimated: list[np.ndarray] = []
