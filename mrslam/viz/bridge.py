@@ -166,7 +166,8 @@ class Viewer:
         ``warn`` is neither ``None`` nor callable, or ``truth`` is neither ``None``
         nor a mapping (named in the message).
     ValueError
-        A robot is below 1 or ``regional_hops`` is negative. Nothing is logged then.
+        A robot is below 1, ``regional_hops`` is negative or a ``truth`` pose is not
+        three finite numbers (the key named). Nothing is logged then.
 
     Notes
     -----
