@@ -138,25 +138,13 @@ def map_accuracy(
     >>> acc.maps, acc.graphs, round(acc.max, 2), acc.heading_rmse < 0.02
     (3, 1, 0.24, True)
     """
-    keys = [k for k in poses if k in truth]
-    if not keys:
+    if not any(k in truth for k in poses):
         raise ValueError("map_accuracy: no pose has a true pose to compare with")
-    groups: dict[Hashable, list[Hashable]] = {}
-    est_of, true_of = {}, {}  # every pose read (and checked) once, also those of graphs left out below
-    for k in keys:
-        if graph_of is not None and k not in graph_of:
-            raise ValueError(f"map_accuracy: pose {k} has no graph in graph_of")
-        groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
-        what = f"map_accuracy: the pose of {k}"
-        est_of[k], true_of[k] = finite_xyt(poses[k], what), finite_xyt(truth[k], what)
-    groups = {g: members for g, members in groups.items() if len(members) >= 2}
-    if not groups:
+    fits = _graph_fits(poses, truth, graph_of, "map_accuracy")
+    if not fits:
         raise ValueError("map_accuracy: no graph has two poses with true poses (one map's frame fits it exactly)")
     squared, worst, heading = 0.0, 0.0, 0.0
-    for members in groups.values():
-        est = np.array([est_of[k] for k in members])
-        tru = np.array([true_of[k] for k in members])
-        theta, t = align_se2(est[:, :2], tru[:, :2])
+    for _, est, tru, theta, t in fits:
         c, s = math.cos(theta), math.sin(theta)
         moved = est[:, :2] @ np.array([[c, s], [-s, c]]) + t
         err = np.hypot(*(moved - tru[:, :2]).T)
@@ -164,7 +152,44 @@ def map_accuracy(
         squared += float(np.sum(err**2))
         worst = max(worst, float(err.max()))
         heading += float(np.sum(dth**2))
-    n = sum(len(members) for members in groups.values())
-    return MapAccuracy(maps=n, graphs=len(groups), rmse=math.sqrt(squared / n), max=worst,
+    n = sum(len(members) for members, *_ in fits)
+    return MapAccuracy(maps=n, graphs=len(fits), rmse=math.sqrt(squared / n), max=worst,
                        heading_rmse=math.sqrt(heading / n))
 
+
+
+def _graph_fits(
+    poses: Mapping[Any, Any],
+    truth: Mapping[Any, Any],
+    graph_of: Mapping[Any, Any] | None,
+    where: str,
+    truth_label: str = "the pose",
+) -> list[tuple[list, np.ndarray, np.ndarray, float, np.ndarray]]:
+    """Each graph's rigid fit to the truth, as :func:`map_accuracy` and
+    :func:`mrslam.viz.scene.truth_overlay` take it: ``(keys, estimated (n, 3), true (n, 3),
+    theta, t)`` per graph holding two or more maps with a true pose (one map's frame fits
+    it exactly), ``R(theta) p + t`` the best fit of the estimated positions to the true ones.
+
+    Every compared pose (a key of both ``poses`` and ``truth``) is read and checked, also
+    those of graphs left out: ValueError (``WHERE: ...``) for a pose that is not three finite
+    numbers (``truth_label`` names the true one) or has no graph in ``graph_of``.
+    """
+    groups: dict[Hashable, list[Hashable]] = {}
+    est_of, true_of = {}, {}
+    for k in poses:
+        if k not in truth:
+            continue
+        if graph_of is not None and k not in graph_of:
+            raise ValueError(f"{where}: pose {k} has no graph in graph_of")
+        groups.setdefault(graph_of[k] if graph_of is not None else None, []).append(k)
+        est_of[k] = finite_xyt(poses[k], f"{where}: the pose of {k}")
+        true_of[k] = finite_xyt(truth[k], f"{where}: {truth_label} of {k}")
+    fits = []
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        est = np.array([est_of[k] for k in members])
+        tru = np.array([true_of[k] for k in members])
+        theta, t = align_se2(est[:, :2], tru[:, :2])
+        fits.append((members, est, tru, theta, t))
+    return fits

@@ -399,27 +399,17 @@ def truth_overlay(
     >>> (np.round(segments[1], 2) + 0.0).tolist()  # from the estimate of b to its true place
     [[10.0, 0.0], [10.25, 0.0]]
     """
-    from ..checks import finite_xyt
-    from ..evaluation import align_se2
+    from ..evaluation import _graph_fits
 
-    groups: dict[Any, list] = {}
-    for k in poses:
-        if k in truth:
-            if graph_of is not None and k not in graph_of:
-                raise ValueError(f"truth_overlay: pose {k} has no graph in graph_of")
-            groups.setdefault(None if graph_of is None else graph_of[k], []).append(k)
-    groups = {g: members for g, members in groups.items() if len(members) >= 2}
     keys: list = []
     moved: list[np.ndarray] = []
     estimated: list[np.ndarray] = []
-    for members in groups.values():
-        est = np.array([finite_xyt(poses[k], f"truth_overlay: the pose of {k}")[:2] for k in members])
-        tru = np.array([finite_xyt(truth[k], f"truth_overlay: the true pose of {k}")[:2] for k in members])
-        theta, t = align_se2(est, tru)  # R est + t ~ truth, so truth in the graph's frame is R^T (truth - t)
+    for members, est, tru, theta, t in _graph_fits(poses, truth, graph_of, "truth_overlay", "the true pose"):
+        # R est + t ~ truth, so truth in the graph's frame is R^T (truth - t)
         c, s = np.cos(theta), np.sin(theta)
         keys += members
-        moved.append((tru - t) @ np.array([[c, -s], [s, c]]))
-        estimated.append(est)
+        moved.append((tru[:, :2] - t) @ np.array([[c, -s], [s, c]]))
+        estimated.append(est[:, :2])
     truth_xy = np.concatenate(moved) if moved else np.zeros((0, 2))
     est_xy = np.concatenate(estimated) if estimated else np.zeros((0, 2))
     return keys, truth_xy, np.stack([est_xy, truth_xy], axis=1)
