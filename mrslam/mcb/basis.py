@@ -1277,7 +1277,7 @@ class CycleBasis:
             radius = inf  # the whole component is in the ball
         self.stats["filter_settled"] += count
         self._ball = {
-            "center": center, "dist": settled, "pot": pot, "tree_edge": tree_edge,
+            "center": center, "dist": settled, "tree_edge": tree_edge,
             "nontree": nontree, "radius": radius, "combo": {},
         }
         return out
