@@ -114,8 +114,9 @@ def victoria_park(path: str | os.PathLike | None = None) -> Dataset:
 
 
 def _plain(tokens) -> bool:
-    """ASCII without ``_``: Python's int() and float() also read "1_0" and non-ASCII digits; the format does not."""
-    return all(t.isascii() and "_" not in t for t in tokens)
+    """No ``_``: Python's int() and float() also read "1_0"; the format does not (a line with
+    a non-ASCII character, such as a non-ASCII digit, is refused before its tokens are read)."""
+    return all("_" not in t for t in tokens)
 
 
 def _floats(tokens, where: str, what: str) -> list[float]:
@@ -132,7 +133,7 @@ def _floats(tokens, where: str, what: str) -> list[float]:
 
 def _ints(tokens, where: str, what: str) -> list[int]:
     try:
-        if not _plain(tokens):  # int() takes "9_999" and "\u0661"; the format does not
+        if not _plain(tokens):  # int() takes "9_999"; the format does not
             raise ValueError
         values = [int(t) for t in tokens]
     except ValueError:
