@@ -32,7 +32,7 @@ def script(name, *args, cwd) -> subprocess.CompletedProcess:
 
 
 NAMES = ["bench_mcb.py", "bench_regional.py", "bench_localmaps.py", "bench_viewer.py", "calibrate_odometry.py",
-         "study_cycleset_radius.py", "study_covariance_bounds.py"]
+         "study_cycleset_radius.py", "study_covariance_bounds.py", "screenshot.py"]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -81,6 +81,9 @@ def test_help_explains_every_option(name, tmp_path):
         ("bench_viewer.py", ["nosuch"], "configuration file not found"),
         ("bench_regional.py", ["--json", "-"], "--json -: the table goes to standard output"),
         ("bench_regional.py", ["--json", "nosuch/r.json"], "no such directory"),
+        ("screenshot.py", ["nosuch.rrd", "out.png"], "nosuch.rrd: no such recording file"),
+        ("screenshot.py", ["a.rrd", "out.png", "--size", "10x10"], "--size"),
+        ("screenshot.py", ["a.rrd", "out.png", "--step", "-1"], "--step"),
     ],
 )
 def test_bad_options_are_one_line(name, args, needle, tmp_path):

@@ -25,6 +25,7 @@ from mrslam.keys import MapKey
 from mrslam.reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
 from mrslam.viz import Viewer, blueprint, build_region_scene, build_scene, log_regional_map, log_scene
 from mrslam.viz import layout as L
+from mrslam.viz import log as V
 from mrslam.viz.scene import closed_strip, orient_branches, side_by_side, split_edges, trajectories
 
 
@@ -326,8 +327,40 @@ def test_blueprint_is_stored_with_the_recording(tmp_path):
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert "Blueprint" in out
     # the views the viewer opens on: the 2D map, the graph, the time series (one of three)
-    for view, origin in (("2D", L.WORLD), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES_UPDATE)):
+    for view, origin in (("2D", "/"), ("Graph", L.GRAPH), ("TimeSeries", L.SERIES_UPDATE)):
         assert f"[{view}]" in out and f"[{origin}]" in out
+    # the map view is rooted at / and shows world/** (so world's y flip applies: the pixels
+    # are checked in test_viz_render.py)
+    assert f"[/{L.WORLD}/**]" in out
+
+
+def test_log_static_flips_the_world_so_the_map_is_drawn_y_up(tmp_path):
+    path = tmp_path / "static.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    V.log_static(rec, robots=[1])
+    rec.disconnect()
+    (scale,) = rrd_column(path, L.WORLD, "Transform3D:scale")
+    assert scale[1] == [list(L.WORLD_Y_UP)] and L.WORLD_Y_UP == (1.0, -1.0, 1.0)
+    left = blueprint().root_container.contents[0].contents[0]
+    assert str(left.origin) == "/"
+
+
+def test_the_graph_view_gets_its_positions_y_up(tmp_path):
+    from mrslam.viz.scene import demo_scene
+
+    path = tmp_path / "graph.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    scene = demo_scene()
+    V.log_graph_view(rec, scene)
+    rec.disconnect()
+    for entity in (L.GRAPH_BRANCHES, L.GRAPH_CHORDS):
+        ((_, logged),) = rrd_column(path, entity, "GraphNodes:positions")
+        np.testing.assert_allclose(np.array(logged), scene.node_xy * [1.0, -1.0])
+    # labels are there for hovering, not drawn (a drawn label turns its node into a box)
+    ((_, shown),) = rrd_column(path, L.GRAPH_BRANCHES, "GraphNodes:show_labels")
+    assert shown in (False, [False])
 
 
 def test_trees_are_refreshed_per_protocol_step_on_fusions_and_at_close(tmp_path):

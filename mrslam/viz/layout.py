@@ -4,7 +4,8 @@ Everything the viewer logs goes under one of the paths below, so the layout
 (:func:`blueprint`), the logging functions (:mod:`mrslam.viz.log`) and the
 tests agree on one hierarchy::
 
-    world/                      2D map view (metres, frame of each graph's root)
+    world/                      2D map view (metres, frame of each graph's root; y up:
+                                a static Transform3D flips the view's y, see WORLD_Y_UP)
       landmark/trees            tree positions, coloured by graph
       robot/robot_<i>/trajectory     map references of robot i, in order
       robot/robot_<i>/references     the same, as points (hover for the key)
@@ -28,6 +29,7 @@ __all__ = [
     "STEP_TIMELINE",
     "SUBMISSION_TIMELINE",
     "WORLD",
+    "WORLD_Y_UP",
     "LANDMARKS",
     "ROBOTS",
     "WORLD_BRANCHES",
@@ -61,6 +63,12 @@ STEP_TIMELINE = "step"
 SUBMISSION_TIMELINE = "submission"
 
 WORLD = "world"
+#: The scale :func:`~mrslam.viz.log.log_static` puts on :data:`WORLD` (a static Transform3D).
+#: rerun's 2D views draw y downwards, as for images, and their view coordinates cannot be
+#: set (rerun issues #1387, #1111); the map view's origin is therefore the root, and this
+#: flip on ``world`` shows the map y up. What is logged under ``world`` stays in the
+#: manager's coordinates (hovering a point shows them).
+WORLD_Y_UP = (1.0, -1.0, 1.0)
 LANDMARKS = "world/landmark/trees"
 ROBOTS = "world/robot"
 WORLD_BRANCHES = "world/graph/branches"
@@ -128,6 +136,9 @@ def robot_color(robot: int) -> tuple[int, int, int]:
 def blueprint():
     """The viewer layout: the 2D map on the left, the graph and the three time series on the right.
 
+    The map view's origin is the root and it shows ``world/**``, so that the flip
+    :data:`WORLD_Y_UP` on ``world`` applies (a view ignores its own origin's transform).
+
     Returns
     -------
     rerun.blueprint.Blueprint
@@ -136,7 +147,7 @@ def blueprint():
     --------
     >>> left, right = blueprint().root_container.contents
     >>> [(type(view).__name__, str(view.origin)) for view in left.contents]
-    [('Spatial2DView', 'world'), ('TextLogView', 'events')]
+    [('Spatial2DView', '/'), ('TextLogView', 'events')]
     >>> graph, series = right.contents
     >>> str(graph.origin), [str(view.origin) for view in series.contents]
     ('graph', ['series/basis/cycles', 'series/basis/weight', 'series/basis/update_ms'])
@@ -146,7 +157,7 @@ def blueprint():
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial2DView(origin=WORLD, name="Global map"),
+                rrb.Spatial2DView(origin="/", contents=f"/{WORLD}/**", name="Global map"),
                 rrb.TextLogView(origin=EVENTS, name="Fusions"),
                 row_shares=[5, 1],
             ),

@@ -37,10 +37,20 @@ __all__ = [
     "log_scene",
 ]
 
-_BRANCH_RADIUS = 0.4
-_CHORD_RADIUS = 1.2
-_CYCLE_RADIUS = 0.8
+# Lines are sized in UI points (rerun reads a negative radius so), the same on screen
+# at every zoom: a metre-wide line covered a 100 m park and vanished in a 1 km one.
+# Points keep sizes in metres (the trees' and the references' scale is the map's).
+_BRANCH_RADIUS = rr.components.Radius.ui_points(0.75)
+_CHORD_RADIUS = rr.components.Radius.ui_points(2.5)
+_CYCLE_RADIUS = rr.components.Radius.ui_points(1.0)
 _TREE_RADIUS = 0.6
+# Layers of the map view, bottom to top (rerun draws higher values over lower ones):
+# the regional map is a cyan underlay (it often spans most of the map), the cycles lie
+# over the chords, which show as an orange rim around them.
+_ORDER = {
+    "trees": 10.0, "regional": 11.0, "trajectory": 12.0, "references": 14.0, "branches": 15.0,
+    "chords": 20.0, "cycles": 25.0, "truth": 26.0, "fused": 30.0, "centre": 31.0,
+}
 
 
 def _checked(fn: _F) -> _F:
@@ -70,7 +80,8 @@ def _colors(robots: np.ndarray) -> np.ndarray:
 
 @_checked
 def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
-    """Log what never changes, once, as static: robot colours and names, series styles.
+    """Log what never changes, once, as static: robot colours and names, series styles,
+    and the flip that shows the map y up (:data:`~mrslam.viz.layout.WORLD_Y_UP`).
 
     Examples
     --------
@@ -84,7 +95,7 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
     /series/basis/cycles rows=1 static=True ...
     /series/basis/update_ms rows=1 static=True ...
     /series/basis/weight rows=1 static=True ...
-    /world rows=1 static=True timelines=[] cols=['AnnotationContext:context']
+    /world rows=1 static=True timelines=[] cols=['AnnotationContext:context', 'Transform3D:scale']
     >>> tmp.cleanup()
     """
     robots = sorted(set(int(r) for r in robots))
@@ -94,6 +105,7 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
             [rr.AnnotationInfo(id=r, label=f"robot {r}", color=L.robot_color(r)) for r in robots]
             + [rr.AnnotationInfo(id=0, label="unknown", color=(200, 200, 200))]
         ),
+        rr.Transform3D(scale=L.WORLD_Y_UP),
         static=True,
     )
     styles = (
@@ -153,10 +165,11 @@ def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | No
         if robots is not None and robot not in robots:
             continue
         path = L.robot_path(robot)
-        rec.log(f"{path}/trajectory", rr.LineStrips2D([pts], class_ids=robot, radii=_BRANCH_RADIUS))
+        rec.log(f"{path}/trajectory", rr.LineStrips2D([pts], class_ids=robot, radii=_BRANCH_RADIUS, draw_order=_ORDER["trajectory"]))
         rec.log(
             f"{path}/references",
-            rr.Points2D(pts, class_ids=robot, labels=[str(k) for k in keys], show_labels=False, radii=1.5),
+            rr.Points2D(pts, class_ids=robot, labels=[str(k) for k in keys], show_labels=False, radii=1.5,
+                        draw_order=_ORDER["references"]),
         )
 
 
@@ -183,6 +196,7 @@ def log_landmarks(rec: rr.RecordingStream, scene: Scene) -> None:
             labels=[f"tree {i}" for i in scene.landmark_ids],
             show_labels=False,
             radii=_TREE_RADIUS,
+            draw_order=_ORDER["trees"],
         ),
     )
 
@@ -202,12 +216,15 @@ def log_world_graph(rec: rr.RecordingStream, scene: Scene) -> None:
     ((3, 2, 2), (3, 2, 2))
     >>> log_world_graph(rr.RecordingStream("doc"), scene)  # world/graph/{branches,chords,fused}
     """
-    rec.log(L.WORLD_BRANCHES, rr.LineStrips2D(scene.branch_segments, radii=_BRANCH_RADIUS, colors=(170, 170, 170)))
-    rec.log(L.WORLD_CHORDS, rr.LineStrips2D(scene.chord_segments, radii=_CHORD_RADIUS, colors=L.CHORD_COLOR))
+    rec.log(L.WORLD_BRANCHES, rr.LineStrips2D(scene.branch_segments, radii=_BRANCH_RADIUS, colors=(170, 170, 170),
+                                                  draw_order=_ORDER["branches"]))
+    rec.log(L.WORLD_CHORDS, rr.LineStrips2D(scene.chord_segments, radii=_CHORD_RADIUS, colors=L.CHORD_COLOR,
+                                                draw_order=_ORDER["chords"]))
     rec.log(
         L.WORLD_FUSED,
         rr.Points2D(
-            scene.fused_xy, radii=3.0, colors=L.FUSED_COLOR, labels=[str(n) for n in scene.fused_nodes]
+            scene.fused_xy, radii=3.0, colors=L.FUSED_COLOR, labels=[str(n) for n in scene.fused_nodes],
+            draw_order=_ORDER["fused"],
         ),
     )
 
@@ -232,8 +249,9 @@ def log_truth(rec: rr.RecordingStream, keys: list, truth_xy: np.ndarray, segment
     if not len(keys) == len(truth_xy) == len(segments):
         raise ValueError(f"log_truth: {len(keys)} keys, {len(truth_xy)} positions and {len(segments)} segments")
     rec.log(L.TRUTH, rr.Points2D(truth_xy, radii=1.0, colors=L.TRUTH_COLOR, labels=[f"{k} (truth)" for k in keys],
-                                 show_labels=False, draw_order=9))
-    rec.log(L.TRUTH_ERRORS, rr.LineStrips2D(segments, radii=0.3, colors=L.ERROR_COLOR, draw_order=9))
+                                 show_labels=False, draw_order=_ORDER["truth"]))
+    rec.log(L.TRUTH_ERRORS, rr.LineStrips2D(segments, radii=rr.components.Radius.ui_points(1.0), colors=L.ERROR_COLOR,
+                                            draw_order=_ORDER["truth"]))
 
 
 @_checked
@@ -271,7 +289,8 @@ def log_cycles(
         colors = (255 * np.stack([0.5 + 0.5 * np.cos(2 * np.pi * (hues + s)) for s in (0, 1 / 3, 2 / 3)], 1)).astype(np.uint8)
     rec.log(
         L.CYCLES,
-        rr.LineStrips2D(strips, radii=_CYCLE_RADIUS, colors=colors, labels=labels, show_labels=False, draw_order=5),
+        rr.LineStrips2D(strips, radii=_CYCLE_RADIUS, colors=colors, labels=labels, show_labels=False,
+                        draw_order=_ORDER["cycles"]),
     )
 
 
@@ -282,6 +301,10 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
     Graph-view nodes belong to one entity, and edges carry no colour, so the
     same nodes are logged under two entities at the same fixed positions:
     branches (arrows from the root) and chords (plain lines) overlay exactly.
+    Graph views draw y downwards and take no transform, so the positions are logged
+    with y negated: the graph view shows the nodes y up, as the map view does. Labels
+    (``key +n``: n more maps fused into the node) show on hover: drawn, each turns its
+    node into a box, and at a few dozen nodes the boxes cover the graph.
 
     Examples
     --------
@@ -295,14 +318,16 @@ def log_graph_view(rec: rr.RecordingStream, scene: Scene) -> None:
     colors = _colors(scene.node_robot)
     colors[scene.node_fused] = L.FUSED_COLOR
     radii = np.where(scene.node_fused, 5.0, 3.0)
+    xy = np.asarray(scene.node_xy, dtype=float).reshape(-1, 2) * (1.0, -1.0)  # y up on screen
     rec.log(
         L.GRAPH_BRANCHES,
-        rr.GraphNodes(scene.node_ids, positions=scene.node_xy, colors=colors, labels=scene.node_labels, radii=radii),
+        rr.GraphNodes(scene.node_ids, positions=xy, colors=colors, labels=scene.node_labels, radii=radii,
+                      show_labels=False),  # a label draws its node as a box: 100 boxes hid the graph
         rr.GraphEdges(scene.directed_branches, graph_type="directed"),
     )
     rec.log(
         L.GRAPH_CHORDS,
-        rr.GraphNodes(scene.node_ids, positions=scene.node_xy, colors=colors, radii=radii, show_labels=False),
+        rr.GraphNodes(scene.node_ids, positions=xy, colors=colors, radii=radii, show_labels=False),
         rr.GraphEdges(scene.chords, graph_type="undirected"),
     )
 
@@ -429,11 +454,12 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
         region = build_region_scene(region)
     rec.log(
         f"{L.REGIONAL}/poses",
-        rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=10),
+        rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=_ORDER["regional"]),
     )
-    rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=11))
-    rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=9))
-    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=1.5, colors=L.REGIONAL_COLOR, draw_order=8))
+    rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=_ORDER["centre"]))
+    rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
+    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=rr.components.Radius.ui_points(3.0), colors=L.REGIONAL_COLOR,
+                                                           draw_order=_ORDER["regional"]))
 
 
 @_checked

@@ -1,0 +1,105 @@
+"""What the viewer shows, looked at: recordings rendered by rerun's headless viewer.
+
+The other viewer tests read back what was logged; these read the pixels the
+viewer paints (``mrslam.viz.render``), so they catch what the data cannot show,
+such as which way up the map is drawn. They need a graphics adapter (a GPU or
+Mesa's lavapipe; ``.ci/run`` installs lavapipe where it can) and are skipped,
+with the reason, where there is none.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+PIL = pytest.importorskip("PIL.Image")  # rerun-sdk depends on pillow
+
+from mrslam.viz import layout as L
+from mrslam.viz import log as V
+from mrslam.viz.bridge import open_recording
+from mrslam.viz.render import RenderError, can_render, render
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    ok, why = can_render()
+    if not ok:
+        pytest.skip(f"no headless rendering here: {why}")
+
+
+def _centre(img: np.ndarray, rgb: tuple[int, int, int]) -> np.ndarray:
+    """Mean (row, column) of the pixels within 40 of ``rgb`` in every channel."""
+    near = np.all(np.abs(img[..., :3].astype(int) - np.array(rgb)) < 40, axis=-1)
+    assert near.sum() > 20, f"no {rgb} blob in the picture"
+    rows, cols = np.nonzero(near)
+    return np.array([rows.mean(), cols.mean()])
+
+
+def _axes_recording(path, *, static=True):
+    """Three marks through mrslam's own set-up (its blueprint and ``log_static``): red at
+    (0, 40), green at the origin, blue at (40, 0), in the map's metres under ``world``."""
+    sinks = open_recording(save=path, name="axes")
+    rec = sinks.recording
+    if static:
+        V.log_static(rec, robots=[1])
+    for name, xy, rgb in (("up", (0, 40), (255, 0, 0)), ("origin", (0, 0), (0, 255, 0)), ("right", (40, 0), (0, 0, 255))):
+        rec.log(f"{L.WORLD}/test/{name}", rr.Points2D([xy], radii=4.0, colors=[rgb]), static=True)
+    rec.disconnect()
+    return path
+
+
+def test_the_map_view_draws_y_up_and_x_right(renderer, tmp_path):
+    png = render(_axes_recording(tmp_path / "axes.rrd"), view="Global map", size=(900, 700))
+    img = np.asarray(PIL.open(io.BytesIO(png)).convert("RGB"))
+    up, origin, right = (_centre(img, c) for c in ((255, 0, 0), (0, 255, 0), (0, 0, 255)))
+    assert up[0] < origin[0] - 20, "y = 40 m is drawn below y = 0: the map is upside down"
+    assert abs(up[1] - origin[1]) < 5
+    assert right[1] > origin[1] + 20 and abs(right[0] - origin[0]) < 5
+
+
+def test_without_the_flip_rerun_draws_y_down(renderer, tmp_path):
+    """The control: the flip that log_static logs is what turns the map (rerun's 2D views
+    draw y downwards by themselves), so the test above can fail."""
+    png = render(_axes_recording(tmp_path / "plain.rrd", static=False), view="Global map", size=(900, 700))
+    img = np.asarray(PIL.open(io.BytesIO(png)).convert("RGB"))
+    up, origin = _centre(img, (255, 0, 0)), _centre(img, (0, 255, 0))
+    assert up[0] > origin[0] + 20
+
+
+def test_render_names_the_views_when_asked_for_another(renderer, tmp_path):
+    with pytest.raises(ValueError, match=r"no view named 'Map'; the views are \[.*'Global map'"):
+        render(_axes_recording(tmp_path / "axes.rrd"), view="Map", timeout=60)
+
+
+def test_render_refuses_a_missing_file_before_starting_a_viewer(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no recording at"):
+        render(tmp_path / "none.rrd")
+
+
+def test_render_error_is_a_runtime_error_and_an_mrslam_error():
+    from mrslam.errors import MrslamError
+
+    assert issubclass(RenderError, RuntimeError) and issubclass(RenderError, MrslamError)
+
+
+def test_the_screenshot_script_writes_a_png_of_one_view(renderer, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "screenshot.py"
+    rrd = _axes_recording(tmp_path / "axes.rrd")
+    proc = subprocess.run([sys.executable, str(script), str(rrd), str(tmp_path / "map.png"), "--view", "Global map",
+                           "--size", "640x480"], capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr
+    img = PIL.open(tmp_path / "map.png")
+    assert img.format == "PNG" and 100 < img.width < 640  # one view: a part of the window
+    proc = subprocess.run([sys.executable, str(script), str(rrd), str(tmp_path / "x.png"), "--view", "Map"],
+                          capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2 and "no view named 'Map'" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x.png").exists()
