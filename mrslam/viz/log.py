@@ -458,8 +458,8 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
     )
     rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=_ORDER["centre"]))
     rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
-    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=rr.components.Radius.ui_points(3.0), colors=L.REGIONAL_COLOR,
-                                                           draw_order=_ORDER["regional"]))
+    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=rr.components.Radius.ui_points(6.0),
+                                                   colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
 
 
 @_checked
