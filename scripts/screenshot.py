@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 from pathlib import Path
 
 from mrslam.argtypes import check_output, int_at_least, positive_float, run_script, script_parser
@@ -47,6 +48,11 @@ def main() -> None:
 
     from mrslam.viz.render import render
 
+    def stop(signum, frame):  # SIGTERM / SIGHUP: unwind, so that render() stops its viewer
+        raise SystemExit(128 + signum)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, stop)
     try:
         png = render(args.recording, view=args.view, step=args.step, size=args.size, timeout=args.timeout)
     except ValueError as exc:  # no view of that name, no step timeline

@@ -103,3 +103,92 @@ def test_the_screenshot_script_writes_a_png_of_one_view(renderer, tmp_path):
                           capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
     assert proc.returncode == 2 and "no view named 'Map'" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x.png").exists()
+
+
+# --- how a failing viewer is reported, with a stand-in viewer (no graphics needed) -------------
+
+
+def _fake_viewer(tmp_path, monkeypatch, body: str):
+    """A stand-in for rerun's viewer binary (``RERUN_CLI_PATH``): a shell script."""
+    exe = tmp_path / "fake-rerun"
+    exe.write_text("#!/bin/sh\n" + body)
+    exe.chmod(0o755)
+    monkeypatch.setenv("RERUN_CLI_PATH", str(exe))
+    return exe
+
+
+def _rrd(tmp_path):
+    path = tmp_path / "x.rrd"
+    path.write_bytes(b"RRF2" + bytes(60))
+    return path
+
+
+def test_a_viewer_panic_is_reported_by_its_panic_line_not_its_startup_noise(tmp_path, monkeypatch):
+    _fake_viewer(tmp_path, monkeypatch, "echo 'error: XDG_RUNTIME_DIR is invalid or not set'\n"
+                 "echo \"thread 'main' panicked at 'No glyph for x'\"\nexit 101\n")
+    with pytest.raises(RenderError, match="the rerun viewer failed: thread 'main' panicked at 'No glyph for x'"):
+        render(_rrd(tmp_path), timeout=20)
+
+
+def test_no_graphics_adapter_says_what_to_install(tmp_path, monkeypatch):
+    _fake_viewer(tmp_path, monkeypatch, "echo 'No graphics adapter was found for the enabled graphics backends'\nexit 102\n")
+    with pytest.raises(RenderError, match="apt-get install mesa-vulkan-drivers"):
+        render(_rrd(tmp_path), timeout=20)
+
+
+def test_a_killed_viewer_is_named_as_killed(tmp_path, monkeypatch):
+    _fake_viewer(tmp_path, monkeypatch, "kill -9 $$\n")
+    with pytest.raises(RenderError, match="the rerun viewer was killed by signal 9"):
+        render(_rrd(tmp_path), timeout=20)
+
+
+def test_a_viewer_that_never_answers_times_out_and_is_stopped(tmp_path, monkeypatch):
+    import os
+
+    pidfile = tmp_path / "pid"
+    _fake_viewer(tmp_path, monkeypatch, f"echo $$ > {pidfile}\nexec sleep 120\n")
+    with pytest.raises(RenderError, match="did not answer on port"):
+        render(_rrd(tmp_path), timeout=3)
+    pid = int(pidfile.read_text())
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)  # stopped (and reaped) when render gave up
+
+
+def test_sigterm_to_the_screenshot_script_stops_its_viewer(tmp_path, monkeypatch):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    pidfile = tmp_path / "pid"
+    _fake_viewer(tmp_path, monkeypatch, f"echo $$ > {pidfile}\nexec sleep 120\n")
+    script = Path(__file__).resolve().parents[1] / "scripts" / "screenshot.py"
+    proc = subprocess.Popen([sys.executable, str(script), str(_rrd(tmp_path)), str(tmp_path / "o.png")],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    for _ in range(200):
+        if pidfile.exists() and pidfile.read_text().strip():
+            break
+        time.sleep(0.05)
+    pid = int(pidfile.read_text())
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=30)
+    assert proc.returncode == 128 + signal.SIGTERM
+    for _ in range(100):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"the viewer (pid {pid}) outlived the script")
+
+
+def test_render_refuses_a_file_that_is_no_recording_before_starting_a_viewer(tmp_path):
+    path = tmp_path / "notes.rrd"
+    path.write_text("hello")
+    with pytest.raises(ValueError, match="is not a rerun recording"):
+        render(path)
+    with pytest.raises(ValueError, match="size must be"):
+        render(_rrd(tmp_path), size=(0, 0))

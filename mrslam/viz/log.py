@@ -45,10 +45,11 @@ _CHORD_RADIUS = rr.components.Radius.ui_points(2.5)
 _CYCLE_RADIUS = rr.components.Radius.ui_points(1.0)
 _TREE_RADIUS = 0.6
 # Layers of the map view, bottom to top (rerun draws higher values over lower ones):
-# the regional map is a cyan underlay (it often spans most of the map), the cycles lie
-# over the chords, which show as an orange rim around them.
+# the regional map is a cyan underlay (it often spans most of the map; under the trees too,
+# which keep their robot's colour), the cycles lie over the chords, which show as an orange
+# rim around them.
 _ORDER = {
-    "trees": 10.0, "regional": 11.0, "trajectory": 12.0, "references": 14.0, "branches": 15.0,
+    "regional": 9.0, "trees": 10.0, "trajectory": 12.0, "references": 14.0, "branches": 15.0,
     "chords": 20.0, "cycles": 25.0, "truth": 26.0, "fused": 30.0, "centre": 31.0,
 }
 
@@ -466,6 +467,10 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
 def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
     """Everything of a scene: robots, landmarks, graph over the map, cycles, graph view.
 
+    Call :func:`log_static` once first: it logs the robots' colours and the flip that
+    draws the map y up (:data:`~mrslam.viz.layout.WORLD_Y_UP`), as the graph view is.
+    Without it the map view is drawn y down, the mirror image of the graph view.
+
     Examples
     --------
     >>> import rerun as rr
@@ -475,6 +480,7 @@ def log_scene(rec: rr.RecordingStream, scene: Scene) -> None:
     >>> import tempfile, rerun.chunk
     >>> tmp = tempfile.TemporaryDirectory(); path = f"{tmp.name}/doc.rrd"
     >>> rec = rr.RecordingStream("doc"); rec.save(path)
+    >>> log_static(rec, robots=[1, 2])
     >>> log_scene(rec, build_scene(manager.global_map(), manager.basis))
     >>> rec.disconnect(); print(rerun.chunk.RrdReader(path).store().summary())
     /__properties ...

@@ -8,6 +8,10 @@ the whole viewer or of one view. It needs a graphics adapter: a GPU, or a
 software rasterizer such as Mesa's lavapipe (Debian: ``mesa-vulkan-drivers``);
 :func:`can_render` tells whether one is there.
 
+The viewer listens on 127.0.0.1 only, on a free port, in its own process group with
+its own temporary folder; it is stopped (and, on Linux, dies with the calling process)
+however :func:`render` ends.
+
 Examples
 --------
 >>> ok, why = can_render()  # False and a reason on a machine with no graphics adapter
@@ -22,11 +26,13 @@ import os
 import signal
 import socket
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
-from ..errors import MrslamError
+from ..errors import MrslamError, one_line
 from . import layout as L
 from .spawn import rerun_executable
 
@@ -40,7 +46,7 @@ _NO_ADAPTER_HINT = (
 
 
 class RenderError(MrslamError, RuntimeError):
-    """The headless viewer could not start, or did not paint in time (the message says which)."""
+    """The headless viewer could not start, failed, or did not paint in time (the message says which)."""
 
 
 def _free_port() -> int:
@@ -49,38 +55,86 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _viewer_binary() -> str | None:
+    """The viewer binary itself, as rerun-sdk's ``rerun`` entry point finds it (that entry
+    point is a Python wrapper: it hides the binary's exit status and outlives no signal)."""
+    if os.environ.get("RERUN_CLI_PATH"):
+        return os.environ["RERUN_CLI_PATH"]
+    try:
+        import rerun_cli  # type: ignore[import-untyped]  # ships with rerun-sdk, untyped
+    except ImportError:
+        return rerun_executable()
+    folder = Path(rerun_cli.__file__).parent
+    suffix = ".exe" if sys.platform.startswith("win") else ""
+    for candidate in (folder / "Rerun.app" / "Contents" / "MacOS" / "Rerun", folder / f"rerun{suffix}"):
+        if candidate.exists():
+            return str(candidate)
+    return rerun_executable()
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child, before exec
+    """Linux: the viewer gets SIGTERM when the process that started it dies (a killed
+    ``render`` leaves no viewer behind)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except Exception:
+        pass
+
+
 class _Headless:
     """A ``rerun --headless`` process in its own process group (killed whole at exit)."""
 
     def __init__(self, size: tuple[int, int]):
-        exe = rerun_executable()
+        exe = _viewer_binary()
         if exe is None:
-            raise RenderError("no rerun executable on PATH or beside this Python (pip install rerun-sdk)")
+            raise RenderError("no rerun viewer executable (pip install rerun-sdk)")
+        self.folder = tempfile.TemporaryDirectory(prefix="mrslam-render-")
+        self.log = open(Path(self.folder.name) / "viewer.log", "w+b")
         self.port = _free_port()
-        self.log = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen(
-            [exe, "--headless", "--port", str(self.port), "--hide-welcome-screen",
-             "--window-size", f"{int(size[0])}x{int(size[1])}"],
-            stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True,
-        )
+        env = dict(os.environ, TMPDIR=self.folder.name)  # rerun leaves a rerun-data-* folder there
+        try:
+            self.proc = subprocess.Popen(
+                [exe, "--headless", "--bind", "127.0.0.1", "--port", str(self.port), "--hide-welcome-screen",
+                 "--window-size", f"{int(size[0])}x{int(size[1])}"],
+                stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT, env=env,
+                start_new_session=True, preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+            )
+        except OSError as e:
+            self.log.close()
+            self.folder.cleanup()
+            raise RenderError(f"could not start the rerun viewer {exe}: {one_line(e)}") from e
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
 
     def output(self) -> str:
+        self.log.flush()
         self.log.seek(0)
         return self.log.read().decode("utf-8", "replace")
 
     def failure(self) -> str:
-        """Why the process ended: one line, from what it printed."""
+        """Why the viewer failed: one line, from what it printed (or how it ended)."""
         text = self.output()
         if "No graphics adapter" in text or "Failed to get render context" in text:
             return _NO_ADAPTER_HINT
-        lines = [ln.strip() for ln in text.splitlines() if "panicked" in ln or "Error" in ln or "error" in ln]
-        return (lines[0] if lines else f"rerun --headless exited with code {self.proc.returncode}")[:300]
+        lines = [ln.strip() for ln in text.splitlines()]
+        panics = [ln for ln in lines if "panicked" in ln]
+        errors = [ln for ln in lines if ("error" in ln.lower()) and "XDG_RUNTIME_DIR" not in ln]
+        if panics or errors:
+            return "the rerun viewer failed: " + (panics or errors)[0][:300]
+        code = self.proc.poll()
+        if code is None:
+            return "the rerun viewer stopped answering"
+        how = f"was killed by signal {-code}" if code < 0 else f"exited with code {code}"
+        return f"the rerun viewer {how}"
 
-    def client(self, deadline: float):
+    def client(self, deadline: float) -> Any:
         from rerun.experimental import ViewerClient
 
         while True:
-            if self.proc.poll() is not None:
+            if not self.alive():
                 raise RenderError(self.failure())
             try:
                 client = ViewerClient.connect(f"rerun+http://127.0.0.1:{self.port}/proxy")
@@ -92,20 +146,23 @@ class _Headless:
                 time.sleep(0.25)
 
     def close(self) -> None:
-        if self.proc.poll() is None:
+        if self.alive():
             try:
                 os.killpg(self.proc.pid, signal.SIGTERM)
                 self.proc.wait(timeout=10)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
+            except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait()
+            except ProcessLookupError:
+                pass
         self.log.close()
+        self.folder.cleanup()
 
 
 @functools.lru_cache(maxsize=1)
 def can_render() -> tuple[bool, str]:
     """Whether :func:`render` can work here, and if not, why (one line). Cached: the probe
-    starts a headless viewer once (a second or two).
+    starts a headless viewer once and takes a small screenshot of it (a few seconds).
 
     Examples
     --------
@@ -118,21 +175,19 @@ def can_render() -> tuple[bool, str]:
     except RenderError as e:
         return False, str(e)
     try:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:  # it fails at its first frame when there is no adapter
-            if viewer.proc.poll() is not None:
-                return False, viewer.failure()
-            if "wgpu adapter backend" in viewer.output():
-                break
-            time.sleep(0.2)
-        else:
-            return False, "the headless viewer found no graphics adapter in 30 s"
-        time.sleep(1.0)  # the first frame, where a missing render context panics
-        if viewer.proc.poll() is not None:
-            return False, viewer.failure()
-        return True, ""
+        client = viewer.client(time.monotonic() + 60)
+        if client.take_screenshot(max_size=16):
+            return True, ""
+        return False, "the headless viewer returned an empty screenshot"
+    except Exception as e:
+        return False, viewer.failure() if not viewer.alive() else (str(e) if isinstance(e, RenderError) else one_line(e))
     finally:
         viewer.close()
+
+
+def _timeline(client: Any, name: str) -> Any:
+    recordings = client.get_state().recordings
+    return {t.name: t for t in recordings[0].timelines}.get(name) if recordings else None
 
 
 def render(
@@ -155,9 +210,11 @@ def render(
     step : int, optional
         Where to put the time cursor on the ``step`` timeline; default its last step.
     size : (int, int)
-        The viewer's window in logical points (width, height).
+        The viewer's window in logical points (width, height), each 64 to 8192.
     timeout : float
-        Seconds for the whole of it (a software rasterizer paints slowly).
+        Seconds for the whole of it (a software rasterizer paints slowly). rerun gives
+        one screenshot at most 15 s, whatever this says: a frame that takes longer to
+        paint fails.
 
     Returns
     -------
@@ -169,11 +226,12 @@ def render(
     FileNotFoundError
         ``rrd`` is not a file.
     ValueError
-        No view is named ``view`` (the message lists the names), or the recording has no
-        ``step`` timeline although ``step`` was given.
+        ``rrd`` is not a rerun recording; no view is named ``view`` (the message lists
+        the names); ``step`` is outside the recording's ``step`` timeline, or it has none;
+        ``size`` out of range.
     RenderError
-        The headless viewer could not start (no graphics adapter, see :func:`can_render`)
-        or did not paint within ``timeout``.
+        The headless viewer could not start (no graphics adapter, see :func:`can_render`),
+        failed (the message has its own words), or did not paint within ``timeout``.
 
     Examples
     --------
@@ -185,42 +243,70 @@ def render(
     path = Path(rrd)
     if not path.is_file():
         raise FileNotFoundError(f"render: no recording at {rrd}")
+    with open(path, "rb") as f:
+        if f.read(3) != b"RRF":
+            raise ValueError(f"render: {rrd} is not a rerun recording (an .rrd file starts with RRF)")
+    if len(size) != 2 or not all(64 <= int(v) <= 8192 for v in size):
+        raise ValueError(f"render: size must be (width, height), each 64 to 8192, got {size!r}")
     deadline = time.monotonic() + float(timeout)
     viewer = _Headless(size)
     try:
-        client = viewer.client(deadline)
-        client.open(str(path.resolve()))
-        while True:  # the recording is listed, then its blueprint's views arrive
-            state = client.get_state()
-            if state.recordings and state.views:
-                break
-            if time.monotonic() > deadline:
-                raise RenderError(f"the headless viewer did not open {rrd} in time")
-            time.sleep(0.25)
-        view_id = None
-        if view is not None:
-            views = {v.name: v.view_id for v in state.views}
-            if view not in views:
-                raise ValueError(f"render: no view named {view!r}; the views are {sorted(views)}")
-            view_id = views[view]
-        # a large file is still arriving when the recording is listed: wait until the
-        # picture stops changing (two equal screenshots in a row)
-        last = None
-        while True:
-            timelines = {t.name: t for t in client.get_state().recordings[0].timelines}
-            line = timelines.get(L.STEP_TIMELINE)
-            if line is not None:
-                client.set_time(L.STEP_TIMELINE, sequence=line.end if step is None else int(step), play_state="paused")
-            elif step is not None:
-                raise ValueError(f"render: {rrd} has no {L.STEP_TIMELINE!r} timeline to put at step {step}")
-            png = client.take_screenshot(view_id)
-            if png and png == last:
-                return png
-            if viewer.proc.poll() is not None:
-                raise RenderError(viewer.failure())
-            if time.monotonic() > deadline:
-                raise RenderError(f"the headless viewer did not settle on a picture of {rrd} in {timeout:g} s")
-            last = png
-            time.sleep(1.0)
+        return _render(viewer, path, view, step, deadline, float(timeout))
+    except (RenderError, ValueError):
+        raise
+    except Exception as e:  # the viewer's client: a connection lost, a deadline of its own
+        raise RenderError(f"render {rrd}: {viewer.failure() if not viewer.alive() else one_line(e)}") from e
     finally:
         viewer.close()
+
+
+def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, deadline: float, timeout: float) -> bytes:
+    client = viewer.client(deadline)
+    client.open(str(path.resolve()))
+    while True:  # listed, its blueprint's views arrived, nothing left loading
+        state = client.get_state()
+        if state.recordings and state.views and not state.loading:
+            break
+        if not viewer.alive():
+            raise RenderError(viewer.failure())
+        if time.monotonic() > deadline:
+            raise RenderError(f"the headless viewer did not open {path} in {timeout:g} s")
+        time.sleep(0.25)
+    names = sorted(v.name for v in state.views)
+    if view is not None and view not in names:
+        raise ValueError(f"render: no view named {view!r}; the views are {names}")
+    line = _timeline(client, L.STEP_TIMELINE)
+    if step is not None:
+        if line is None:
+            raise ValueError(f"render: {path} has no {L.STEP_TIMELINE!r} timeline to put at step {step}")
+        if not line.start <= int(step) <= line.end:
+            raise ValueError(f"render: step {step} is outside {path}'s steps {line.start}..{line.end}")
+    # a large file can still be arriving (the viewer's loading list can be empty by then):
+    # wait until the picture stops changing, three equal screenshots in a row, a second
+    # apart; a view that is listed but not painted yet is not found at first
+    last: bytes | None = None
+    same = 0
+    problem = ""
+    while True:
+        line = _timeline(client, L.STEP_TIMELINE)
+        if line is not None:
+            client.set_time(L.STEP_TIMELINE, sequence=line.end if step is None else int(step), play_state="paused")
+        view_id = None
+        if view is not None:
+            view_id = next((v.view_id for v in client.get_state().views if v.name == view), None)
+        try:
+            png = client.take_screenshot(view_id) if view is None or view_id is not None else b""
+        except Exception as e:
+            if not viewer.alive():
+                raise
+            png, problem = b"", one_line(e)
+        same = same + 1 if png and png == last else 0
+        if same == 2:
+            return png
+        if not viewer.alive():
+            raise RenderError(viewer.failure())
+        if time.monotonic() > deadline:
+            why = f" (last: {problem})" if problem else ""
+            raise RenderError(f"the headless viewer did not settle on a picture of {path} in {timeout:g} s{why}")
+        last = png or None
+        time.sleep(1.0)
