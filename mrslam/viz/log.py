@@ -43,6 +43,8 @@ __all__ = [
 _BRANCH_RADIUS = rr.components.Radius.ui_points(0.75)
 _CHORD_RADIUS = rr.components.Radius.ui_points(2.5)
 _CYCLE_RADIUS = rr.components.Radius.ui_points(1.0)
+_ERROR_RADIUS = rr.components.Radius.ui_points(1.0)  # truth errors
+_REGION_RADIUS = rr.components.Radius.ui_points(6.0)  # the regional map's cycles: a halo under the graph
 _TREE_RADIUS = 0.6
 # Layers of the map view, bottom to top (rerun draws higher values over lower ones):
 # the regional map is a cyan underlay (it often spans most of the map; under the trees too,
@@ -251,7 +253,7 @@ def log_truth(rec: rr.RecordingStream, keys: list, truth_xy: np.ndarray, segment
         raise ValueError(f"log_truth: {len(keys)} keys, {len(truth_xy)} positions and {len(segments)} segments")
     rec.log(L.TRUTH, rr.Points2D(truth_xy, radii=1.0, colors=L.TRUTH_COLOR, labels=[f"{k} (truth)" for k in keys],
                                  show_labels=False, draw_order=_ORDER["truth"]))
-    rec.log(L.TRUTH_ERRORS, rr.LineStrips2D(segments, radii=rr.components.Radius.ui_points(1.0), colors=L.ERROR_COLOR,
+    rec.log(L.TRUTH_ERRORS, rr.LineStrips2D(segments, radii=_ERROR_RADIUS, colors=L.ERROR_COLOR,
                                             draw_order=_ORDER["truth"]))
 
 
@@ -459,7 +461,7 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
     )
     rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=_ORDER["centre"]))
     rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
-    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=rr.components.Radius.ui_points(6.0),
+    rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=_REGION_RADIUS,
                                                    colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
 
 

@@ -145,13 +145,21 @@ class _Headless:
                     raise RenderError(f"the headless viewer did not answer on port {self.port} in time") from None
                 time.sleep(0.25)
 
+    def _signal(self, sig: int) -> None:
+        if hasattr(os, "killpg"):  # the whole group: the viewer and anything it started
+            os.killpg(self.proc.pid, sig)
+        elif sig == signal.SIGTERM:  # Windows
+            self.proc.terminate()
+        else:
+            self.proc.kill()
+
     def close(self) -> None:
         if self.alive():
             try:
-                os.killpg(self.proc.pid, signal.SIGTERM)
+                self._signal(signal.SIGTERM)
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
+                self._signal(getattr(signal, "SIGKILL", signal.SIGTERM))
                 self.proc.wait()
             except ProcessLookupError:
                 pass
