@@ -192,3 +192,30 @@ def test_render_refuses_a_file_that_is_no_recording_before_starting_a_viewer(tmp
         render(path)
     with pytest.raises(ValueError, match="size must be"):
         render(_rrd(tmp_path), size=(0, 0))
+
+
+@pytest.mark.parametrize("on_steps", [True, False], ids=["step timeline", "log_time only"])
+def test_the_graph_view_draws_y_up_as_the_map_does(renderer, tmp_path, on_steps):
+    """Also for a recording with no ``step`` timeline (not a replay's): render then follows
+    its own timeline's latest data (it painted an empty view before)."""
+    import dataclasses
+
+    from mrslam.viz.scene import demo_scene
+
+    # three nodes of three robots: robot 4 (red) at (0, 40), robot 3 (green) at the origin,
+    # robot 1 (blue) at (40, 0); no edges
+    scene = dataclasses.replace(
+        demo_scene(), node_ids=["up", "origin", "right"], node_xy=np.array([[0.0, 40.0], [0.0, 0.0], [40.0, 0.0]]),
+        node_robot=np.array([4, 3, 1], dtype=np.uint16), node_fused=np.zeros(3, dtype=bool),
+        node_labels=["up", "origin", "right"], directed_branches=[], chords=[],
+    )
+    sinks = open_recording(save=tmp_path / "graph.rrd", name="graph axes")
+    if on_steps:
+        V.set_step(sinks.recording, step=0, submission=0)  # as the Viewer logs it: on the step timeline
+    V.log_graph_view(sinks.recording, scene)
+    sinks.recording.disconnect()
+    png = render(tmp_path / "graph.rrd", view="Map graph (branches ->, chords -)", size=(900, 700))
+    img = np.asarray(PIL.open(io.BytesIO(png)).convert("RGB"))
+    up, origin, right = (_centre(img, L.robot_color(r)) for r in (4, 3, 1))
+    assert up[0] < origin[0] - 10, "y = 40 m is drawn below y = 0 in the graph view"
+    assert right[1] > origin[1] + 10

@@ -216,7 +216,9 @@ def render(
         The name of one view to picture (``"Global map"``, ``"Map graph (branches ->,
         chords -)"``, ...: the blueprint's names); default the whole viewer.
     step : int, optional
-        Where to put the time cursor on the ``step`` timeline; default its last step.
+        Where to put the time cursor on the ``step`` timeline; default its last step. A
+        recording with no ``step`` timeline (not a replay's) is shown at the latest data of
+        its first timeline.
     size : (int, int)
         The viewer's window in logical points (width, height), each 64 to 8192.
     timeout : float
@@ -299,6 +301,10 @@ def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, d
         line = _timeline(client, L.STEP_TIMELINE)
         if line is not None:
             client.set_time(L.STEP_TIMELINE, sequence=line.end if step is None else int(step), play_state="paused")
+        else:  # not an mrslam replay: its latest data on its own first timeline (log_time)
+            others = client.get_state().recordings[0].timelines
+            if others:
+                client.set_time(others[0].name, play_state="following")
         view_id = None
         if view is not None:
             view_id = next((v.view_id for v in client.get_state().views if v.name == view), None)
