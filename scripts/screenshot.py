@@ -21,13 +21,15 @@ import signal
 from pathlib import Path
 
 from mrslam.argtypes import check_output, int_at_least, positive_float, run_script, script_parser
+from mrslam.viz.render import SIZE_LIMITS, render  # no rerun import until render() runs
 
 
 def window_size(text: str) -> tuple[int, int]:
-    """``WIDTHxHEIGHT`` in logical points, each 64 to 8192."""
+    """``WIDTHxHEIGHT`` in logical points, each within ``render.SIZE_LIMITS`` (64 to 8192)."""
+    lo, hi = SIZE_LIMITS
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
-    if not m or not all(64 <= int(v) <= 8192 for v in m.groups()):
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, each 64 to 8192 (e.g. 1600x1000), got {text!r}")
+    if not m or not all(lo <= int(v) <= hi for v in m.groups()):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, each {lo} to {hi} (e.g. 1600x1000), got {text!r}")
     return int(m.group(1)), int(m.group(2))
 
 
@@ -45,8 +47,6 @@ def main() -> None:
     if not os.path.isfile(args.recording):
         ap.error(f"{args.recording}: no such recording file")
     check_output(ap, args.out, "OUT.png")
-
-    from mrslam.viz.render import render
 
     def stop(signum, frame):  # SIGTERM / SIGHUP: unwind, so that render() stops its viewer
         raise SystemExit(128 + signum)

@@ -36,7 +36,7 @@ from ..errors import MrslamError, one_line
 from . import layout as L
 from .spawn import rerun_executable
 
-__all__ = ["render", "can_render", "RenderError"]
+__all__ = ["render", "can_render", "RenderError", "SIZE_LIMITS"]
 
 #: How the graphics stack reports that it has no adapter, and what to do about it.
 _NO_ADAPTER_HINT = (
@@ -188,14 +188,18 @@ def can_render() -> tuple[bool, str]:
             return True, ""
         return False, "the headless viewer returned an empty screenshot"
     except Exception as e:
-        return False, viewer.failure() if not viewer.alive() else (str(e) if isinstance(e, RenderError) else one_line(e))
+        return False, viewer.failure() if not viewer.alive() else one_line(e)
     finally:
         viewer.close()
 
 
-def _timeline(client: Any, name: str) -> Any:
-    recordings = client.get_state().recordings
-    return {t.name: t for t in recordings[0].timelines}.get(name) if recordings else None
+#: The viewer's window, each side in logical points (``size=``; ``scripts/screenshot.py --size``).
+SIZE_LIMITS = (64, 8192)
+
+
+def _timelines(state: Any) -> dict[str, Any]:
+    """The active recording's timelines by name, from one read of the viewer's state."""
+    return {t.name: t for t in state.recordings[0].timelines} if state.recordings else {}
 
 
 def render(
@@ -256,8 +260,9 @@ def render(
     with open(path, "rb") as f:
         if f.read(3) != b"RRF":
             raise ValueError(f"render: {rrd} is not a rerun recording (an .rrd file starts with RRF)")
-    if len(size) != 2 or not all(64 <= int(v) <= 8192 for v in size):
-        raise ValueError(f"render: size must be (width, height), each 64 to 8192, got {size!r}")
+    lo, hi = SIZE_LIMITS
+    if len(size) != 2 or not all(lo <= int(v) <= hi for v in size):
+        raise ValueError(f"render: size must be (width, height), each {lo} to {hi}, got {size!r}")
     deadline = time.monotonic() + float(timeout)
     viewer = _Headless(size)
     try:
@@ -285,7 +290,7 @@ def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, d
     names = sorted(v.name for v in state.views)
     if view is not None and view not in names:
         raise ValueError(f"render: no view named {view!r}; the views are {names}")
-    line = _timeline(client, L.STEP_TIMELINE)
+    line = _timelines(state).get(L.STEP_TIMELINE)
     if step is not None:
         if line is None:
             raise ValueError(f"render: {path} has no {L.STEP_TIMELINE!r} timeline to put at step {step}")
@@ -298,16 +303,16 @@ def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, d
     same = 0
     problem = ""
     while True:
-        line = _timeline(client, L.STEP_TIMELINE)
+        state = client.get_state()  # once a pass: the timelines grow while the file arrives
+        timelines = _timelines(state)
+        line = timelines.get(L.STEP_TIMELINE)
         if line is not None:
             client.set_time(L.STEP_TIMELINE, sequence=line.end if step is None else int(step), play_state="paused")
-        else:  # not an mrslam replay: its latest data on its own first timeline (log_time)
-            others = client.get_state().recordings[0].timelines
-            if others:
-                client.set_time(others[0].name, play_state="following")
+        elif timelines:  # not an mrslam replay: its latest data on its own first timeline (log_time)
+            client.set_time(next(iter(timelines)), play_state="following")
         view_id = None
         if view is not None:
-            view_id = next((v.view_id for v in client.get_state().views if v.name == view), None)
+            view_id = next((v.view_id for v in state.views if v.name == view), None)
         try:
             png = client.take_screenshot(view_id) if view is None or view_id is not None else b""
         except Exception as e:
