@@ -709,7 +709,8 @@ def _cmd_replay(args, out: _Out) -> int:
 def regional_table(region, asked=None):
     """A rich table of a regional map's poses (and their standard deviations when known).
 
-    ``asked`` is the key the user gave, when it was fused into the node ``region.center``.
+    ``asked`` is the key the user gave (default ``region.asked``); when it was fused
+    into another node, the title names both.
     """
     import math
 
@@ -718,6 +719,8 @@ def regional_table(region, asked=None):
 
     from .reports import to_jsonable
 
+    if asked is None:
+        asked = getattr(region, "asked", None)
     title = f"regional map around {region.center}"
     if asked is not None and str(asked) != str(region.center):
         title = f"regional map around {asked} (fused into basis node {region.center})"

@@ -1467,6 +1467,7 @@ class MapManager:
             seconds=t_solve,
             total_seconds=time.perf_counter() - t0,
             incremental=incremental,
+            asked=ckey,
         )
 
     # --------------------------------------------------------------- helpers

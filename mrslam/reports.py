@@ -314,7 +314,7 @@ class RegionalMap:
     Attributes
     ----------
     center : Hashable
-        The centre node.
+        The centre node: the basis node of the map asked for.
     nodes : tuple[Hashable, ...]
         Basis nodes in the region, in map-key order (r1:2 before r1:13).
     poses : Mapping[Hashable, gtsam.Pose2]
@@ -331,6 +331,10 @@ class RegionalMap:
         Wall time of the whole call (region selection, solve, covariances, landmarks).
     incremental : bool
         True when a cached regional solve was updated rather than built afresh.
+    asked : Hashable or None
+        The map asked for (``regional_map``'s ``center``, as a key). It differs
+        from ``center`` when that map was fused into another node; None when the
+        map was made by hand.
 
     Examples
     --------
@@ -341,6 +345,8 @@ class RegionalMap:
     ('r2:2', 4, 3, ['r1:0', 'r1:1', 'r1:2', 'r2:0', 'r2:1', 'r2:2'])
     >>> region.covariances[region.center].shape
     (3, 3)
+    >>> str(region.asked)  # the key asked for: here a node of its own
+    'r2:2'
     """
 
     center: Hashable
@@ -352,6 +358,7 @@ class RegionalMap:
     seconds: float
     total_seconds: float = 0.0
     incremental: bool = False
+    asked: Hashable | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "nodes", tuple(self.nodes))

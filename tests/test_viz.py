@@ -953,3 +953,27 @@ def test_without_root_of_the_truth_is_drawn_for_the_maps_of_the_last_full_read()
     viewer = Viewer(rr.RecordingStream("mrslam_test"))
     mrslam.replay(cfg, stream=stream, on_start=viewer.on_start, on_step=lambda r, m: viewer.on_step(r, NoRootOf(m)))
     assert viewer.truth and viewer.errors == 0
+
+
+def test_a_region_around_a_fused_map_names_the_map_asked_for_and_its_node(tmp_path):
+    # demo_run fuses r2:1 into r1:1: the centre's label (and the CLI's title) said
+    # "centre r1:1" only, so a user who asked for r2:1 could not find it
+    from mrslam.cli import regional_table
+    from mrslam.runner import demo_run
+
+    manager, _ = demo_run()
+    region = manager.regional_map("r2:1", hops=1, covariances=False)
+    assert (str(region.center), str(region.asked)) == ("r1:1", "r2:1")
+    scene = build_region_scene(region)
+    assert (scene.center, scene.asked, scene.center_label) == ("r1:1", "r2:1", "centre r2:1 (fused into r1:1)")
+    path = tmp_path / "fused.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    log_regional_map(rec, region)
+    rec.disconnect()
+    assert [v for _, v in rrd_column(path, f"{L.REGIONAL}/center", "Points2D:labels")] == [["centre r2:1 (fused into r1:1)"]]
+    assert regional_table(region).title.plain == "regional map around r2:1 (fused into basis node r1:1)"
+    # a map that is its own node: one name, as before
+    own = manager.regional_map("r2:2", hops=1, covariances=False)
+    assert (own.asked, build_region_scene(own).asked, build_region_scene(own).center_label) == (own.center, None, "centre r2:2")
+    assert regional_table(own).title.plain == "regional map around r2:2"

@@ -459,7 +459,7 @@ def log_regional_map(rec: rr.RecordingStream, region: RegionScene | RegionalMap)
         f"{L.REGIONAL}/poses",
         rr.Points2D(region.pose_xy, radii=2.5, colors=L.REGIONAL_COLOR, labels=region.pose_keys, show_labels=False, draw_order=_ORDER["regional"]),
     )
-    rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[f"centre {region.center}"][: len(region.center_xy)], draw_order=_ORDER["centre"]))
+    rec.log(f"{L.REGIONAL}/center", rr.Points2D(region.center_xy, radii=5.0, colors=L.REGIONAL_COLOR, labels=[region.center_label][: len(region.center_xy)], draw_order=_ORDER["centre"]))
     rec.log(f"{L.REGIONAL}/landmarks", rr.Points2D(region.landmark_xy, radii=1.0, colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))
     rec.log(f"{L.REGIONAL}/cycle", rr.LineStrips2D(region.cycle_strips, radii=_REGION_RADIUS,
                                                    colors=L.REGIONAL_COLOR, draw_order=_ORDER["regional"]))

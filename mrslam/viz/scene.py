@@ -419,6 +419,9 @@ def truth_overlay(
 class RegionScene:
     """A regional map as arrays: its poses, trees, cycles and centre.
 
+    ``asked`` is the map asked for when it was fused into the centre node
+    ``center`` (None otherwise); the centre's label names both.
+
     Examples
     --------
     >>> from mrslam.runner import demo_run
@@ -434,6 +437,14 @@ class RegionScene:
     pose_xy: np.ndarray
     landmark_xy: np.ndarray
     cycle_strips: list[np.ndarray]
+    asked: str | None = None
+
+    @property
+    def center_label(self) -> str:
+        """The centre's label: ``"centre r2:1"``, or ``"centre r1:5 (fused into r2:1)"``."""
+        if self.asked is None or self.asked == self.center:
+            return f"centre {self.center}"
+        return f"centre {self.asked} (fused into {self.center})"
 
 
 def build_region_scene(region: RegionalMap) -> RegionScene:
@@ -458,6 +469,7 @@ def build_region_scene(region: RegionalMap) -> RegionScene:
         pose_xy=np.array([pos[k] for k in keys], dtype=float).reshape(-1, 2),
         landmark_xy=np.array([lm[i] for i in lm], dtype=float).reshape(-1, 2),
         cycle_strips=[closed_strip(c, pos) for c in region.cycles],
+        asked=None if region.asked is None or region.asked == region.center else str(region.asked),
     )
 
 
