@@ -219,3 +219,39 @@ def test_the_graph_view_draws_y_up_as_the_map_does(renderer, tmp_path, on_steps)
     up, origin, right = (_centre(img, L.robot_color(r)) for r in (4, 3, 1))
     assert up[0] < origin[0] - 10, "y = 40 m is drawn below y = 0 in the graph view"
     assert right[1] > origin[1] + 10
+
+
+def test_a_port_taken_before_the_viewer_binds_it_is_retried_then_named(tmp_path, monkeypatch):
+    # rerun given a port someone holds does not fail: it streams to that process
+    # ("Assuming it's a Rerun Viewer"), and render's client talked to it
+    import os
+
+    pids = tmp_path / "pids"
+    _fake_viewer(tmp_path, monkeypatch, f"echo $$ >> {pids}\n"
+                 "echo 'INFO rerun::commands::entrypoint: A process is already listening at this address. "
+                 "Assuming it is a Rerun Viewer.'\nexec sleep 120\n")
+    with pytest.raises(RenderError, match="port was taken by another process 3 times in a row"):
+        render(_rrd(tmp_path), timeout=60)
+    started = [int(p) for p in pids.read_text().split()]
+    assert len(started) == 3  # one fresh port per try
+    for pid in started:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)  # each stopped (and reaped)
+
+
+def test_render_gets_another_port_when_its_first_is_taken(renderer, tmp_path, monkeypatch):
+    import socket
+
+    import mrslam.viz.render as R
+
+    held = socket.socket()
+    held.bind(("127.0.0.1", 0))
+    held.listen()
+    ports = [held.getsockname()[1]]
+    real = R._free_port
+    monkeypatch.setattr(R, "_free_port", lambda: ports.pop() if ports else real())
+    try:
+        png = render(_axes_recording(tmp_path / "axes.rrd"), view="Global map", size=(320, 320))
+    finally:
+        held.close()
+    assert not ports and png.startswith(b"\x89PNG")

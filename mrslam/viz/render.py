@@ -49,6 +49,16 @@ class RenderError(MrslamError, RuntimeError):
     """The headless viewer could not start, failed, or did not paint in time (the message says which)."""
 
 
+#: What rerun prints when the port it was given is already taken (it then streams to it).
+_PORT_TAKEN = ("already listening at this address", "Another viewer is already running")
+#: Seconds to wait for the viewer to say it listens; tries with a fresh port each.
+_BIND_WAIT, _BIND_TRIES = 10.0, 3
+
+
+class _PortTaken(Exception):
+    """The viewer's port was taken before it could bind it (retried with another)."""
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -93,7 +103,9 @@ class _Headless:
         self.folder = tempfile.TemporaryDirectory(prefix="mrslam-render-")
         self.log = open(Path(self.folder.name) / "viewer.log", "w+b")
         self.port = _free_port()
-        env = dict(os.environ, TMPDIR=self.folder.name)  # rerun leaves a rerun-data-* folder there
+        # TMPDIR: rerun leaves a rerun-data-* folder there. RUST_LOG: the log is ours alone, and
+        # its INFO lines say whether the viewer got its port (whatever the caller's RUST_LOG)
+        env = dict(os.environ, TMPDIR=self.folder.name, RUST_LOG="info")
         try:
             self.proc = subprocess.Popen(
                 [exe, "--headless", "--bind", "127.0.0.1", "--port", str(self.port), "--hide-welcome-screen",
@@ -130,9 +142,28 @@ class _Headless:
         how = f"was killed by signal {-code}" if code < 0 else f"exited with code {code}"
         return f"the rerun viewer {how}"
 
+    def bound(self, deadline: float) -> None:
+        """Wait until the viewer says it listens on its port. A port taken between
+        :func:`_free_port` and the viewer's bind makes rerun stream to whatever holds it
+        ("already listening ... Assuming it's a Rerun Viewer") instead of listening:
+        :class:`_PortTaken` then, so that no client talks to someone else's process. If
+        the viewer says neither (another rerun's wording) within ``_BIND_WAIT`` s, go on."""
+        mine = f"127.0.0.1:{self.port}"
+        give_up = min(deadline, time.monotonic() + _BIND_WAIT)
+        while time.monotonic() < give_up:
+            text = self.output()
+            if any(m in text for m in _PORT_TAKEN):
+                raise _PortTaken(f"port {self.port} was taken before the viewer could listen on it")
+            if any("Listening" in ln and mine in ln for ln in text.splitlines()):
+                return
+            if not self.alive():
+                raise RenderError(self.failure())
+            time.sleep(0.05)
+
     def client(self, deadline: float) -> Any:
         from rerun.experimental import ViewerClient
 
+        self.bound(deadline)
         while True:
             if not self.alive():
                 raise RenderError(self.failure())
@@ -178,19 +209,24 @@ def can_render() -> tuple[bool, str]:
     >>> isinstance(ok, bool) and isinstance(why, str)
     True
     """
-    try:
-        viewer = _Headless((64, 64))
-    except RenderError as e:
-        return False, str(e)
-    try:
-        client = viewer.client(time.monotonic() + 60)
-        if client.take_screenshot(max_size=16):
-            return True, ""
-        return False, "the headless viewer returned an empty screenshot"
-    except Exception as e:
-        return False, viewer.failure() if not viewer.alive() else one_line(e)
-    finally:
-        viewer.close()
+    why = ""
+    for _ in range(_BIND_TRIES):
+        try:
+            viewer = _Headless((64, 64))
+        except RenderError as e:
+            return False, str(e)
+        try:
+            client = viewer.client(time.monotonic() + 60)
+            if client.take_screenshot(max_size=16):
+                return True, ""
+            return False, "the headless viewer returned an empty screenshot"
+        except _PortTaken as e:
+            why = str(e)
+        except Exception as e:
+            return False, viewer.failure() if not viewer.alive() else one_line(e)
+        finally:
+            viewer.close()
+    return False, why
 
 
 #: The viewer's window, each side in logical points (``size=``; ``scripts/screenshot.py --size``).
@@ -264,15 +300,23 @@ def render(
     if len(size) != 2 or not all(lo <= int(v) <= hi for v in size):
         raise ValueError(f"render: size must be (width, height), each {lo} to {hi}, got {size!r}")
     deadline = time.monotonic() + float(timeout)
-    viewer = _Headless(size)
-    try:
-        return _render(viewer, path, view, step, deadline, float(timeout))
-    except (RenderError, ValueError):
-        raise
-    except Exception as e:  # the viewer's client: a connection lost, a deadline of its own
-        raise RenderError(f"render {rrd}: {viewer.failure() if not viewer.alive() else one_line(e)}") from e
-    finally:
-        viewer.close()
+    for attempt in range(1, _BIND_TRIES + 1):
+        viewer = _Headless(size)
+        try:
+            return _render(viewer, path, view, step, deadline, float(timeout))
+        except _PortTaken as e:
+            if attempt == _BIND_TRIES:
+                raise RenderError(
+                    f"render {rrd}: the headless viewer's port was taken by another process "
+                    f"{_BIND_TRIES} times in a row (last: {e})"
+                ) from None
+        except (RenderError, ValueError):
+            raise
+        except Exception as e:  # the viewer's client: a connection lost, a deadline of its own
+            raise RenderError(f"render {rrd}: {viewer.failure() if not viewer.alive() else one_line(e)}") from e
+        finally:
+            viewer.close()
+    raise AssertionError("unreachable: the last attempt returns or raises")
 
 
 def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, deadline: float, timeout: float) -> bytes:
