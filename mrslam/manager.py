@@ -1085,8 +1085,14 @@ class MapManager:
             )
         overlap = self.node_overlap(a, b)
         _, actions = self._fuse_graphs(group, worst, st)
+        action = actions[id(pair)]
+        if action == "redundant":  # the group's other pairs fused its two maps already
+            return FusionCandidate(
+                a, b, kind, shared, ratio, worst, self.threshold, "redundant",
+                "graph fusion: already the same node (the group's other pairs fused it)", "", overlap,
+            )
         return FusionCandidate(
-            a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion", actions[id(pair)], overlap
+            a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion", action, overlap
         )
 
     def _chi2_same_graph(self, a, b, z, cov) -> float | None:
@@ -1229,15 +1235,19 @@ class MapManager:
             raise ValueError(f"basis edge weight is not finite ({best}): the estimate has diverged")
         return max(MIN_EDGE_WEIGHT, best)
 
-    def _fuse_graphs(self, group: list[_Pair], worst: float, st: _Step) -> tuple[_Pair, dict[int, Literal["fusion", "loop closure"]]]:
+    def _fuse_graphs(
+        self, group: list[_Pair], worst: float, st: _Step
+    ) -> tuple[_Pair, dict[int, Literal["fusion", "loop closure", "redundant"]]]:
         """Section IV-A: merge two graphs through the agreeing pairs in ``group``.
 
         The pair whose nodes overlap most fuses its two nodes, which joins the
         graphs (``CycleBasis.fuse`` across graphs: the only way the basis joins
         two graphs). The other agreeing pairs, now within one graph, are
         fusions when their nodes' overlap (after the fusions before them)
-        reaches ``fuse_overlap`` and loop closures below it. Returns the
-        joining pair and each pair's action, by ``id(pair)``.
+        reaches ``fuse_overlap`` and loop closures below it; a pair whose two
+        maps the fusions before it made one node is redundant (no factor,
+        counted in ``fusions_redundant``), as a same-graph candidate is. Returns
+        the joining pair and each pair's action, by ``id(pair)``.
         """
         with _timed(st.timings, "solve"):
             roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
@@ -1248,19 +1258,23 @@ class MapManager:
             # decide every pair's kind up front, following the node fusions the earlier pairs make
             trees: dict[MapKey, frozenset[int]] = {}
             node = dict(self._node_of)
-            plan = []  # (pair in the group, pair oriented kept -> absorbed, fuse?)
+            # (pair in the group, pair oriented kept -> absorbed, what it becomes)
+            plan: list[tuple[_Pair, _Pair, Literal["fusion", "loop", "redundant"]]] = []
             for j, i in enumerate(order):
                 p = group[i]
                 q = p if self._graph_of[p.a] == kept else p.flipped(self._inverse_cov(p))
                 na, nb = node[q.a], node[q.b]
                 ta, tb = trees.get(na, self._node_trees[na]), trees.get(nb, self._node_trees[nb])
-                fuse = na == nb or j == 0 or len(ta & tb) / max(1, len(ta | tb)) >= self.fuse_overlap
-                if fuse and na != nb:
+                if na == nb:  # the group's earlier pairs fused these maps already: as in _decide
+                    plan.append((p, q, "redundant"))
+                    continue
+                fuse = j == 0 or len(ta & tb) / max(1, len(ta | tb)) >= self.fuse_overlap
+                if fuse:
                     trees[na] = trees[nb] = ta | tb
                     for k, n in node.items():
                         if n == nb:
                             node[k] = na
-                plan.append((p, q, fuse))
+                plan.append((p, q, "fusion" if fuse else "loop"))
             first = plan[0][1]
             sk, sa = self._writable(kept), self._solvers[absorbed]
             # kTa: the absorbed graph's frame in the kept graph's frame, from the joining pair
@@ -1271,23 +1285,25 @@ class MapManager:
                 del self._factors[fid]
                 for s in self._internal.values():
                     s.discard(fid)
-            new = {}
-            for _, q, fuse in plan:
-                kind: Literal["fusion", "loop"] = "fusion" if fuse else "loop"
-                new[self._new_fid()] = PoseFactor(kind, q.a, q.b, q.measured, q.covariance)
-            sk.update({**moved, **new}, values, iterate=True)
-            self._factors.update(new)
+            new = {}  # factor id -> (factor, its pair), for the pairs that are not redundant
+            for p, q, kind in plan:
+                if kind == "fusion" or kind == "loop":
+                    new[self._new_fid()] = (PoseFactor(kind, q.a, q.b, q.measured, q.covariance), p, q)
+            sk.update({**moved, **{fid: f for fid, (f, _, _) in new.items()}}, values, iterate=True)
+            self._factors.update({fid: f for fid, (f, _, _) in new.items()})
             for k, r in self._graph_of.items():
                 if r == absorbed:
                     self._graph_of[k] = kept
             del self._solvers[absorbed]
             self._pending = [q for q in self._pending if q not in group]
-        actions: dict[int, Literal["fusion", "loop closure"]] = {}
-        for (fid, f), (p, q, fuse) in zip(new.items(), plan):
-            actions[id(p)] = "fusion" if fuse else "loop closure"
-            if self._node_of[q.a] == self._node_of[q.b]:
-                self._internal[self._node_of[q.a]].add(fid)
-            elif fuse:
+        actions: dict[int, Literal["fusion", "loop closure", "redundant"]] = {}
+        for p, _, kind in plan:
+            if kind == "redundant":
+                actions[id(p)] = "redundant"
+                self.counters["fusions_redundant"] += 1
+        for fid, (f, p, q) in new.items():
+            actions[id(p)] = "fusion" if f.kind == "fusion" else "loop closure"
+            if f.kind == "fusion":
                 self._contract(q.a, q.b, fid, st)
             else:
                 self._link(q.a, q.b, fid, st)

@@ -206,7 +206,7 @@ def replay(
           as loop-closure factors between distinct nodes, of which ``chords``
           became new basis chords; ``fusions_rejected``: candidates the χ²
           test (or the alignment) refused; ``fusions_redundant``: candidates
-          whose maps were already one node; ``pairs_pending``: cross-graph
+          (and pairs of a graph fusion) whose maps were already one node; ``pairs_pending``: cross-graph
           pairs still waiting for partners at the end (``len(manager.pending)``;
           ``manager.counters["pairs_queued"]`` counts every pair that ever waited);
         - ``graph_fusions``, ``graphs`` (left), ``graphs_qr`` (of those, the ones

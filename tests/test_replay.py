@@ -74,6 +74,23 @@ def test_victoria_park_keeps_distinct_nodes_and_several_cycles(vp):
     assert s["loop_closures"] == sum(len(r.loop_closures) for r in res.steps)  # as StepReport.accepted says
 
 
+def test_every_fusion_and_loop_factor_is_counted_once(vp):
+    # a graph fusion's pair whose maps its other pairs had fused already (r2:0-r6:0 after
+    # r3:0-r6:0 at submission 10, r1:0-r5:0 after r4:0-r5:0 at 12) added a fusion factor that
+    # no report or counter held (58 fusion factors, 56 fusions); now it is redundant, as a
+    # same-graph candidate is
+    res, _ = vp
+    kinds = [f.kind for f in res.manager.factors.values()]
+    s, c = res.summary, res.manager.counters
+    assert kinds.count("fusion") == s["fusions_accepted"] == sum(len(r.fusions) for r in res.steps)
+    assert kinds.count("loop") == s["loop_closures"]
+    redundant_in_groups = c["fusions_redundant"] - sum(
+        cand.decision == "redundant" for r in res.steps for cand in r.candidates
+    )
+    assert redundant_in_groups == 2  # the two pairs above, which were reported as pending at their submission
+    assert kinds.count("branch") == s["maps"] - s["robots"]
+
+
 def test_victoria_park_fusions_and_loop_closures_are_consistent_with_the_final_map(vp):
     # no ground truth here: every accepted match must fit the final estimate within the chi2 bound
     import gtsam
