@@ -710,13 +710,16 @@ def regional_table(region, asked=None):
     """A rich table of a regional map's poses (and their standard deviations when known).
 
     ``asked`` is the key the user gave (default ``region.asked``); when it was fused
-    into another node, the title names both.
+    into another node, the title names both. The standard deviations of x and y are
+    along the map's axes, as x and y are: gtsam's covariance is along the pose's own
+    heading, so it is rotated by theta first (``se2.world_covariance``).
     """
     import math
 
     from rich.table import Table
     from rich.text import Text
 
+    from .backend.se2 import world_covariance
     from .reports import to_jsonable
 
     if asked is None:
@@ -730,7 +733,8 @@ def regional_table(region, asked=None):
     for key in sorted(region.poses, key=lambda k: (getattr(k, "robot", 0), getattr(k, "index", 0), str(k))):
         x, y, th = to_jsonable(region.poses[key])
         cov = region.covariances.get(key) if region.covariances else None
-        sds = [f"{math.sqrt(max(float(cov[i][i]), 0.0)):.3f}" for i in range(3)] if cov is not None else ["", "", ""]
+        world = world_covariance(th, cov) if cov is not None else None
+        sds = [f"{math.sqrt(max(float(world[i, i]), 0.0)):.3f}" for i in range(3)] if world is not None else ["", "", ""]
         table.add_row(str(key), f"{x:.3f}", f"{y:.3f}", f"{th:.4f}", *sds)
     return table
 

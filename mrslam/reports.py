@@ -324,7 +324,9 @@ class RegionalMap:
     cycles : tuple[tuple[Hashable, ...], ...]
         Node sequences of the basis cycles used.
     covariances : Mapping[Hashable, numpy.ndarray]
-        Marginal 3x3 covariance of each pose.
+        Marginal 3x3 covariance of each pose, gtsam's: x, y along the pose's own
+        heading (:func:`mrslam.backend.se2.world_covariance` gives them along the
+        map's axes).
     seconds : float
         Wall time of the solve (the iSAM2 update(s) of the region).
     total_seconds : float

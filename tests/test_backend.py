@@ -1102,3 +1102,22 @@ def test_fundamental_cycles_within_are_the_fundamental_cycles_inside_the_nodes(s
         expected = [c for c in whole if set(c) <= nodes]
         assert sorted(map(_ring, got)) == sorted(map(_ring, expected))
         assert all(g.edges[c[0], c[-1]]["kind"] == "chord" for c in got)  # the chord closes the path
+
+
+def test_world_covariance_turns_gtsams_pose_frame_into_the_maps_axes():
+    # a prior 10 m loose along the pose's own x, at a heading of +y: gtsam's marginal says
+    # sd x = 10 (its x is the pose's), the map's y is the loose axis
+    graph = gtsam.NonlinearFactorGraph()
+    noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([10.0, 1.0, 0.1]))
+    graph.add(gtsam.PriorFactorPose2(0, gtsam.Pose2(3.0, 4.0, np.pi / 2), noise))
+    values = gtsam.Values()
+    values.insert(0, gtsam.Pose2(3.0, 4.0, np.pi / 2))
+    cov = gtsam.Marginals(graph, values).marginalCovariance(0)
+    assert np.sqrt(np.diag(cov)) == pytest.approx([10.0, 1.0, 0.1])
+    assert np.sqrt(np.diag(se2.world_covariance(np.pi / 2, cov))) == pytest.approx([1.0, 10.0, 0.1])
+    # and a sample: the spread of T * Exp(xi) along the map's axes is what it says
+    rng = np.random.default_rng(0)
+    T = np.array([1.0, -2.0, 0.7])
+    C = np.array([[4.0, 1.0, 0.05], [1.0, 0.5, 0.01], [0.05, 0.01, 0.01]]) * 1e-4
+    xs = np.array([se2.compose(T, se2.expmap(xi)) for xi in rng.multivariate_normal(np.zeros(3), C, 20000)])
+    assert np.cov(xs[:, :2].T) == pytest.approx(se2.world_covariance(T[2], C)[:2, :2], rel=0.05, abs=1e-8)

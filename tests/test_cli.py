@@ -1247,3 +1247,20 @@ def test_every_summary_key_has_a_labelled_row():
 
     summary = replay(default_config("synthetic"), max_steps=2, verify=True).summary
     assert set(summary) - {k for k, _ in SUMMARY_ROWS} == set()
+
+
+def test_the_region_table_gives_standard_deviations_along_the_maps_axes():
+    # the table's x, y are the map's; its sd x, sd y were gtsam's, along each pose's heading
+    import numpy as np
+    from rich.console import Console
+
+    from mrslam.cli import regional_table
+    from mrslam.reports import RegionalMap
+
+    gtsam = pytest.importorskip("gtsam")
+    north = gtsam.Pose2(1.0, 2.0, np.pi / 2)  # heading +y, 10 m loose along its own x
+    region = RegionalMap("a", ("a",), {"a": north}, {}, (), {"a": np.diag([100.0, 1.0, 0.01])}, 0.0)
+    console = Console(width=200, record=True)
+    console.print(regional_table(region))
+    (row,) = [ln for ln in console.export_text().splitlines() if ln.strip("│ ").startswith("a ")]
+    assert [c.strip() for c in row.strip("│").split("│")][-3:] == ["1.000", "10.000", "0.100"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rot", "wrap_angle", "compose", "inverse", "transform_points", "expmap"]
+__all__ = ["rot", "wrap_angle", "compose", "inverse", "transform_points", "expmap", "world_covariance"]
 
 
 def wrap_angle(theta: float) -> float:
@@ -88,3 +88,23 @@ def expmap(delta: np.ndarray) -> np.ndarray:
     V = np.array([[s, -omc], [omc, s]]) / w
     t = V @ np.array([vx, vy])
     return np.array([t[0], t[1], wrap_angle(w)])
+
+
+def world_covariance(theta: float, covariance: np.ndarray) -> np.ndarray:
+    """A pose covariance with x, y along the map's axes instead of the pose's own.
+
+    gtsam's (and this module's) Pose2 covariance is of the right perturbation:
+    its x, y are along the pose's heading ``theta``. To first order the position
+    moves by ``rot(theta) @ (vx, vy)``, so the position block is rotated by
+    ``theta``; the heading's variance and its correlations' magnitudes stay.
+
+    Examples
+    --------
+    >>> cov = world_covariance(np.pi / 2, np.diag([100.0, 1.0, 0.01]))  # 10 m sd along a heading of +y
+    >>> np.sqrt(np.diag(cov)).round(6).tolist()
+    [1.0, 10.0, 0.1]
+    """
+    J = np.eye(3)
+    J[:2, :2] = rot(theta)
+    cov = np.asarray(covariance, dtype=float)
+    return J @ cov @ J.T
