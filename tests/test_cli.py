@@ -74,6 +74,19 @@ def test_config_is_a_directory(elsewhere):
     _one_line_error(mrslam("replay", str(elsewhere), "--viewer", "none", cwd=elsewhere), str(elsewhere))
 
 
+def test_a_folder_named_like_a_built_in_config_does_not_hide_it(elsewhere):
+    (elsewhere / "synthetic").mkdir()  # was "synthetic: cannot read configuration: Is a directory"
+    proc = mrslam("replay", "synthetic", "--steps", "1", "--viewer", "none", "--quiet", cwd=elsewhere)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_file_named_like_a_built_in_config_says_it_shadows_it(elsewhere):
+    # e.g. left by --json synthetic: the next `mrslam replay synthetic` read it as TOML
+    (elsewhere / "synthetic").write_text('{"summary": {}}\n')
+    _one_line_error(mrslam("replay", "synthetic", "--viewer", "none", cwd=elsewhere),
+                    "not valid TOML", "shadows the built-in config 'synthetic'", "rename it")
+
+
 def test_malformed_toml_names_the_file_and_line(elsewhere):
     bad = elsewhere / "bad.toml"
     bad.write_text('name = "x"\n[regional\nhops = 3\n')
