@@ -501,6 +501,22 @@ def _config_origin(path: str | None) -> str:
     return path if path is not None else "victoria_park"
 
 
+def _error_origin(path: str | None, overrides: Sequence[tuple[str, Any]] = ()) -> str:
+    """What to call the config in an error found while replaying: as :func:`_config_origin`,
+    with the ``--set`` settings when there are any (one of them may be the cause), as the
+    config's own load names them.
+
+    Examples
+    --------
+    >>> _error_origin("my.toml", [("data.path", "vp.txt")])
+    "my.toml (with --set data.path='vp.txt')"
+    """
+    origin = _config_origin(path)
+    if not overrides:
+        return origin
+    return f"{origin} (with --set {', '.join(f'{k}={v!r}' for k, v in dict(overrides).items())})"
+
+
 def _load_config(path: str | None, overrides: Sequence[tuple[str, Any]] = ()):
     """A config file, a built-in name (``victoria_park``, ``synthetic``, ...) or, with none, the
     default; ``overrides`` (``--set``) replace some of its settings."""
@@ -677,7 +693,7 @@ def _cmd_replay(args, out: _Out) -> int:
     ):
         viewer, sinks = _open_viewer(args, out, config, save_to=staged.path)
         result = _replay_config(
-            _config_origin(args.config),
+            _error_origin(args.config, args.overrides),
             lambda: _replay_with_progress(out, config, viewer, steps=args.steps, verify=args.verify),
         )
         if viewer is not None:  # finish the .rrd (its footer) before it is moved into place; keep serving
@@ -769,7 +785,8 @@ def _cmd_region(args, out: _Out) -> int:
                 f"([protocol] maps_per_robot gives it {count})"
             )
     result = _replay_config(
-        _config_origin(args.config), lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False)
+        _error_origin(args.config, args.overrides),
+        lambda: _replay_with_progress(out, config, None, steps=args.steps, verify=False),
     )
     manager = result.manager
     if args.center not in manager.maps:

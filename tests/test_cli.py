@@ -87,6 +87,14 @@ def test_a_file_named_like_a_built_in_config_says_it_shadows_it(elsewhere):
                     "not valid TOML", "shadows the built-in config 'synthetic'", "rename it")
 
 
+def test_an_error_found_while_replaying_names_the_set_that_caused_it(elsewhere):
+    # it blamed the config alone ("synthetic [local_maps] segment_length: ..."), which holds no such value
+    _one_line_error(mrslam("replay", "synthetic", "--set", "local_maps.segment_length=1e9", "--viewer", "none",
+                           cwd=elsewhere), "synthetic (with --set local_maps.segment_length=1000000000.0) [local_maps]")
+    _one_line_error(mrslam("region", "--set", "data.path=nothere.txt", "--center", "r1:0", cwd=elsewhere),
+                    "victoria_park (with --set data.path='nothere.txt') [data] path:", "nothere.txt")
+
+
 def test_malformed_toml_names_the_file_and_line(elsewhere):
     bad = elsewhere / "bad.toml"
     bad.write_text('name = "x"\n[regional\nhops = 3\n')
