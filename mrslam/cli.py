@@ -801,7 +801,7 @@ def _cmd_region(args, out: _Out) -> int:
 
     # the region, and what was asked for (the key given, the extent taken) and what was run
     hops = args.hops if args.hops is not None or args.radius is not None else config.regional.hops
-    record = {"config": config, "asked": str(args.center), "hops": hops, "radius": args.radius,
+    record = {"config": config, "steps": args.steps, "asked": str(args.center), "hops": hops, "radius": args.radius,
               "cycle_basis": args.cycle_basis, **to_jsonable(region)}
     with _StagedSave(args.save) as staged, _StagedSave(args.json, "--json", ".json") as staged_json:
         if args.json:

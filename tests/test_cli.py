@@ -666,11 +666,22 @@ def test_region_logs_only_the_requested_region(tmp_path):
     proc = mrslam("region", "synthetic", "--center", "r2:3", "--hops", "1", "--save", "reg.rrd", "--json", "reg.json",
                   "--quiet", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    center = json.loads((tmp_path / "reg.json").read_text())["center"]
+    record = json.loads((tmp_path / "reg.json").read_text())
+    center = record["center"]
+    assert record["steps"] is None  # the whole replay
     labels = [v for _, v in rrd_column(tmp_path / "reg.rrd", "world/regional/center", "Points2D:labels")]
     assert labels == [[f"centre {center}"]]
     # the recording is named after the command and the config (it had no name in the viewer's list)
     assert [v for _, v in rrd_column(tmp_path / "reg.rrd", "__properties", "RecordingInfo:name")] == [["mrslam region synthetic"]]
+
+
+def test_a_region_record_says_how_many_protocol_steps_were_replayed(tmp_path):
+    # a region of a replay cut by --steps differs from the whole replay's: the record must say so
+    proc = mrslam("region", "synthetic", "--steps", "2", "--center", "r1:1", "--hops", "1", "--json", "reg.json",
+                  "--quiet", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    record = json.loads((tmp_path / "reg.json").read_text())
+    assert (record["steps"], record["asked"]) == (2, "r1:1")
 
 
 def test_a_replay_recording_is_named_after_the_command_and_the_config(tmp_path):
