@@ -114,11 +114,14 @@ def output_problem(path: str | os.PathLike, opt: str) -> str | None:
     return None
 
 
-def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: str = "--json") -> None:
+def check_output(
+    parser: argparse.ArgumentParser, path: str | os.PathLike, opt: str = "--json",
+    dash: str = "the table goes to standard output",
+) -> None:
     """Refuse, before a long run, an output file that cannot be written (:func:`output_problem`).
 
     ``-`` is refused too: a script prints its table on standard output, so ``-`` there
-    would mix the two (``./-`` is a file of that name).
+    would mix the two (``./-`` is a file of that name); ``dash`` says why, in the message.
 
     Examples
     --------
@@ -126,7 +129,7 @@ def check_output(parser: argparse.ArgumentParser, path: str | os.PathLike, opt: 
     >>> check_output(argparse.ArgumentParser(), "out.json")  # a file in this folder: fine
     """
     if os.fspath(path) == "-":
-        parser.error(f"{opt} -: the table goes to standard output; give a file name (./- for a file named -)")
+        parser.error(f"{opt} -: {dash}; give a file name (./- for a file named -)")
     problem = output_problem(path, opt)
     if problem:
         parser.error(problem)

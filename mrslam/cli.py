@@ -526,19 +526,7 @@ def _load_config(path: str | None, overrides: Sequence[tuple[str, Any]] = ()):
     with cfg._overrides_called("--set", "--set"):  # the messages name the option the user typed
         if path is None:
             return cfg.default_config(overrides=changes)
-        builtin = path in cfg.DEFAULT_CONFIG_NAMES
-        if builtin and not Path(path).is_file():  # a folder of that name is no config
-            return cfg.default_config(path, changes)
-        try:
-            return cfg.load_config(path, changes)
-        except ConfigError as e:
-            if not builtin:
-                raise
-            # a file here named like a built-in was taken for it (perhaps an output: --json synthetic)
-            raise ConfigError(
-                f"{e} (the file {path} in this folder shadows the built-in config {path!r}: "
-                "rename it, or run from another folder)"
-            ) from None
+        return cfg.named_config(path, changes)
 
 
 def _open_viewer(args, out: _Out, config, save_to: str | None = None, *, regional: bool = True) -> tuple[Any, Any]:

@@ -133,6 +133,7 @@ __all__ = [
     "load_config",
     "default_config",
     "default_config_path",
+    "named_config",
     "config_from_dict",
     "parse_override",
 ]
@@ -1004,6 +1005,39 @@ def default_config(name: str = "victoria_park", overrides: Mapping[str, Any] | N
     resource = default_config_path(name)
     with resources.as_file(resource) as path:
         return _load(Path(path), overrides, name)
+
+
+def named_config(spec: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Config:
+    """A config as the command line names one: a built-in name or a TOML file.
+
+    A built-in name (:data:`DEFAULT_CONFIG_NAMES`) is read from a file of that name
+    when the current folder has one (a folder of that name does not count); anything
+    else is a path. ``overrides`` as in :func:`load_config`.
+
+    Raises
+    ------
+    ConfigError
+        As :func:`load_config`; for a file named like a built-in, the message adds
+        that it shadows the built-in (it may be an output left there: ``--json synthetic``).
+
+    Examples
+    --------
+    >>> named_config("synthetic").name  # no file named synthetic here
+    'synthetic'
+    """
+    text = os.fspath(spec)
+    builtin = text in DEFAULT_CONFIG_NAMES
+    if builtin and not Path(text).is_file():
+        return default_config(text, overrides)
+    try:
+        return load_config(text, overrides)
+    except ConfigError as e:
+        if not builtin:
+            raise
+        raise ConfigError(
+            f"{e} (the file {text} in this folder shadows the built-in config {text!r}: "
+            "rename it, or run from another folder)"
+        ) from None
 
 
 #: The defaults :func:`read_setting` gives for a missing section or key: the dataclasses' own.

@@ -1,7 +1,11 @@
 #!/usr/bin/env python3
 """Benchmark: how long building local maps takes (Victoria Park and the synthetic parks).
 
-Prints a table and writes the numbers as JSON. Not a timed test: run it by hand,
+Each case builds its maps as ``mrslam replay`` does with that built-in config (its
+segment length, ``keep_remainder`` and ``odometry_sigma_scale``; for Victoria Park also
+the protocol's limit when the config drops the maps no robot is dealt). Prints a table
+and writes the numbers as JSON (with the arguments and the runs each case got). Not a
+timed test: run it by hand,
 
     python scripts/bench_localmaps.py                 # Victoria Park + default synthetic park
     python scripts/bench_localmaps.py --large         # also the 520-map synthetic_large config
@@ -29,23 +33,34 @@ def _timed(fn, repeat: int):
     return result, times
 
 
+def _short(maps, segment_length: float) -> tuple[int, float]:
+    """How many maps are full-length, and the metres of the shorter (remainder) ones."""
+    full = [m for m in maps if m.distance >= segment_length]
+    return len(full), round(sum(m.distance for m in maps if m.distance < segment_length), 2)
+
+
 def bench_victoria_park(repeat: int) -> dict:
     cfg = default_config("victoria_park")
+    lm, counts = cfg.local_maps, tuple(cfg.protocol.maps_per_robot)
+    limit = sum(counts) if counts and cfg.protocol.remainder == "drop" else None  # as protocol.load_stream
     data, load_times = _timed(victoria_park, repeat)
     maps, build_times = _timed(
-        lambda: build_local_maps(data, cfg.local_maps.segment_length, keep_remainder=True), repeat
+        lambda: build_local_maps(data, lm.segment_length, keep_remainder=lm.keep_remainder,
+                                 odometry_sigma_scale=lm.odometry_sigma_scale, max_maps=limit),
+        repeat,
     )
-    full = [m for m in maps if m.distance >= cfg.local_maps.segment_length]
+    full, remainder = _short(maps, lm.segment_length)
     return {
         "case": "victoria_park",
+        "runs": repeat,
         "poses": data.num_poses,
         "trees": int(len(data.tree_ids)),
         "observations": int(len(data.observations)),
         "distance_m": round(data.distance, 1),
         "segment_length_m": cfg.local_maps.segment_length,
         "maps": len(maps),
-        "full_maps": len(full),
-        "remainder_m": round(maps[-1].distance, 2) if len(maps) > len(full) else 0.0,
+        "full_maps": full,
+        "remainder_m": remainder,
         "trees_per_map_mean": round(statistics.mean(len(m.tree_ids) for m in maps), 2),
         "load_s_min": min(load_times),
         "build_s_min": min(build_times),
@@ -57,24 +72,29 @@ def bench_synthetic(name: str, repeat: int) -> dict:
     cfg = default_config(name)
     park, gen_times = _timed(lambda: synthetic_park(**cfg.data.synthetic.park_arguments()), repeat)
 
+    lm = cfg.local_maps
+
     def build():
         return [
-            build_local_maps(run, cfg.local_maps.segment_length, robot=r, keep_remainder=cfg.local_maps.keep_remainder)
+            build_local_maps(run, lm.segment_length, robot=r, keep_remainder=lm.keep_remainder,
+                             odometry_sigma_scale=lm.odometry_sigma_scale)
             for r, run in enumerate(park.runs, start=1)
         ]
 
     maps_by_robot, build_times = _timed(build, repeat)
     maps = [m for ms in maps_by_robot for m in ms]
+    full, remainder = _short(maps, lm.segment_length)
     return {
         "case": name,
+        "runs": repeat,
         "poses": sum(r.num_poses for r in park.runs),
         "trees": int(len(set().union(*(set(r.tree_ids.tolist()) for r in park.runs)))),
         "observations": sum(len(r.observations) for r in park.runs),
         "distance_m": round(sum(r.distance for r in park.runs), 1),
         "segment_length_m": cfg.local_maps.segment_length,
         "maps": len(maps),
-        "full_maps": len(maps),
-        "remainder_m": 0.0,
+        "full_maps": full,
+        "remainder_m": remainder,
         "trees_per_map_mean": round(statistics.mean(len(m.tree_ids) for m in maps), 2),
         "load_s_min": min(gen_times),
         "build_s_min": min(build_times),
@@ -107,8 +127,9 @@ def main(argv=None) -> int:
             f"{r['build_s_median']:>10.3f}"
         )
     report = {
+        "arguments": {"repeat": args.repeat, "large": args.large, "json": str(args.json)},
         "machine": machine(),
-        "repeat": args.repeat,
+        "repeat": args.repeat,  # runs per case: each row's "runs" (synthetic_large: max(1, repeat // 3))
         "results": rows,
     }
     write_json(args.json, report)

@@ -11,9 +11,12 @@ fundamental cycle basis of the same graph, and compares
   Levenberg–Marquardt solve of the whole graph (same initial values: the
   converged global estimate, which the regional solve starts from too).
 
-A third row per park, ``all``, solves the same hop region from every basis edge
+A third row per park, ``all``, solves the hop region from every basis edge
 among its nodes, whatever the cycles: the most a region of those nodes can
-know, so the error no cycle selection can beat.
+know, for reference. Its regions can hold a few more poses than the cycle rows'
+(every node with an edge in the region is solved), and more constraints inside a
+region are not always a smaller error relative to its centre (at 8 m and 12 m
+``minimum`` does a little better).
 
 One park per ``--sensor-range`` (the sensor range sets how much maps overlap,
 hence how many loop closures and cycles a region holds).
@@ -132,7 +135,7 @@ def main(argv=None):
                     help="one park per sensor range, metres (default: %(default)s)")
     ap.add_argument("--centres", type=int_at_least(1), default=20,
                     help="random region centres per park (default: %(default)s)")
-    ap.add_argument("--hops", type=int_at_least(0), default=2, help="region size in cycle-graph hops (default: %(default)s)")
+    ap.add_argument("--hops", type=int_at_least(1), default=2, help="region size in cycle-graph hops (default: %(default)s)")
     ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the park and the centres (default: %(default)s)")
     ap.add_argument("--json", default=None,
                     help="also write every park's summary and per-centre rows there as JSON "

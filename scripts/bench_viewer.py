@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from mrslam.argtypes import int_at_least, run_script, script_parser
-from mrslam.config import DEFAULT_CONFIG_NAMES, default_config, load_config
+from mrslam.config import default_config, named_config
 
 def run(args: list[str], workdir: Path) -> tuple[float, dict]:
     env = dict(os.environ)  # the mrslam this Python imports (installed, or on the caller's PYTHONPATH)
@@ -49,11 +49,12 @@ def main() -> None:
     opts = ap.parse_args()
     config = opts.config
     # a config mrslam refuses is one line and exit code 2 now, not after a first run
-    if config is None or (config in DEFAULT_CONFIG_NAMES and not Path(config).exists()):
-        default_config(*([config] if config else []))
+    if config is None:
+        default_config()
     else:
-        load_config(config)
-        config = str(Path(config).resolve())  # the runs happen in a scratch folder: name the file absolutely
+        named_config(config)  # as mrslam names it: a file of a built-in's name here wins, a folder does not
+        if Path(config).is_file():
+            config = str(Path(config).resolve())  # the runs happen in a scratch folder: name the file absolutely
     common = ([config] if config else []) + (["--steps", str(opts.steps)] if opts.steps is not None else [])
     variants = {"--viewer none": ["--viewer", "none"], "--save (all logging)": ["--viewer", "none", "--save", "bench.rrd"]}
     walls: dict[str, list[float]] = {k: [] for k in variants}

@@ -32,7 +32,7 @@ import numpy as np
 from mrslam.argtypes import positive_float, run_script, script_parser
 from mrslam.backend.alignment import align_trees
 from mrslam.backend.chi2 import chi2_quantile
-from mrslam.config import DEFAULT_CONFIG_NAMES, SIGMA_SCALE_RANGE, default_config, load_config
+from mrslam.config import SIGMA_SCALE_RANGE, named_config
 from mrslam.protocol import load_stream
 
 __all__ = ["chain", "revisit_nees", "main"]
@@ -71,7 +71,7 @@ def revisit_nees(maps_by_robot, min_shared_trees=4, min_shared_ratio=0.3):
 
 def main(argv=None):
     ap = script_parser(__doc__)
-    ap.add_argument("config", nargs="?", default="victoria_park", help="a built-in config name or a TOML file")
+    ap.add_argument("config", nargs="?", default="victoria_park", help="a built-in config name or a TOML file (default: %(default)s)")
     ap.add_argument("--scales", type=positive_float, nargs="+", default=[1, 2, 4, 6, 8, 10, 12, 15],
                     help="odometry sigma scales to try (default: %(default)s)")
     a = ap.parse_args(argv)
@@ -79,7 +79,7 @@ def main(argv=None):
     for s in a.scales:  # the config's own range: each scale is a config a replay would take
         if not low <= s <= high:
             ap.error(f"--scales: {s:g} is outside [{low:g}, {high:g}], the range of [local_maps] odometry_sigma_scale")
-    cfg = default_config(a.config) if a.config in DEFAULT_CONFIG_NAMES else load_config(a.config)
+    cfg = named_config(a.config)  # as mrslam replay names it: a file of a built-in's name here wins
     bound = chi2_quantile(cfg.fusion.confidence, 3)
     print(f"{cfg.name}: configured odometry_sigma_scale = {cfg.local_maps.odometry_sigma_scale:g}\n")
     print(f"| odometry sigma scale | pairs | mean NEES / 3 | median NEES (χ²₃: 2.37) | above the {cfg.fusion.confidence:.0%} bound |")

@@ -46,7 +46,7 @@ def main() -> None:
     args = ap.parse_args()
     if not os.path.isfile(args.recording):
         ap.error(f"{args.recording}: no such recording file")
-    check_output(ap, args.out, "OUT.png")
+    check_output(ap, args.out, "OUT.png", dash="the picture is written to a file, not standard output")
 
     def stop(signum, frame):  # SIGTERM / SIGHUP: unwind, so that render() stops its viewer
         raise SystemExit(128 + signum)

@@ -31,7 +31,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from mrslam.argtypes import positive_float, run_script, script_parser
+from mrslam.argtypes import int_at_least, positive_float, run_script, script_parser
 from mrslam.backend.factors import MAX_CONDITION, MAX_VARIANCE, MIN_VARIANCE
 from mrslam.config import FACTORIZATIONS
 from mrslam.datasets import synthetic_park
@@ -51,7 +51,7 @@ def _trial(maps, cov: np.ndarray, where: int, factorization: str) -> str:
             m = dataclasses.replace(m, to_next_covariance=cov)
         try:
             mgr.submit(m)
-        except Exception:
+        except (ValueError, RuntimeError):  # SubmitError, a covariance check, gtsam: not a bug of the study
             return "refused" if i == where else "stuck"
     return "accepted"
 
@@ -85,14 +85,14 @@ def main() -> None:
                     help="[solver] factorization values to compare on the same covariances (default: cholesky auto)")
     ap.add_argument("--seconds", type=positive_float, default=60.0,
                     help="time spent on each set of bounds (default: %(default)s)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the random covariances (default: %(default)s)")
+    ap.add_argument("--seed", type=int_at_least(0), default=0, help="seed of the random covariances (default: %(default)s)")
     args = ap.parse_args()
     args.factorizations = list(dict.fromkeys(args.factorizations))  # each once: a repeat would count twice
     for low, high, cond in args.bounds or ():
         if not low < high:
             ap.error(f"--bounds {low:g} {high:g} {cond:g}: LOW must be below HIGH")
-        if cond < 1:  # no covariance has a condition number below 1: nothing would be drawn
-            ap.error(f"--bounds {low:g} {high:g} {cond:g}: COND must be at least 1")
+        if cond <= 1:  # only equal eigenvalues have condition 1, and random ones never are: nothing would be drawn
+            ap.error(f"--bounds {low:g} {high:g} {cond:g}: COND must be above 1")
     bounds = args.bounds or [[MIN_VARIANCE, MAX_VARIANCE, MAX_CONDITION], [1e-8, 1e3, 1e6]]
     print(f"{'low':>8} {'high':>8} {'cond':>8} {'factorization':>13} | {'trials':>7} {'accepted':>9} {'refused':>8} "
           f"{'stuck':>7} {'stuck %':>8}")

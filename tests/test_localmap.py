@@ -320,7 +320,10 @@ def test_benchmark_script_runs(tmp_path, capsys):
     assert bench.main(["--repeat", "1", "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     vp = next(r for r in report["results"] if r["case"] == "victoria_park")
-    assert (vp["maps"], vp["full_maps"], vp["trees"]) == (100, 99, 151)
+    # the maps the replay builds (keep_remainder = false): it built the 100th, a short remainder, too
+    assert (vp["maps"], vp["full_maps"], vp["trees"], vp["remainder_m"]) == (99, 99, 151, 0.0)
+    assert report["arguments"] == {"repeat": 1, "large": False, "json": str(out)}
+    assert [r["runs"] for r in report["results"]] == [1, 1]
     assert "victoria_park" in capsys.readouterr().out
 
 

@@ -77,7 +77,11 @@ def test_help_explains_every_option(name, tmp_path):
         ("calibrate_odometry.py", ["synthetic", "--scales", "1e300"], "outside [0.01, 1000]"),
         ("calibrate_odometry.py", ["synthetic", "--scales", "1e-9"], "outside [0.01, 1000]"),
         ("study_covariance_bounds.py", ["--bounds", "1e3", "1e-8", "1e6"], "LOW must be below HIGH"),
-        ("study_covariance_bounds.py", ["--bounds", "1e-3", "1e-2", "0.5"], "COND must be at least 1"),
+        ("study_covariance_bounds.py", ["--bounds", "1e-3", "1e-2", "0.5"], "COND must be above 1"),
+        # condition 1 asks for three equal random eigenvalues: it ran its whole time and drew nothing
+        ("study_covariance_bounds.py", ["--bounds", "1e-3", "1", "1"], "COND must be above 1"),
+        ("study_covariance_bounds.py", ["--seed", "-1"], "--seed"),  # was numpy's traceback
+        ("bench_regional.py", ["--hops", "0"], "--hops"),  # 1-pose regions: errors 0, ratio nan
         ("bench_viewer.py", ["nosuch"], "configuration file not found"),
         ("bench_regional.py", ["--json", "-"], "--json -: the table goes to standard output"),
         ("bench_regional.py", ["--json", "nosuch/r.json"], "no such directory"),
@@ -92,6 +96,26 @@ def test_bad_options_are_one_line(name, args, needle, tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("usage:") and not ln.startswith(" ")]
     assert "Traceback" not in proc.stderr and len(lines) == 1, proc.stderr
     assert needle in lines[0], (needle, lines[0])
+
+
+@pytest.mark.parametrize("name", ["bench_viewer.py", "calibrate_odometry.py"])
+def test_the_scripts_name_configs_as_mrslam_does(name, tmp_path):
+    # a folder named like a built-in hid it from bench_viewer ("Is a directory"), and
+    # calibrate_odometry read the built-in where mrslam reads a file of that name
+    (tmp_path / "synthetic").write_text("not = [toml\n")
+    proc = script(name, "synthetic", cwd=tmp_path)
+    assert proc.returncode == 2 and "shadows the built-in config 'synthetic'" in proc.stderr, proc.stderr
+    (tmp_path / "synthetic").unlink()
+    (tmp_path / "synthetic").mkdir()
+    extra = ["--steps", "1", "--repeat", "1"] if name == "bench_viewer.py" else ["--scales", "1"]
+    proc = script(name, "synthetic", *extra, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_screenshot_to_standard_output_says_why_not(tmp_path):
+    (tmp_path / "a.rrd").write_bytes(b"RRF2" + bytes(60))
+    proc = script("screenshot.py", "a.rrd", "-", cwd=tmp_path)  # it said "the table goes to standard output"
+    assert proc.returncode == 2 and "OUT.png -: the picture is written to a file" in proc.stderr, proc.stderr
 
 
 def test_the_radius_study_runs(tmp_path):
