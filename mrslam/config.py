@@ -432,8 +432,9 @@ class ProtocolConfig:
 class FusionConfig:
     """``[fusion]``: when two maps (and two graphs) are fused (paper, section IV).
 
-    Two graphs fuse once ``min_paired_nodes`` cross-graph pairs agree; until then
-    their pairs wait. Each new pair is tested against every waiting pair of the
+    Two graphs fuse once ``min_paired_nodes`` cross-graph pairs agree, counted in
+    paired nodes as in the paper (two pairs of maps between the same two basis
+    nodes count once); until then their pairs wait. Each new pair is tested against every waiting pair of the
     same two graphs, and the agreeing ones pairwise, so the work of a submission
     grows with the square of the waiting pairs: a ``min_paired_nodes`` that the
     maps never reach makes submissions slow (seconds each past a few hundred
@@ -1010,15 +1011,16 @@ def default_config(name: str = "victoria_park", overrides: Mapping[str, Any] | N
 def named_config(spec: str | os.PathLike, overrides: Mapping[str, Any] | None = None) -> Config:
     """A config as the command line names one: a built-in name or a TOML file.
 
-    A built-in name (:data:`DEFAULT_CONFIG_NAMES`) is read from a file of that name
-    when the current folder has one (a folder of that name does not count); anything
-    else is a path. ``overrides`` as in :func:`load_config`.
+    A built-in name (:data:`DEFAULT_CONFIG_NAMES`, as a ``str``) is read from a file of
+    that name when the current folder has one (a folder of that name does not count);
+    anything else, and any ``Path``, is a path. ``overrides`` as in :func:`load_config`.
 
     Raises
     ------
     ConfigError
-        As :func:`load_config`; for a file named like a built-in, the message adds
-        that it shadows the built-in (it may be an output left there: ``--json synthetic``).
+        As :func:`load_config`; for a file named like a built-in that is not a valid
+        config by itself, the message adds that it shadows the built-in (it may be an
+        output left there: ``--json synthetic``).
 
     Examples
     --------
@@ -1026,18 +1028,27 @@ def named_config(spec: str | os.PathLike, overrides: Mapping[str, Any] | None = 
     'synthetic'
     """
     text = os.fspath(spec)
-    builtin = text in DEFAULT_CONFIG_NAMES
+    builtin = isinstance(spec, str) and text in DEFAULT_CONFIG_NAMES  # a Path is always a file
     if builtin and not Path(text).is_file():
         return default_config(text, overrides)
     try:
         return load_config(text, overrides)
     except ConfigError as e:
-        if not builtin:
-            raise
+        if not builtin or (overrides and _loads(text)):
+            raise  # not the file's fault: an override's (renaming the file would not help)
         raise ConfigError(
             f"{e} (the file {text} in this folder shadows the built-in config {text!r}: "
             "rename it, or run from another folder)"
         ) from None
+
+
+def _loads(path: str) -> bool:
+    """Whether the file at ``path`` is a valid config by itself."""
+    try:
+        load_config(path)
+    except ConfigError:
+        return False
+    return True
 
 
 #: The defaults :func:`read_setting` gives for a missing section or key: the dataclasses' own.

@@ -507,7 +507,9 @@ class MapManager:
         """Marginal 3x3 covariance of a map's reference pose from its graph's iSAM2 (a read-only copy).
 
         gtsam's convention for a ``Pose2``: x, y, theta in the tangent space at the
-        estimate (x, y along the map's own axes), as :attr:`RegionalMap.covariances
+        estimate (x, y along the local map's own axes, i.e. its reference pose's heading,
+        not the graph's frame the pose is given in: :func:`mrslam.backend.se2.world_covariance`
+        rotates them there), as :attr:`RegionalMap.covariances
         <mrslam.reports.RegionalMap.covariances>`; a graph's root is fixed by its prior
         (``[solver] root_prior_sigmas``), so uncertainty grows away from it.
 
@@ -1076,20 +1078,24 @@ class MapManager:
         # cross-graph (section IV-A): wait for min_paired_nodes agreeing pairs
         pair = _Pair(a, b, z, cov, int(shared), float(ratio))
         group, worst = self._agreeing_pairs(pair)
-        if len(group) < self.min_paired_nodes:
+        # the paper's "paired nodes": two pairs of maps between the same two nodes are one
+        paired = len({frozenset((self._node_of[q.a], self._node_of[q.b])) for q in group})
+        if paired < self.min_paired_nodes:
             self._pending.append(pair)
             self.counters["pairs_queued"] += 1
+            count = f"{paired} of {self.min_paired_nodes} agreeing pairs"
+            if paired < len(group):
+                count += f" of nodes ({len(group)} pairs of maps)"
             return FusionCandidate(
-                a, b, kind, shared, ratio, worst if len(group) > 1 else None, self.threshold, "pending",
-                f"{len(group)} of {self.min_paired_nodes} agreeing pairs",
+                a, b, kind, shared, ratio, worst if len(group) > 1 else None, self.threshold, "pending", count,
             )
         overlap = self.node_overlap(a, b)
         _, actions = self._fuse_graphs(group, worst, st)
         action = actions[id(pair)]
-        if action == "redundant":  # the group's other pairs fused its two maps already
+        if action == "redundant":  # it completed the group, whose other pairs then fused its two maps
             return FusionCandidate(
-                a, b, kind, shared, ratio, worst, self.threshold, "redundant",
-                "graph fusion: already the same node (the group's other pairs fused it)", "", overlap,
+                a, b, kind, shared, ratio, worst, self.threshold, "accepted",
+                "graph fusion (the group's other pairs fused its two maps: no factor of its own)", "fusion", overlap,
             )
         return FusionCandidate(
             a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion", action, overlap
@@ -1245,9 +1251,11 @@ class MapManager:
         two graphs). The other agreeing pairs, now within one graph, are
         fusions when their nodes' overlap (after the fusions before them)
         reaches ``fuse_overlap`` and loop closures below it; a pair whose two
-        maps the fusions before it made one node is redundant (no factor,
-        counted in ``fusions_redundant``), as a same-graph candidate is. Returns
-        the joining pair and each pair's action, by ``id(pair)``.
+        maps the fusions before it made one node is redundant (no factor, and
+        a waiting pair is counted in ``fusions_redundant``, as a same-graph
+        candidate is; ``group[0]``, the new pair that completed the group, is
+        reported accepted by ``_decide``). Returns the joining pair and each
+        pair's action, by ``id(pair)``.
         """
         with _timed(st.timings, "solve"):
             roots = {self._graph_of[group[0].a], self._graph_of[group[0].b]}
@@ -1300,7 +1308,8 @@ class MapManager:
         for p, _, kind in plan:
             if kind == "redundant":
                 actions[id(p)] = "redundant"
-                self.counters["fusions_redundant"] += 1
+                if p is not group[0]:  # a waiting pair; group[0], the one that completed the group, is accepted
+                    self.counters["fusions_redundant"] += 1
         for fid, (f, p, q) in new.items():
             actions[id(p)] = "fusion" if f.kind == "fusion" else "loop closure"
             if f.kind == "fusion":

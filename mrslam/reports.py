@@ -145,6 +145,11 @@ class FusionCandidate:
 class GraphFusion:
     """Two robots' graphs merged: ``kept_root`` survives, ``absorbed_root`` is re-expressed.
 
+    ``pairs`` are the group of agreeing cross-graph pairs, in the order they were
+    applied (the first joined the graphs); a pair whose two maps the ones before it
+    had already made one node added no factor (``fusions_redundant``). ``chi2`` is the
+    group's worst pairwise test.
+
     Examples
     --------
     >>> from mrslam.runner import demo_run
@@ -182,7 +187,10 @@ class StepReport:
         Every fusion candidate examined, in order, with the decision taken when it
         was examined: a cross-graph pair that had to wait is ``"pending"`` even when
         a later candidate of the same step then fused the two graphs with it
-        (``graph_fusions`` lists every pair a graph fusion used).
+        (``graph_fusions`` lists every pair of a graph fusion's group; a pair
+        whose two maps the group's earlier pairs had made one node adds no factor).
+        The candidate that completed a graph fusion is ``"accepted"`` with action
+        ``"fusion"``, even when it is such a pair itself (its reason says so).
     fusions : tuple[tuple[Hashable, Hashable, Hashable], ...]
         Node fusions applied ``(u, v, survivor)``, in order.
     graph_fusions : tuple[GraphFusion, ...]

@@ -3,7 +3,9 @@
 
 Each case builds its maps as ``mrslam replay`` does with that built-in config (its
 segment length, ``keep_remainder`` and ``odometry_sigma_scale``; for Victoria Park also
-the protocol's limit when the config drops the maps no robot is dealt). Prints a table
+the protocol's limit when the config drops the maps no robot is dealt; a synthetic
+park's every map, which is what the shipped configs deal: their ``maps_per_robot`` is
+empty). Prints a table
 and writes the numbers as JSON (with the arguments and the runs each case got). Not a
 timed test: run it by hand,
 

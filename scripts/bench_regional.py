@@ -15,8 +15,8 @@ A third row per park, ``all``, solves the hop region from every basis edge
 among its nodes, whatever the cycles: the most a region of those nodes can
 know, for reference. Its regions can hold a few more poses than the cycle rows'
 (every node with an edge in the region is solved), and more constraints inside a
-region are not always a smaller error relative to its centre (at 8 m and 12 m
-``minimum`` does a little better).
+region are not always a smaller error relative to its centre (README's table has
+``minimum`` a little better at 8, 12 and 14 m).
 
 One park per ``--sensor-range`` (the sensor range sets how much maps overlap,
 hence how many loop closures and cycles a region holds).

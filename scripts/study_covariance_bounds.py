@@ -26,6 +26,7 @@ usage: python scripts/study_covariance_bounds.py [--bounds 1e-12 1e12 1e10 --bou
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from types import SimpleNamespace
 
@@ -99,8 +100,13 @@ def main() -> None:
     for low, high, cond in bounds:
         for f, c in study(low, high, cond, args.factorizations, args.seconds, args.seed).items():
             n = sum(c.values())
+            share = f"{100 * c['stuck'] / n:>7.2f}%" if n else f"{'-':>8}"  # nothing drawn: no share to give
             print(f"{low:>8g} {high:>8g} {cond:>8g} {f:>13} | {n:>7} {c['accepted']:>9} {c['refused']:>8} "
-                  f"{c['stuck']:>7} {100 * c['stuck'] / max(n, 1):>7.2f}%", flush=True)
+                  f"{c['stuck']:>7} {share}", flush=True)
+            if not n:
+                print(f"study_covariance_bounds.py: no covariance within --bounds {low:g} {high:g} {cond:g} was "
+                      f"drawn in {args.seconds:g} s (a COND this close to 1 needs nearly equal eigenvalues)",
+                      file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -579,3 +579,26 @@ def test_overrides_of_a_built_in_config_name_it_and_text_stays_text():
     # ~nosuchuser in a data.path override is a ConfigError like the file's (it was gtsam's "the solver failed")
     with pytest.raises(ConfigError, match=r"^victoria_park override data\.path: cannot expand '~nosuchuser-mrslam/x"):
         default_config(overrides={"data.path": "~nosuchuser-mrslam/x.txt"})
+
+
+def test_named_config_reads_a_file_of_a_built_ins_name_and_says_when_it_is_the_files_fault(tmp_path, monkeypatch):
+    from mrslam.config import default_config_path, named_config
+
+    monkeypatch.chdir(tmp_path)
+    assert named_config("synthetic").name == "synthetic"  # no such file here: the built-in
+    (tmp_path / "synthetic").mkdir()
+    assert named_config("synthetic").data.source == "synthetic"  # a folder is no config
+    (tmp_path / "synthetic").rmdir()
+    (tmp_path / "synthetic").write_text(default_config_path("victoria_park").read_text())
+    assert named_config("synthetic").data.source == "victoria_park"  # the file wins, as in mrslam replay
+    # an override's error is not the file's: no advice to rename it
+    with pytest.raises(ConfigError) as bad_override:
+        named_config("synthetic", {"fusion.confidence": 5})
+    assert "must be in (0, 1)" in str(bad_override.value) and "shadows" not in str(bad_override.value)
+    (tmp_path / "synthetic").write_text("junk [\n")
+    with pytest.raises(ConfigError, match="shadows the built-in config 'synthetic': rename it"):
+        named_config("synthetic", {"fusion.confidence": 0.9})
+    # a Path is always a path
+    (tmp_path / "synthetic").unlink()
+    with pytest.raises(ConfigError, match="configuration file not found"):
+        named_config(Path("synthetic"))

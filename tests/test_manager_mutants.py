@@ -494,3 +494,34 @@ def test_a_region_without_hops_or_radius_takes_the_configured_hops():
     region = mgr.regional_map("r1:0")
     assert region.nodes == mgr.regional_map("r1:0", hops=2).nodes == (MapKey(1, 0), MapKey(1, 1), MapKey(1, 2))
     assert list(mgr._regions) == [(MapKey(1, 0), None, 2, "minimum")]  # one cached region: the same one
+
+
+def _one_node_two_maps(ids2):
+    """Robot 1's r1:0 and r1:2 (trees ``ids2``) fused into one node (r1:0); r1:1 a node of its own."""
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-8, 8, (50, 2))
+    mgr = MapManager(SimpleNamespace(), robots=[1, 2])
+    ids0 = [*range(6), *range(40, 46)]
+    mgr.submit(_tiny_map(1, 0, xy[ids0], 1e-4, ids=ids0, to_next=(30.0, 0.0, 0.0)))
+    mgr.submit(_tiny_map(1, 1, xy[10:16], 1e-4, ids=range(10, 16), to_next=(-30.0, 0.0, 0.0)))
+    mgr.submit(_tiny_map(1, 2, xy[ids2], 1e-4, ids=ids2))
+    assert mgr.node_of("r1:2") == MapKey(1, 0)
+    return mgr, rng, xy
+
+
+def test_two_pairs_between_the_same_two_nodes_are_one_paired_node():
+    # the paper's min_paired_nodes counts paired nodes: r2:0 against r1:0 and against r1:2
+    # (both in node r1:0) fused the two graphs on one node-to-node link, and the second
+    # pair then came back "redundant" although it had just joined the graphs (a review)
+    mgr, rng, xy = _one_node_two_maps([0, 1, 2, 3, 4, 40, 41, 42])
+    report = mgr.submit(_tiny_map(2, 0, xy[:6] + rng.normal(0, 0.01, (6, 2)), 1e-4, ids=range(6)))
+    assert [c.decision for c in report.candidates] == ["pending", "pending"]
+    assert report.candidates[1].reason == "1 of 2 agreeing pairs of nodes (2 pairs of maps)"
+    assert report.graph_fusions == () and len(mgr.graphs()) == 2 and len(mgr.pending) == 2
+    # a proposal between the same two nodes does not complete the group either
+    mgr2, rng2, xy2 = _one_node_two_maps(list(range(40, 46)))
+    report = mgr2.submit(_tiny_map(2, 0, xy2[:6] + rng2.normal(0, 0.01, (6, 2)), 1e-4, ids=range(6)))
+    assert [c.decision for c in report.candidates] == ["pending"]
+    c = mgr2.propose_fusion("r1:2", "r2:0", np.zeros(3), _PAIR_COV)
+    assert (c.decision, c.reason) == ("pending", "1 of 2 agreeing pairs of nodes (2 pairs of maps)")
+    assert len(mgr2.graphs()) == 2 and mgr2.counters["graph_fusions"] == 0

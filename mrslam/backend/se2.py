@@ -91,12 +91,14 @@ def expmap(delta: np.ndarray) -> np.ndarray:
 
 
 def world_covariance(theta: float, covariance: np.ndarray) -> np.ndarray:
-    """A pose covariance with x, y along the map's axes instead of the pose's own.
+    """A pose covariance with x, y along the axes of the frame the pose is given in
+    (a graph's, the world's) instead of along the pose's own heading.
 
     gtsam's (and this module's) Pose2 covariance is of the right perturbation:
     its x, y are along the pose's heading ``theta``. To first order the position
-    moves by ``rot(theta) @ (vx, vy)``, so the position block is rotated by
-    ``theta``; the heading's variance and its correlations' magnitudes stay.
+    moves by ``rot(theta) @ (vx, vy)``, so the covariance is ``J C J^T`` with
+    ``J = diag(rot(theta), 1)``: the position block rotates, the heading's variance
+    stays, and the position-heading covariances rotate as a vector (their norm stays).
 
     Examples
     --------
