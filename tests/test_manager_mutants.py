@@ -525,3 +525,35 @@ def test_two_pairs_between_the_same_two_nodes_are_one_paired_node():
     c = mgr2.propose_fusion("r1:2", "r2:0", np.zeros(3), _PAIR_COV)
     assert (c.decision, c.reason) == ("pending", "1 of 2 agreeing pairs of nodes (2 pairs of maps)")
     assert len(mgr2.graphs()) == 2 and mgr2.counters["graph_fusions"] == 0
+
+
+def test_the_pair_that_completes_a_graph_fusion_is_accepted_even_when_the_others_fused_its_maps():
+    # four paired nodes (min_paired_nodes = 4), applied by node overlap: r1:0-r2:1 joins the
+    # graphs, r1:1-r2:1 and r1:1-r2:0 fuse the rest into one node, and the proposal that
+    # completed the group, r1:0-r2:0, then has both maps in that node: no factor of its own,
+    # but it is what fused the graphs, so it is accepted (it came back "redundant")
+    rng = np.random.default_rng(5)
+    east = {10, 11, 12, 13, 60, 61, 62}  # trees by the place 10 m east of the origin
+    world = {i: rng.uniform(-4, 4, 2) + ([10.0, 0.0] if i in east else [0.0, 0.0])
+             for i in [0, 1, 2, 3, 50, 10, 11, 12, 13, 60, 61, 62]}
+
+    def seen(origin, ids):  # in the frame of a map at origin (no rotation)
+        return np.array([world[i] - np.array(origin, float) for i in ids])
+
+    cfg = SimpleNamespace(fusion=SimpleNamespace(min_paired_nodes=4, fuse_overlap=0.01))
+    mgr = MapManager(cfg, robots=[1, 2])
+    # fewer than min_shared_trees (4) shared anywhere: no candidate of their own
+    a, c, x, y = [0, 1, 2, 3], [10, 11, 12, 13], [13, 60, 61, 62], [0, 1, 2, 50, 10, 11]
+    for robot, index, origin, ids, to_next in [(1, 0, (0, 0), a, (10.0, 0.0, 0.0)), (1, 1, (10, 0), c, (0.0, 0.0, 0.0)),
+                                               (2, 0, (10, 0), x, (-10.0, 0.0, 0.0)), (2, 1, (0, 0), y, (0.0, 0.0, 0.0))]:
+        assert mgr.submit(_tiny_map(robot, index, seen(origin, ids), 1e-4, ids=ids, to_next=to_next)).candidates == ()
+    proposals = [("r1:0", "r2:1", (0, 0, 0)), ("r1:1", "r2:1", (-10, 0, 0)), ("r1:1", "r2:0", (0, 0, 0))]
+    for i, (p, q, z) in enumerate(proposals, start=1):
+        assert mgr.propose_fusion(p, q, np.array(z, float), _PAIR_COV).reason == f"{i} of 4 agreeing pairs"
+    last = mgr.propose_fusion("r1:0", "r2:0", np.array([10.0, 0.0, 0.0]), _PAIR_COV)
+    assert (last.decision, last.action) == ("accepted", "fusion"), last
+    assert "no factor of its own" in last.reason
+    assert mgr.graphs() == (MapKey(1, 0),) and {mgr.node_of(k) for k in mgr.maps} == {MapKey(1, 0)}
+    kinds = [f.kind for f in mgr.factors.values()]
+    assert kinds.count("fusion") == mgr.counters["fusions_accepted"] == 3  # one factor per pair that fused
+    assert mgr.counters["fusions_redundant"] == 0 and mgr.pending == ()
