@@ -504,17 +504,16 @@ def _config_origin(path: str | None) -> str:
 def _error_origin(path: str | None, overrides: Sequence[tuple[str, Any]] = ()) -> str:
     """What to call the config in an error found while replaying: as :func:`_config_origin`,
     with the ``--set`` settings when there are any (one of them may be the cause), as the
-    config's own load names them.
+    config's own load names them (:func:`mrslam.config._with_overrides`).
 
     Examples
     --------
     >>> _error_origin("my.toml", [("data.path", "vp.txt")])
     "my.toml (with --set data.path='vp.txt')"
     """
-    origin = _config_origin(path)
-    if not overrides:
-        return origin
-    return f"{origin} (with --set {', '.join(f'{k}={v!r}' for k, v in dict(overrides).items())})"
+    from .config import _with_overrides
+
+    return _with_overrides(_config_origin(path), dict(overrides), "--set")
 
 
 def _load_config(path: str | None, overrides: Sequence[tuple[str, Any]] = ()):

@@ -814,6 +814,19 @@ _OVERRIDE_WORDS: contextvars.ContextVar[tuple[str, str]] = contextvars.ContextVa
 )
 
 
+def _with_overrides(shown: str, overrides: Mapping[str, Any], many: str = "overrides") -> str:
+    """How messages name a config loaded with overrides: ``shown``, then the settings.
+
+    Examples
+    --------
+    >>> _with_overrides("my.toml", {"data.path": "vp.txt"}, "--set")
+    "my.toml (with --set data.path='vp.txt')"
+    """
+    if not overrides:
+        return shown
+    return f"{shown} (with {many} {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
+
+
 @contextlib.contextmanager
 def _overrides_called(many: str, one: str) -> Iterator[None]:
     """Within the block, messages about overrides call them ``many`` / ``one`` (the CLI: ``--set``)."""
@@ -919,7 +932,7 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
             overrides["data.path"] = _resolved_path(given, Path.cwd(), f"{shown} {one} data.path")
         file_table, file_source = table, _source_of(table)  # for the hint below
         table = _apply_overrides(table, overrides, source)
-        source = f"{shown} (with {many} {', '.join(f'{k}={v!r}' for k, v in overrides.items())})"
+        source = _with_overrides(shown, overrides, many)
         new_source = _source_of(table)
         if new_source != file_source and new_source in DEFAULT_CONFIG_NAMES:
             rest = {k: v for k, v in overrides.items() if k != "data.source"}

@@ -1297,8 +1297,9 @@ class MapManager:
             for p, q, kind in plan:
                 if kind == "fusion" or kind == "loop":
                     new[self._new_fid()] = (PoseFactor(kind, q.a, q.b, q.measured, q.covariance), p, q)
-            sk.update({**moved, **{fid: f for fid, (f, _, _) in new.items()}}, values, iterate=True)
-            self._factors.update({fid: f for fid, (f, _, _) in new.items()})
+            factors = {fid: f for fid, (f, _, _) in new.items()}
+            sk.update({**moved, **factors}, values, iterate=True)
+            self._factors.update(factors)
             for k, r in self._graph_of.items():
                 if r == absorbed:
                     self._graph_of[k] = kept

@@ -30,7 +30,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, TypeVar
 
 from ..errors import MrslamError, one_line
 from . import layout as L
@@ -43,6 +43,9 @@ _NO_ADAPTER_HINT = (
     "no graphics adapter for rerun's headless viewer: it needs a GPU or a software "
     "rasterizer (on Debian and Ubuntu: apt-get install mesa-vulkan-drivers)"
 )
+
+
+_T = TypeVar("_T")
 
 
 class RenderError(MrslamError, RuntimeError):
@@ -209,24 +212,36 @@ def can_render() -> tuple[bool, str]:
     >>> isinstance(ok, bool) and isinstance(why, str)
     True
     """
-    why = ""
-    for _ in range(_BIND_TRIES):
-        try:
-            viewer = _Headless((64, 64))
-        except RenderError as e:
-            return False, str(e)
+    def probe(viewer: _Headless) -> tuple[bool, str]:
         try:
             client = viewer.client(time.monotonic() + 60)
             if client.take_screenshot(max_size=16):
                 return True, ""
             return False, "the headless viewer returned an empty screenshot"
-        except _PortTaken as e:
-            why = str(e)
+        except _PortTaken:
+            raise
         except Exception as e:
             return False, viewer.failure() if not viewer.alive() else one_line(e)
+
+    try:
+        return _on_a_viewer((64, 64), probe)
+    except (RenderError, _PortTaken) as e:
+        return False, str(e)
+
+
+def _on_a_viewer(size: tuple[int, int], work: Callable[[_Headless], _T]) -> _T:
+    """``work`` on a fresh headless viewer, stopped afterwards; again on a fresh viewer (and
+    port) when its port was taken, up to ``_BIND_TRIES`` times (then :class:`_PortTaken`)."""
+    for attempt in range(1, _BIND_TRIES + 1):
+        viewer = _Headless(size)
+        try:
+            return work(viewer)
+        except _PortTaken:
+            if attempt == _BIND_TRIES:
+                raise
         finally:
             viewer.close()
-    return False, why
+    raise AssertionError("unreachable: the last attempt returns or raises")
 
 
 #: The viewer's window, each side in logical points (``size=``; ``scripts/screenshot.py --size``).
@@ -300,23 +315,22 @@ def render(
     if len(size) != 2 or not all(lo <= int(v) <= hi for v in size):
         raise ValueError(f"render: size must be (width, height), each {lo} to {hi}, got {size!r}")
     deadline = time.monotonic() + float(timeout)
-    for attempt in range(1, _BIND_TRIES + 1):
-        viewer = _Headless(size)
+
+    def paint(viewer: _Headless) -> bytes:
         try:
             return _render(viewer, path, view, step, deadline, float(timeout))
-        except _PortTaken as e:
-            if attempt == _BIND_TRIES:
-                raise RenderError(
-                    f"render {rrd}: the headless viewer's port was taken by another process "
-                    f"{_BIND_TRIES} times in a row (last: {e})"
-                ) from None
-        except (RenderError, ValueError):
+        except (_PortTaken, RenderError, ValueError):
             raise
         except Exception as e:  # the viewer's client: a connection lost, a deadline of its own
             raise RenderError(f"render {rrd}: {viewer.failure() if not viewer.alive() else one_line(e)}") from e
-        finally:
-            viewer.close()
-    raise AssertionError("unreachable: the last attempt returns or raises")
+
+    try:
+        return _on_a_viewer(size, paint)
+    except _PortTaken as e:
+        raise RenderError(
+            f"render {rrd}: the headless viewer's port was taken by another process "
+            f"{_BIND_TRIES} times in a row (last: {e})"
+        ) from None
 
 
 def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, deadline: float, timeout: float) -> bytes:
