@@ -725,7 +725,9 @@ def regional_table(region, asked=None):
     ``asked`` is the key the user gave (default ``region.asked``); when it was fused
     into another node, the title names both. The standard deviations of x and y are
     along the map's axes, as x and y are: gtsam's covariance is along the pose's own
-    heading, so it is rotated by theta first (``se2.world_covariance``).
+    heading, so it is rotated by theta first (``se2.world_covariance``). They are
+    relative to the centre, which the region holds at its global estimate (the
+    caption says so).
     """
     import math
 
@@ -740,7 +742,8 @@ def regional_table(region, asked=None):
     title = f"regional map around {region.center}"
     if asked is not None and str(asked) != str(region.center):
         title = f"regional map around {asked} (fused into basis node {region.center})"
-    table = Table(title=Text(title), title_justify="left")
+    caption = "standard deviations relative to the centre (held at its global estimate)" if region.covariances else None
+    table = Table(title=Text(title), title_justify="left", caption=caption, caption_justify="left")
     for col in ("key", "x [m]", "y [m]", "theta [rad]", "sd x [m]", "sd y [m]", "sd theta [rad]"):
         table.add_column(Text(col), justify="left" if col == "key" else "right")
     for key in sorted(region.poses, key=lambda k: (getattr(k, "robot", 0), getattr(k, "index", 0), str(k))):

@@ -332,9 +332,14 @@ class RegionalMap:
     cycles : tuple[tuple[Hashable, ...], ...]
         Node sequences of the basis cycles used.
     covariances : Mapping[Hashable, numpy.ndarray]
-        Marginal 3x3 covariance of each pose, gtsam's: x, y along the pose's own
-        heading (:func:`mrslam.backend.se2.world_covariance` gives them along the
-        map's axes).
+        Marginal 3x3 covariance of each pose in the regional solve, gtsam's: x, y
+        along the pose's own heading (:func:`mrslam.backend.se2.world_covariance`
+        gives them along the map's axes). The region holds its centre at the
+        centre's global estimate with the root prior (``[solver]
+        root_prior_sigmas``), so these are uncertainties *relative to the
+        centre*: the centre's own is that prior, and they grow away from it. A
+        map's uncertainty in its graph's frame is :meth:`MapManager.covariance
+        <mrslam.manager.MapManager.covariance>`.
     seconds : float
         Wall time of the solve (the iSAM2 update(s) of the region).
     total_seconds : float

@@ -1294,5 +1294,10 @@ def test_the_region_table_gives_standard_deviations_along_the_maps_axes():
     region = RegionalMap("a", ("a",), {"a": north}, {}, (), {"a": np.diag([100.0, 1.0, 0.01])}, 0.0)
     console = Console(width=200, record=True)
     console.print(regional_table(region))
-    (row,) = [ln for ln in console.export_text().splitlines() if ln.strip("│ ").startswith("a ")]
+    text = console.export_text()
+    (row,) = [ln for ln in text.splitlines() if ln.strip("│ ").startswith("a ")]
     assert [c.strip() for c in row.strip("│").split("│")][-3:] == ["1.000", "10.000", "0.100"]
+    # they are the regional solve's, which holds the centre at its global estimate: say so
+    assert "relative to the centre" in text
+    bare = RegionalMap("a", ("a",), {"a": north}, {}, (), {}, 0.0)
+    assert regional_table(bare).caption is None  # no standard deviations, nothing to explain

@@ -34,12 +34,16 @@ FACTOR_KINDS: tuple[FactorKind, ...] = ("branch", "fusion", "loop", "prior")
 #: Smallest eigenvalue a submitted covariance may have (m² or rad²: σ ≥ 1 µm, 1 µrad).
 #: Below it iSAM2's Cholesky elimination meets "Indeterminate linear system" beside the
 #: root prior (σ 1 mm, 0.1 mrad); QR (``[solver] factorization``) copes, but no sensor
-#: is that sure; real local maps stay above 1e-5.
+#: is that sure; real local maps stay above 1e-5. The bounds refuse what is surely
+#: unusable; they do not make everything above them safe for Cholesky: a chain of
+#: ``diag(1e-10, 1e-10, 1e-2)`` links (condition 1e8, accepted) still breaks it, and
+#: ``"auto"`` then rebuilds with QR (``scripts/study_covariance_bounds.py`` measures how often).
 MIN_VARIANCE = 1e-12
 #: Largest eigenvalue (σ ≤ 1,000 km): beyond it the covariance says nothing.
 MAX_VARIANCE = 1e12
 #: Largest condition number (largest / smallest eigenvalue). ``diag(1, 1, 1e-16)``
-#: (1e16) breaks the next iSAM2 update with Cholesky (QR copes); real local maps stay below 1e4.
+#: (1e16) breaks the next iSAM2 update with Cholesky (QR copes), and so can smaller ones
+#: (above); real local maps stay below 1e4.
 MAX_CONDITION = 1e10
 
 
