@@ -1472,16 +1472,21 @@ class MapManager:
                 values = {k: corr.compose(gsolver.estimate(k)) for k in variables if k not in solver}
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
                 entry.factor_ids = set(fids)
-        if cache:
+        t_solve = time.perf_counter() - t_solve
+        # re-anchor at the centre's current global estimate
+        est = solver.estimates()
+        try:  # (under "auto" a Cholesky failure rebuilds the region's solver with QR)
+            covs = {k: solver.marginal_covariance(k) for k in est} if covariances else {}
+        except RuntimeError as e:  # the entry is not cached again: a region whose solve raises is dropped
+            raise RuntimeError(f"regional_map({ckey}): the region's covariances failed: {e}") from e
+        if cache:  # once everything asked for is computed
             self._regions[cache_key] = entry
             while len(self._regions) > REGION_CACHE_SIZE:
                 self._regions.popitem(last=False)
-        t_solve = time.perf_counter() - t_solve
-        # re-anchor at the centre's current global estimate
+        if covs:  # a rebuild with QR may have moved the estimate by one step: re-read it
+            est = solver.estimates()
         out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())
-        est = solver.estimates()
         poses = {k: out_corr.compose(p) for k, p in est.items()}
-        covs = {k: solver.marginal_covariance(k) for k in est} if covariances else {}
         landmarks, _ = self._landmarks(est, poses, lambda k: root)
         return RegionalMap(
             center=node,

@@ -720,6 +720,58 @@ def test_regional_map_without_the_cache_leaves_it_exactly_as_it_was(vp_stream):
         mgr.regional_map(a, hops=1, cache="no")
 
 
+def _tight_manager(factorization: str) -> MapManager:
+    """The synthetic park's first 6 steps with every to_next covariance at MIN_VARIANCE (1e-12):
+    all accepted, and r3:4's region then meets "Indeterminate linear system" in its
+    marginals under Cholesky (its update does not)."""
+    config = default_config("synthetic", overrides={"solver.factorization": factorization})
+    mgr = MapManager(config)
+    for _, lm in load_stream(default_config("synthetic"), max_steps=6).order:
+        mgr.submit(dataclasses.replace(lm, to_next_covariance=np.eye(3) * 1e-12))
+    return mgr
+
+
+def test_regional_covariances_fall_back_to_qr_as_updates_do():
+    # regional_map raised gtsam's bare RuntimeError (its page of advice, no centre named)
+    # and kept the broken region cached, so every later call failed the same way
+    mgr = _tight_manager("auto")
+    region = mgr.regional_map("r3:4")
+    assert set(region.covariances) == set(region.poses)
+    assert all(np.all(np.isfinite(c)) for c in region.covariances.values())
+    (entry,) = mgr._regions.values()
+    assert entry.solver.factorization == "qr"  # auto switched, as a failed update makes it
+    assert mgr.regional_map("r3:4").incremental  # cached once it worked
+    fresh = mgr.regional_map("r3:4", cache=False)
+    assert max(abs(fresh.poses[k].x() - region.poses[k].x()) for k in region.poses) < 1e-6
+
+
+def test_covariances_that_fail_with_cholesky_say_where_and_leave_the_solver_usable():
+    from mrslam.backend.solver import IncrementalSolver
+
+    mgr = _tight_manager("auto")
+    mgr.regional_map("r3:4", covariances=False)
+    (entry,) = mgr._regions.values()  # the region's factors, solved with Cholesky alone
+    chol = IncrementalSolver(factorization="cholesky")
+    chol.update(dict(entry.solver.factors), entry.solver.estimates(), iterate=True)
+    failing = []
+    for k in chol.keys():
+        try:
+            chol.marginal_covariance(k)
+        except RuntimeError as e:
+            failing.append((k, str(e)))
+    assert failing, "the case no longer fails with Cholesky: find another"
+    key, message = failing[0]
+    assert re.match(rf"IncrementalSolver.marginal_covariance\({re.escape(repr(key))}\): iSAM2 failed with cholesky: "
+                    r"Indeterminate linear system", message), message
+    assert chol.factorization == "cholesky" and chol.estimates()  # a read does not break the solver
+    chol.update(iterate=True)
+    with pytest.raises(RuntimeError, match=r"joint_covariance\(.*\): iSAM2 failed with cholesky"):
+        chol.joint_covariance([key])
+    auto = IncrementalSolver(factorization="auto")
+    auto.update(dict(entry.solver.factors), entry.solver.estimates(), iterate=True)
+    assert np.all(np.isfinite(auto.marginal_covariance(key))) and auto.factorization == "qr"
+
+
 def test_an_extra_robot_for_the_remainder_is_known_to_the_manager():
     """``remainder = "extra_robot"`` deals the maps beyond ``maps_per_robot`` to one
     more robot: a manager built from the config alone must accept its maps."""

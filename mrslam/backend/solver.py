@@ -15,7 +15,7 @@ import math
 import numbers
 import re
 import time
-from typing import Any, Container, Hashable, Iterable, Mapping, NamedTuple, NoReturn, Sequence
+from typing import Any, Callable, Container, Hashable, Iterable, Mapping, NamedTuple, NoReturn, Sequence
 
 import gtsam
 import numpy as np
@@ -307,23 +307,70 @@ class IncrementalSolver:
         return dict(self._estimate)
 
     def marginal_covariance(self, key: Hashable) -> np.ndarray:
-        """The 3x3 marginal covariance of ``key`` (iSAM2's, gtsam's tangent order x, y, theta)."""
+        """The 3x3 marginal covariance of ``key`` (iSAM2's, gtsam's tangent order x, y, theta).
+
+        Under ``factorization="auto"`` a Cholesky failure here (an update can
+        succeed where the marginal's elimination then fails) rebuilds the solver
+        with QR, as a failed update does, and reads again; a failure with QR is
+        a RuntimeError naming the method and the key, and leaves the solver as it
+        was (a read never makes it unusable).
+        """
         self._check_usable("marginal_covariance")
-        return np.asarray(self._isam.marginalCovariance(self._index[key]))
+        self._index[key]  # KeyError for an unknown key, before any work
+        return self._read(
+            f"marginal_covariance({key!r})", lambda s: np.asarray(s._isam.marginalCovariance(s._index[key]))
+        )
 
     def joint_covariance(self, keys: Sequence[Hashable]) -> np.ndarray:
-        """Joint marginal covariance (3k x 3k) of ``keys``, blocks in that order."""
+        """Joint marginal covariance (3k x 3k) of ``keys``, blocks in that order
+        (a failure is handled as in :meth:`marginal_covariance`)."""
         self._check_usable("joint_covariance")
+        keys = list(keys)
         ids = [self._index[k] for k in keys]
         if len(set(ids)) != len(ids):
             raise ValueError("joint_covariance: repeated key")
-        jm = self._isam.jointMarginalCovariance(ids)
         n = len(ids)
-        out = np.empty((3 * n, 3 * n))
-        for i, ki in enumerate(ids):
-            for j, kj in enumerate(ids):
-                out[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] = jm.at(ki, kj)
-        return out
+
+        def read(s: "IncrementalSolver") -> np.ndarray:
+            ids = [s._index[k] for k in keys]
+            jm = s._isam.jointMarginalCovariance(ids)
+            out = np.empty((3 * n, 3 * n))
+            for i, ki in enumerate(ids):
+                for j, kj in enumerate(ids):
+                    out[3 * i : 3 * i + 3, 3 * j : 3 * j + 3] = jm.at(ki, kj)
+            return out
+
+        return self._read(f"joint_covariance({keys!r})", read)
+
+    def _read(self, what: str, read: Callable[["IncrementalSolver"], np.ndarray]) -> np.ndarray:
+        """``read(self)``; under ``"auto"``, gtsam's failure with Cholesky rebuilds this
+        solver with QR (its factors at its estimate; the keys keep their numbers) and reads there."""
+        try:
+            return read(self)
+        except RuntimeError as e:
+            if type(e) is not RuntimeError:
+                raise
+            first = e
+        if self._qr or self._settings.factorization != "auto":
+            raise RuntimeError(
+                f"IncrementalSolver.{what}: iSAM2 failed with {self.factorization}: {first_paragraph(first).rstrip('.')}"
+            ) from first
+        qr = IncrementalSolver(*self._settings._replace(factorization="qr"))
+        start = {k: self._estimate[k] for k in sorted(self._index, key=self._index.__getitem__)}
+        try:
+            qr.update(dict(self._factors), start, iterate=False)
+            value = read(qr)
+        except BaseException as again:
+            if not isinstance(again, Exception):
+                raise
+            cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
+            raise RuntimeError(
+                f"IncrementalSolver.{what}: iSAM2 failed with Cholesky, then with QR after a rebuild:"
+                f" {first_paragraph(cause).rstrip('.')} (the solver is unchanged)"
+            ) from first
+        self._isam, self._index, self._slot, self._isam_updates = qr._isam, qr._index, qr._slot, qr._isam_updates
+        self._factors, self._estimate, self._qr = qr._factors, qr._estimate, True
+        return value
 
     def relative(self, a: Hashable, b: Hashable) -> tuple[gtsam.Pose2, np.ndarray]:
         """Estimated ``aTb`` and its covariance (from the joint marginal of a and b)."""
