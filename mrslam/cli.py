@@ -30,9 +30,7 @@ import io
 import json
 import os
 import signal
-import stat
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -43,6 +41,7 @@ from . import __version__
 from .argtypes import int_at_least, non_negative_float, output_problem
 from .errors import ConfigError, DataError, MrslamError, first_paragraph, one_line
 from .keys import MapKey
+from .staging import StagedFile
 
 __all__ = ["main", "build_parser", "SUMMARY_ROWS"]
 
@@ -343,65 +342,20 @@ def _check_writable(args, config=None) -> None:
             raise MrslamError(problem)
 
 
-class _StagedSave:
-    """An output (``--save``, ``--json``) goes to a hidden file beside the target, moved over it by ``commit()``.
-
-    A command that fails before committing leaves an existing file exactly
-    as it was and no new file behind (the hidden file is removed on exit); a
-    command commits its outputs only once all of them are written. The
-    target is resolved first, so a symlink is written through; a target that is
-    not a regular file (a device, a FIFO), or a folder where no hidden file can
-    be made, is written directly, as before.
-    """
+class _StagedSave(StagedFile):
+    """An output (``--save``, ``--json``, ``--g2o``) as a :class:`mrslam.staging.StagedFile`:
+    a command commits its outputs only once all of them are written, and a failed
+    commit is one line naming the option."""
 
     def __init__(self, save: str | None, option: str = "--save", suffix: str = ".rrd") -> None:
-        self.final = save
-        self.option, self.suffix = option, suffix
-        self.target: Path | None = None
-        self.tmp: str | None = None
-
-    @property
-    def path(self) -> str | None:
-        """Where the output is written until ``commit()``."""
-        return self.tmp if self.tmp is not None else self.final
-
-    def __enter__(self) -> "_StagedSave":
-        if not self.final:
-            return self
-        target = Path(self.final).resolve()
-        if target.exists() and not target.is_file():
-            return self  # not a regular file: nothing to keep, nothing to replace
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=".mrslam-", suffix=f"{self.suffix}.partial", dir=target.parent)
-        except OSError:
-            return self  # e.g. a folder we may not create files in, but the file itself is writable
-        os.close(fd)
-        try:
-            if target.exists():
-                mode = stat.S_IMODE(target.stat().st_mode)
-            else:
-                umask = os.umask(0)
-                os.umask(umask)
-                mode = 0o666 & ~umask
-            os.chmod(tmp, mode)
-        except OSError:
-            pass
-        self.target, self.tmp = target, tmp
-        return self
+        super().__init__(save, suffix)
+        self.option = option
 
     def commit(self) -> None:
-        if self.tmp is not None and self.target is not None:
-            tmp, self.tmp = self.tmp, None
-            try:
-                os.replace(tmp, self.target)
-            except OSError as exc:
-                Path(tmp).unlink(missing_ok=True)
-                raise MrslamError(f"cannot write {self.option} {self.final}: {exc.strerror or exc}") from None
-
-    def __exit__(self, *exc) -> None:
-        if self.tmp is not None:
-            Path(self.tmp).unlink(missing_ok=True)
-            self.tmp = None
+        try:
+            super().commit()
+        except OSError as exc:
+            raise MrslamError(f"cannot write {self.option} {self.final}: {exc.strerror or exc}") from None
 
 
 def _web_port(args) -> int:

@@ -819,6 +819,41 @@ def test_write_g2o_refuses_what_it_cannot_write_and_writes_nothing(tmp_path):
 
 
 
+def test_a_g2o_export_that_fails_part_way_leaves_the_earlier_file_whole(tmp_path):
+    # a user's report: export_g2o wrote in place, so a full disk (here RLIMIT_FSIZE, in a child
+    # process) left a 200-byte stub of the earlier export, and the OSError did not name the file
+    import subprocess
+    import sys
+
+    script = f"""
+import os, resource, signal
+from mrslam.runner import demo_run
+manager, _ = demo_run()
+path = {str(tmp_path / "map.g2o")!r}
+manager.export_g2o(path)
+before = open(path).read()
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (200, resource.RLIM_INFINITY))
+try:
+    manager.export_g2o(path)
+    print("no error")
+except OSError as e:
+    print(type(e).__name__, e)
+resource.setrlimit(resource.RLIMIT_FSIZE, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+print(open(path).read() == before, len(before) > 200, sorted(os.listdir(os.path.dirname(path))))
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    error, kept = out.stdout.strip().splitlines()
+    assert error.startswith("OSError [Errno 27] File too large: ") and error.endswith("map.g2o'"), error
+    assert kept == "True True ['map.g2o']"  # the earlier export, whole; no hidden file left
+    from mrslam.backend.g2o import write_g2o
+    from mrslam.keys import MapKey
+
+    with pytest.raises(FileNotFoundError, match=r"No such file or directory: '.*no/such/map\.g2o'"):
+        write_g2o(tmp_path / "no" / "such" / "map.g2o", {MapKey(1, 0): (0, 0, 0)}, [])
+
+
 # --- behaviour the mutation run found unguarded (each test kills a surviving mutant) ---
 
 _PRIOR = PoseFactor("prior", "a", None, np.zeros(3), np.eye(3) * 1e-6)

@@ -24,6 +24,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from ..checks import finite_xyt, is_integer
+from ..staging import write_replacing
 from .factors import check_covariance
 
 __all__ = ["MAX_INDEX", "MAX_ROBOT", "vertex_id", "write_g2o"]
@@ -84,7 +85,8 @@ def write_g2o(
         number, or a covariance that is not symmetric positive definite; nothing
         is written then.
     OSError
-        The file cannot be written.
+        The file cannot be written (naming it); an earlier file at ``path`` is
+        then left as it was (the text goes to a hidden file beside it first).
 
     Examples
     --------
@@ -127,8 +129,8 @@ def write_g2o(
         fix.append(str(vertex_id(key)))
     if fix:
         lines.append("FIX " + " ".join(fix))
-    with open(path, "w", encoding="ascii") as f:
-        f.write("\n".join(lines) + ("\n" if lines else ""))
+    # whole or not at all: a write that fails part-way leaves an earlier file as it was
+    write_replacing(path, "\n".join(lines) + ("\n" if lines else ""), encoding="ascii", suffix=".g2o")
     return vertices, count
 
 
