@@ -10,6 +10,7 @@ same graph, as the paper did (section V).
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import time
@@ -132,6 +133,20 @@ def _check_config(config: Any, need_sections: bool) -> None:
 _STREAM_FIELDS = ("maps_by_robot", "order", "source")
 
 
+def _cannot_take(hook: Callable[..., Any], count: int) -> str | None:
+    """Why ``hook`` cannot be called with ``count`` positional arguments, or None (also when
+    it has no signature to read, as some built-in callables have not: it is called then)."""
+    try:
+        signature = inspect.signature(hook)
+    except (TypeError, ValueError):
+        return None
+    try:
+        signature.bind(*range(count))
+    except TypeError as e:
+        return f"has the signature {signature} ({e})"
+    return None
+
+
 def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_start: Any = None) -> None:
     """Raise TypeError unless replay's ``verify``, ``on_step``, ``progress``, ``stream`` and
     ``on_start`` are usable.
@@ -143,11 +158,13 @@ def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_s
 
     if not isinstance(verify, (bool, np.bool_)):
         raise TypeError(f"replay: verify must be True or False, got {shown(verify)}")
-    hooks = (("on_step", on_step, "(StepReport, MapManager)"), ("progress", progress, "(done, total)"),
-             ("on_start", on_start, "(Stream)"))
-    for name, hook, signature in hooks:
+    hooks = (("on_step", on_step, "(StepReport, MapManager)", 2), ("progress", progress, "(done, total)", 2),
+             ("on_start", on_start, "(Stream)", 1))
+    for name, hook, signature, count in hooks:
         if hook is not None and not callable(hook):
             raise TypeError(f"replay: {name} must be None or a callable{signature}, got {shown(hook)}")
+        if hook is not None and (problem := _cannot_take(hook, count)) is not None:
+            raise TypeError(f"replay: {name} is called as {name}{signature}, but {shown(hook)} {problem}")
     if stream is not None and not isinstance(stream, Stream):
         missing = [f for f in _STREAM_FIELDS if not hasattr(stream, f)]
         if missing:
@@ -177,7 +194,8 @@ def replay(
     verify : bool
         After each submission compare the incremental basis with :func:`mrslam.mcb.depina`.
     on_step : callable(StepReport, MapManager), optional
-        Called after each submission (e.g. the rerun viewer). Its exceptions propagate.
+        Called after each submission (e.g. the rerun viewer). Its exceptions
+        propagate, with a note naming the map just submitted.
     max_steps : int, optional
         Stop after this many protocol steps (every robot's first ``max_steps``
         maps); ``summary["steps"]`` is then the number of steps run. Without
@@ -190,7 +208,7 @@ def replay(
     on_start : callable(Stream), optional
         Called once with the stream of local maps, before the first submission
         (:meth:`mrslam.viz.Viewer.on_start` takes a synthetic park's ground truth,
-        ``stream.truth``, from it). Its exceptions propagate.
+        ``stream.truth``, from it). Its exceptions propagate (with a note).
 
     Returns
     -------
@@ -234,8 +252,9 @@ def replay(
     TypeError
         ``config`` is not a configuration (e.g. the string ``"victoria_park"``,
         or ``None`` without a ``stream``); the message says which function makes one.
-        Or ``verify`` is not a bool (``"no"`` would be true), ``on_step`` or
-        ``progress`` is neither None nor callable, or ``stream`` is neither
+        Or ``verify`` is not a bool (``"no"`` would be true), ``on_step``,
+        ``progress`` or ``on_start`` is neither None nor a callable that takes
+        its arguments (two, two and one, positionally), or ``stream`` is neither
         None nor a :class:`~mrslam.protocol.Stream` (an object with its
         ``maps_by_robot``, ``order`` and ``source`` will do); the message names
         the argument and shows the value.
@@ -265,7 +284,11 @@ def replay(
         stream = load_stream(config, progress=progress, max_steps=max_steps)  # builds only what is replayed
     manager = MapManager(config, robots=stream.maps_by_robot.keys())
     if on_start is not None:
-        on_start(stream)
+        try:
+            on_start(stream)
+        except Exception as e:
+            e.add_note("raised by replay's on_start hook, before the first submission")
+            raise
     steps = []
     checks = mismatches = identical = 0
     t_submit = t_verify = 0.0
@@ -289,7 +312,11 @@ def replay(
             mismatches += not same_weight
             identical += same_cycles
         if on_step is not None:
-            on_step(report, manager)
+            try:
+                on_step(report, manager)
+            except Exception as e:
+                e.add_note(f"raised by replay's on_step hook after submitting {local_map.key} (step {step}, {len(steps)} maps submitted)")
+                raise
     c = manager.counters
     summary = {
         "source": _source(stream, config),

@@ -353,6 +353,14 @@ _STREAM = object()  # stands for the one_step_stream fixture in the parameters b
                            r"\(it has no maps_by_robot, order, source\)"),
     ({"stream": {"order": []}}, r"stream must be .*\(dict\) \(it has no maps_by_robot, order, source\)"),
     ({"on_start": 5, "stream": _STREAM}, r"on_start must be None or a callable\(Stream\), got 5 \(int\)"),
+    # a hook that cannot take its arguments failed once called, after every map was built
+    # and one submitted, as "<lambda>() takes 1 positional argument but 2 were given"
+    ({"on_step": lambda report: None, "stream": _STREAM},
+     r"on_step is called as on_step\(StepReport, MapManager\), but <function .*> \(function\) "
+     r"has the signature \(report\) \(too many positional arguments\)$"),
+    ({"on_start": lambda: None, "max_steps": 1}, r"on_start is called as on_start\(Stream\), but .* has the signature \(\) "),
+    ({"progress": lambda done: None, "max_steps": 1}, r"progress is called as progress\(done, total\), but .*\(done\)"),
+    ({"on_step": lambda r, m, *, viewer: None, "stream": _STREAM}, r"on_step is called .*missing a required argument: 'viewer'"),
 ])
 def test_replay_checks_its_arguments_before_any_work(kwargs, message, one_step_stream, monkeypatch):
     # regression: verify="no" ran the verification; on_step=5 / progress=5 raised a bare
@@ -371,6 +379,26 @@ def test_replay_checks_its_arguments_before_any_work(kwargs, message, one_step_s
     with pytest.raises(TypeError, match=r"^replay: " + message):
         mrslam.replay(mrslam.default_config("synthetic"), **kwargs)
     assert calls == []
+
+
+def test_an_error_in_a_hook_says_which_hook_and_where(one_step_stream):
+    config = mrslam.default_config("synthetic")
+
+    def on_step(report, manager):
+        if len(manager.maps) == 3:
+            raise ValueError("viewer went away")
+
+    with pytest.raises(ValueError, match="^viewer went away") as caught:
+        mrslam.replay(config, on_step=on_step, stream=one_step_stream)
+    assert caught.value.__notes__ == ["raised by replay's on_step hook after submitting r3:0 (step 0, 3 maps submitted)"]
+    with pytest.raises(KeyError) as caught:
+        mrslam.replay(config, on_start=lambda stream: stream.truth["nowhere"], stream=one_step_stream)
+    assert caught.value.__notes__ == ["raised by replay's on_start hook, before the first submission"]
+    # hooks of any shape that takes the arguments: defaults, *args, bound methods, builtins
+    calls: list = []
+    mrslam.replay(config, on_step=lambda *a: calls.append(a), on_start=calls.append, stream=one_step_stream)
+    mrslam.replay(config, on_step=lambda r, m, extra=1: None, stream=one_step_stream)
+    assert len(calls) == 1 + len(one_step_stream.order)
 
 
 def test_replay_takes_numpy_bools_hooks_and_a_stream_like_object(one_step_stream):
