@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 import numbers
+import pickle
 import re
 from typing import TypeGuard
 
 import numpy as np
 
 __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt",
-           "apart"]
+           "apart", "NeedsPickleProtocol2"]
 
 
 def is_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -198,3 +199,35 @@ def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
         raise ValueError(f"{what} must be three finite numbers (x, y, theta), got {value!r}")
     return float(a[0]), float(a[1]), float(a[2])
 
+
+
+class NeedsPickleProtocol2:
+    """Mixin: pickle protocols 0 and 1 are refused with a clear error.
+
+    gtsam's ``Pose2`` has no reduction for them: pickling an object that holds
+    one with protocol 0 or 1 aborts the whole process (pybind11's "instance
+    allocation failed"). Protocols 2 to 5 (``pickle``'s default is 4 or 5),
+    ``copy`` and ``deepcopy`` are not affected.
+
+    Examples
+    --------
+    >>> import pickle
+    >>> from mrslam.runner import demo_run
+    >>> manager, _ = demo_run()
+    >>> pickle.dumps(manager, protocol=1)
+    Traceback (most recent call last):
+    ...
+    _pickle.PicklingError: MapManager needs pickle protocol 2 or higher, got 1: ...
+    >>> len(pickle.dumps(manager)) > 0
+    True
+    """
+
+    __slots__ = ()
+
+    def __reduce_ex__(self, protocol):  # type: ignore[no-untyped-def]
+        if protocol < 2:
+            raise pickle.PicklingError(
+                f"{type(self).__name__} needs pickle protocol 2 or higher, got {protocol}: the gtsam Pose2 values"
+                " it holds cannot be pickled with protocols 0 and 1 (gtsam would abort the process)"
+            )
+        return super().__reduce_ex__(protocol)

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .checks import is_integer, is_positive_real, shown
+from .checks import NeedsPickleProtocol2, is_integer, is_positive_real, shown
 from .errors import DataError, first_paragraph
 from .keys import MapKey
 
@@ -36,7 +36,7 @@ REFERENCE_PRIOR_SIGMA = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
-class LocalMap:
+class LocalMap(NeedsPickleProtocol2):
     """One local map, in its own reference frame.
 
     Attributes

@@ -58,7 +58,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles_within, region_nodes, select_region
 from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import apart, is_finite_real, is_integer, robot_numbers
+from .checks import NeedsPickleProtocol2, apart, is_finite_real, is_integer, robot_numbers
 from .config import (
     ROOT_PRIOR_SIGMA_RANGE,
     Config,
@@ -286,7 +286,7 @@ def _mahalanobis(innovation: np.ndarray, covariance: np.ndarray) -> float:
     return float(innovation @ np.linalg.solve(covariance, innovation))
 
 
-class MapManager:
+class MapManager(NeedsPickleProtocol2):
     """The central manager of section IV: fuses local maps and graphs, keeps the MCB and the GTSAM map.
 
     Parameters

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Hashable, Iterable, Literal, Mapping
 
 import numpy as np
 
+from .checks import NeedsPickleProtocol2
+
 if TYPE_CHECKING:  # for annotations only: reports must not import the manager (and gtsam)
     from .manager import MapManager
 
@@ -274,7 +276,7 @@ class StepReport:
 
 
 @dataclass(frozen=True, eq=False)
-class GlobalMap:
+class GlobalMap(NeedsPickleProtocol2):
     """The current global map.
 
     Attributes
@@ -316,7 +318,7 @@ class GlobalMap:
 
 
 @dataclass(frozen=True, eq=False)
-class RegionalMap:
+class RegionalMap(NeedsPickleProtocol2):
     """A regional map: part of the world solved from the basis cycles local to it.
 
     Attributes

@@ -1194,6 +1194,57 @@ def test_a_manager_pickles_and_goes_on_as_the_original(vp_stream):
     assert worst < 1e-5, worst  # iSAM2's Bayes tree was built afresh: the last digits may differ
 
 
+_OLD_PROTOCOLS = """
+import pickle
+from mrslam.runner import demo_run
+
+manager, steps = demo_run()
+objects = {
+    "MapManager": manager, "LocalMap": next(iter(manager.maps.values())), "GlobalMap": manager.global_map(),
+    "RegionalMap": manager.regional_map("r1:1", hops=1), "IncrementalSolver": next(iter(manager._solvers.values())),
+}
+for name, obj in objects.items():
+    for protocol in (0, 1):
+        try:
+            pickle.dumps(obj, protocol=protocol)
+            print(name, protocol, "pickled")
+        except Exception as e:
+            print(name, protocol, type(e).__name__, e)
+    print(name, 2, type(pickle.loads(pickle.dumps(obj, protocol=2))).__name__)
+"""
+
+
+def test_pickle_protocols_0_and_1_are_refused_where_gtsam_would_abort_the_process():
+    # a user's report: pickle.dumps(local_map, protocol=1) killed the interpreter (gtsam's Pose2
+    # has no reduction for them: "instance allocation failed"), a manager gave an unhelpful
+    # "a class that defines __slots__ without defining __getstate__" (the basis's exact sum).
+    # In a child process: without the fix the first LocalMap would abort the test run.
+    import pickle
+    import subprocess
+    import sys
+
+    from mrslam.runner import demo_run
+
+    out = subprocess.run([sys.executable, "-c", _OLD_PROTOCOLS], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    names = ("MapManager", "LocalMap", "GlobalMap", "RegionalMap", "IncrementalSolver")
+    assert len(lines) == 3 * len(names), lines
+    for name in names:
+        for protocol in (0, 1):
+            (line,) = [ln for ln in lines if ln.startswith(f"{name} {protocol} ")]
+            assert line.startswith(f"{name} {protocol} PicklingError {name} needs pickle protocol 2 or higher, got "
+                                   f"{protocol}: the gtsam Pose2 values"), line
+        assert f"{name} 2 {name}" in lines  # protocol 2 and up as before
+    # the basis is pure Python: every protocol works, and gives the same basis back
+    manager, steps = demo_run()
+    for protocol in (0, 1):
+        back = pickle.loads(pickle.dumps(manager.basis, protocol=protocol))
+        back.check(minimum=True)
+        assert back.weight() == manager.basis.weight() and back.cycles() == manager.basis.cycles()
+    assert pickle.loads(pickle.dumps(steps[-1], protocol=0)) == steps[-1]  # no Pose2 in a step report
+
+
 def test_a_solver_pickles_with_its_settings_and_an_unusable_one_refuses():
     import pickle
 

@@ -20,7 +20,7 @@ from typing import Any, Callable, Container, Hashable, Iterable, Mapping, NamedT
 import gtsam
 import numpy as np
 
-from ..checks import is_integer, shown
+from ..checks import NeedsPickleProtocol2, is_integer, shown
 from ..config import _SETTING_RULES, FACTORIZATIONS, factorization_problem
 from ..errors import first_paragraph
 from .factors import PoseFactor, _symmetric_part
@@ -181,7 +181,7 @@ def _unanchored(
     return None
 
 
-class IncrementalSolver:
+class IncrementalSolver(NeedsPickleProtocol2):
     """An iSAM2 pose graph over hashable keys, with factors under caller-chosen ids.
 
     Every part of the graph is anchored by a prior (:meth:`update` refuses a

@@ -128,6 +128,12 @@ class _ExactSum:
     def value(self) -> float:
         return math.fsum(self.partials)
 
+    def __getstate__(self) -> list[float]:  # pickle protocols 0 and 1 need it with __slots__
+        return self.partials
+
+    def __setstate__(self, partials: list[float]) -> None:
+        self.partials = list(partials)
+
     def copy(self) -> "_ExactSum":
         new = _ExactSum()
         new.partials = list(self.partials)
