@@ -58,7 +58,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles_within, region_nodes, select_region
 from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import NeedsPickleProtocol2, apart, is_finite_real, is_integer, robot_numbers
+from .checks import NeedsPickleProtocol2, apart, is_finite_real, is_integer, robot_numbers, shown
 from .config import (
     ROOT_PRIOR_SIGMA_RANGE,
     Config,
@@ -313,7 +313,8 @@ class MapManager(NeedsPickleProtocol2):
         A setting out of its range, or, in a config built in Python, a section
         or key that a Config does not have (a misspelled name would be ignored).
     ValueError
-        A bad ``alignment_inflation`` or robot number.
+        A bad ``alignment_inflation`` or robot number, or robots (given, or from the
+        config) that admit no robot at all: every map would be refused.
 
     Attributes
     ----------
@@ -382,6 +383,9 @@ class MapManager(NeedsPickleProtocol2):
             )
         self.alignment_inflation = alignment_inflation
         self.robots = robot_numbers(robots, "MapManager") if robots is not None else _robots_from_config(config)
+        if self.robots is not None and not self.robots:  # every submit would be refused as an unknown robot
+            given = f"robots={shown(robots)}" if robots is not None else "the config's [protocol] (robots, maps_per_robot)"
+            raise ValueError(f"MapManager: {given} admits no robot; give robot numbers >= 1 (or None: any robot)")
 
         self._basis = CycleBasis()
         self._maps: dict[MapKey, LocalMap] = {}

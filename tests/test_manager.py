@@ -905,11 +905,20 @@ def test_numpy_settings_are_numbers():
     ([1, True], TypeError, "got True (bool)"),
     ([0, 1], ValueError, "got 0"),
     (5, TypeError, "robots must be an iterable of robot numbers (ints >= 1), got 5 (int)"),  # was "'int' object is not iterable"
+    # was accepted, and every submit then refused as "unknown robot 1 (known: [])"
+    ([], ValueError, "MapManager: robots=[] (list) admits no robot; give robot numbers >= 1 (or None: any robot)"),
 ])
 def test_robots_are_checked(robots, error, needle):
     with pytest.raises(error, match=re.escape(needle)):
         MapManager(SimpleNamespace(), robots=robots)
     assert MapManager(SimpleNamespace(), robots=[np.int64(2), 1]).robots == {1, 2}
+
+
+@pytest.mark.parametrize("protocol", [SimpleNamespace(robots=0), SimpleNamespace(robots=-3)])
+def test_a_config_that_admits_no_robot_is_refused(protocol):
+    with pytest.raises(ValueError, match=r"^MapManager: the config's \[protocol\] \(robots, maps_per_robot\) admits no robot"):
+        MapManager(SimpleNamespace(protocol=protocol))
+    assert MapManager(SimpleNamespace(protocol=SimpleNamespace())).robots is None  # says nothing: any robot
 
 
 @pytest.mark.parametrize("value", ["foo", float("inf"), float("nan"), 0.5, True, None])
