@@ -720,6 +720,14 @@ def test_regional_map_without_the_cache_leaves_it_exactly_as_it_was(vp_stream):
         mgr.regional_map(a, hops=1, cache="no")
 
 
+def test_a_chi2_of_an_indefinite_covariance_is_not_a_number_that_passes():
+    # np.linalg.solve took diag(1, 1, -1): a chi2 of -4 would pass every threshold
+    nu = np.array([0.0, 0.0, 2.0])
+    assert manager_module._mahalanobis(nu, np.diag([1.0, 1.0, 4.0])) == 1.0
+    with pytest.raises(np.linalg.LinAlgError):
+        manager_module._mahalanobis(nu, np.diag([1.0, 1.0, -1.0]))  # its callers make it None: not testable
+
+
 def _tight_manager(factorization: str) -> MapManager:
     """The synthetic park's first 6 steps with every to_next covariance at MIN_VARIANCE (1e-12):
     all accepted, and r3:4's region then meets "Indeterminate linear system" in its
