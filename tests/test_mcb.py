@@ -162,6 +162,37 @@ def test_regression_weight_increase_theta_graph():
     assert frozenset({"p", "y", "q", "z"}) in {frozenset(c.nodes) for c in ours.cycles()}
 
 
+@pytest.mark.parametrize("across_graphs", [False, True])
+def test_regression_weight_increases_below_the_tolerance_add_up(across_graphs):
+    """A review's case (helper-64): each fusion raises the edge x-B by 0.9e-12 of the cycles
+    through it, below REL_TOL, so none of them alone called for the global search, and the
+    cycle A-y-B-z, which avoids the fused node x, was never looked at again: 3,000 fusions
+    later the basis weighed 4.0000000108 against networkx's 4.0000000054 and
+    check(minimum=True) failed. The reference for "C_k got heavier" is now kept across
+    operations (CycleBasis._floor), so the increases cannot add up past REL_TOL."""
+    b = CycleBasis()
+    b.add_node("A")
+    b.add_node("x", parent="A", weight=0.5)
+    b.add_node("B", parent="x", weight=0.5)  # P1 = A-x-B = 1
+    b.add_node("y", parent="A", weight=0.5)
+    b.add_edge("y", "B", 0.5)  # P2 = A-y-B = 1
+    b.add_node("z", parent="A", weight=0.5)
+    b.add_edge("z", "B", 0.5)  # P3 = A-z-B = 1: the basis is {P1+P2, P1+P3}
+    w = 0.5
+    worst = 0.0
+    for i in range(300):
+        if across_graphs:
+            b.add_node(("r", i))  # a one-map graph, fused into x
+        else:
+            b.add_node(("leaf", i), parent="x", weight=1.0)
+        w += 1.8e-12
+        b.fuse("x", ("r", i) if across_graphs else ("leaf", i), weights={"B": w})
+        worst = max(worst, b.weight() / nx_mcb_weight(b.graph()) - 1.0)
+    assert worst < 2e-12, worst  # before: 1.35e-10 after these 300 (and growing linearly)
+    assert frozenset({"A", "y", "B", "z"}) in {frozenset(c.nodes) for c in b.cycles()}
+    b.check(minimum=True)
+
+
 def test_regression_branch_chord_pair_keeps_heavier_branch():
     """Branch-chord elimination keeps the branch; a heavier named weight must be
     able to push the basis onto a cycle that avoids the fused node."""

@@ -275,10 +275,24 @@ class CycleBasis:
         self._s_changed: set[int] = set()
         # lb[c]: every odd cycle of S_c that avoids the operation's center weighs at least lb[c]
         self._lb: dict[int, float] = {}
+        # floor[c], kept across operations: every odd cycle of S_c weighs at least about floor[c]
+        # (set to C_c's weight when C_c is created, replaced or certified by a global search;
+        # lowered, never raised, by the local searches). C_c heavier than it by more than REL_TOL
+        # gets the global search: against the weight at the start of each operation instead,
+        # increases below REL_TOL added up, fusion after fusion, to a basis that was not minimum
+        # (tests/test_mcb.py::test_regression_weight_increases_below_the_tolerance_add_up)
+        self._floor: dict[int, float] = {}
         self._ball: dict | None = None  # the last CycleSet Dijkstra, reused by the searches
         self._dirty: set[int] = set()
         self._touched: set[int] = set()  # witnesses toggled by this operation
         self._sparse_len: dict[int, int] = {}  # witness size after its last dual-path search
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickle; a basis pickled before ``_floor`` existed takes each cycle's weight as its floor
+        (what the certificate it was pickled with says, up to REL_TOL)."""
+        self.__dict__.update(state)
+        if "_floor" not in state:
+            self._floor = dict(self._cw)
 
     def __copy__(self) -> "CycleBasis":
         """``copy.copy`` is :meth:`copy` (a shallow copy would share the tables, then corrupt them)."""
@@ -757,6 +771,10 @@ class CycleBasis:
         self._touched = set()
 
     def _end(self) -> None:
+        floor, cw = self._floor, self._cw
+        for c in self._dirty | self._lb.keys() | self._old_w.keys():
+            if c in cw:  # what this operation certified, never more than C_c's weight
+                floor[c] = min(self._lower_bound(c), cw[c])
         for c in self._dirty:
             if c in self._C:
                 self._cobj[c] = cycle_from_edges(self._edges_of(c), self._ends, self._w)
@@ -888,7 +906,8 @@ class CycleBasis:
     def _lower_bound(self, c: int) -> float:
         if c in self._lb:
             return self._lb[c]
-        return self._old_w.get(c, self._cw[c])
+        floor = self._floor.get(c)
+        return self._old_w.get(c, self._cw[c]) if floor is None else floor
 
     def _merge_S(self, targets: Iterable[int], k: int) -> None:
         """``S_j += S_k`` for every j in ``targets``: odd cycles of a sum are odd
@@ -924,6 +943,7 @@ class CycleBasis:
         self._s_changed.discard(c)
         self._old_w.pop(c, None)
         self._lb.pop(c, None)
+        self._floor.pop(c, None)
         self._sparse_len.pop(c, None)
         self._dirty.discard(c)
         self._cobj.pop(c, None)
@@ -1431,8 +1451,11 @@ class CycleBasis:
                 res = self._ball_search(k, self._cw[k])
             else:
                 res = min_odd_cycle(self._adj, self._w, self._ends, sources, sk, self._cw[k], self.stats)
-            if res is None:
-                self._lb[k] = self._cw[k]  # certified: a lightest odd cycle of S_k
+            if res is None:  # certified: a lightest odd cycle of S_k (up to REL_TOL)
+                # a global search bounds every odd cycle by C_k's weight; a local one only those
+                # through the center: the others keep their bound, which C_k's may exceed by
+                # up to REL_TOL (taking C_k's weight there is how the bound crept up)
+                self._lb[k] = self._cw[k] if sources != [center] else min(self._lower_bound(k), self._cw[k])
                 continue
             w, es = res
             # lb is about the odd cycles of S_k that avoid the center: the search only
