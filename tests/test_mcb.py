@@ -193,6 +193,26 @@ def test_regression_weight_increases_below_the_tolerance_add_up(across_graphs):
     b.check(minimum=True)
 
 
+def test_a_basis_pickled_before_the_floor_existed_takes_its_cycle_weights():
+    import pickle
+
+    b = CycleBasis()
+    b.add_node("A")
+    b.add_node("B", parent="A", weight=1.0)
+    b.add_node("C", parent="B", weight=1.0)
+    b.add_edge("C", "A", 1.5)
+    back = pickle.loads(pickle.dumps(b))
+    assert back._floor == b._floor == b._cw
+    state = dict(b.__dict__)
+    del state["_floor"]  # as a pickle from before it
+    old = CycleBasis.__new__(CycleBasis)
+    old.__setstate__(state)
+    assert old._floor == old._cw and old._floor is not old._cw
+    old.add_node("D", parent="C", weight=1.0)
+    old.add_edge("D", "A", 1.0)
+    assert_minimum_basis(old, oracle="networkx")
+
+
 def test_regression_branch_chord_pair_keeps_heavier_branch():
     """Branch-chord elimination keeps the branch; a heavier named weight must be
     able to push the basis onto a cycle that avoids the fused node."""
