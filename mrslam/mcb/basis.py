@@ -666,7 +666,8 @@ class CycleBasis:
         ``<S_j, C_k> = 0`` for ``k != j`` and ``<S_j, C_j> = 1`` (so in particular
         the paper's ``k < j`` conditions); the chord-coordinate matrices of
         :meth:`matrices` satisfy ``S.T C = I`` (up to 400 cycles: it builds them
-        densely); the indexes agree with the vectors. With ``minimum=True`` also
+        densely); the indexes agree with the vectors; every cycle has a floor no
+        higher than its weight. With ``minimum=True`` also
         that the total weight of each graph's basis is that of :func:`~mrslam.mcb.depina`
         on the same graph (a batch computation: the test of minimality).
         A basis an update left part-way fails at once.
@@ -717,6 +718,8 @@ class CycleBasis:
             for e in self._S[c]:
                 _require(e in self._ends, "witness uses a removed edge")
                 _require((self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale")
+        _require(self._floor.keys() == self._C.keys(), "a cycle without its floor (or a floor without its cycle)")
+        _require(all(self._floor[c] <= self._cw[c] for c in cids), "a cycle's floor above its weight")
         smask = {j: mask_of(self._S[j]) for j in cids}
         for j in cids:
             for k in cids:
