@@ -415,7 +415,13 @@ class MapManager(NeedsPickleProtocol2):
     # ------------------------------------------------------------------ reads
     @property
     def basis(self) -> CycleBasis:
-        """The incremental minimum cycle basis (:class:`mrslam.mcb.CycleBasis`)."""
+        """The incremental minimum cycle basis (:class:`mrslam.mcb.CycleBasis`), live.
+
+        Read it (``cycles()``, ``weight()``, ``graph()``, ``stats``); do not change it:
+        an ``add_node``, ``add_edge`` or ``fuse`` here puts it out of step with the
+        manager's maps and factors (a later ``submit`` of that map is then refused).
+        Take ``basis.copy()`` for what-if updates.
+        """
         return self._basis
 
     @property
