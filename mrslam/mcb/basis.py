@@ -58,7 +58,12 @@ fused node is inverted (IV). Three things differ:
    an odd loop no heavier than the lightest odd cycle through ``n_f``. Changed functional or heavier cycle -> a search
    from the witness's own edges, bounded by ``length(C_i)`` (local to the
    witness, not to ``n_f``); a lower bound per witness on its odd cycles that
-   avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. A
+   avoid ``n_f`` (``min`` over merged witnesses) tells the two cases apart. That
+   bound starts from a floor kept per cycle across operations (its weight when it
+   was created, replaced or certified by a global search; local searches only
+   lower it): compared with the weight at the start of each operation instead,
+   increases below ``REL_TOL`` added up, fusion after fusion, to a basis that was
+   not minimum (``test_regression_weight_increases_below_the_tolerance_add_up``). A
    replacement ``C_i := C'`` updates every ``S_j`` with ``<C', S_j> = 1`` and
    queues it. Every replacement lowers the total weight, so the loop ends, and
    it ends with the certificate true for every cycle: the basis is minimum.
