@@ -200,7 +200,6 @@ def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
     return float(a[0]), float(a[1]), float(a[2])
 
 
-
 class NeedsPickleProtocol2:
     """Mixin: pickle protocols 0 and 1 are refused with a clear error.
 

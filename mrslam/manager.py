@@ -1075,7 +1075,8 @@ class MapManager(NeedsPickleProtocol2):
             chi2 = self._chi2_same_graph(a, b, z, cov)
             if chi2 is None or not chi2 <= self.threshold:
                 self.counters["fusions_rejected"] += 1
-                why = "test failed (singular or indefinite covariance)" if chi2 is None else "inconsistent with the current estimate"
+                why = ("test failed (singular or indefinite covariance)" if chi2 is None
+                       else "inconsistent with the current estimate")
                 return FusionCandidate(a, b, kind, shared, ratio, chi2, self.threshold, "rejected", why)
             overlap = self.node_overlap(a, b)
             if overlap >= self.fuse_overlap:

@@ -315,7 +315,10 @@ def replay(
             try:
                 on_step(report, manager)
             except Exception as e:
-                e.add_note(f"raised by replay's on_step hook after submitting {local_map.key} (step {step}, {len(steps)} maps submitted)")
+                e.add_note(
+                    f"raised by replay's on_step hook after submitting {local_map.key}"
+                    f" (step {step}, {len(steps)} maps submitted)"
+                )
                 raise
     c = manager.counters
     summary = {

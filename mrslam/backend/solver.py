@@ -355,21 +355,15 @@ class IncrementalSolver(NeedsPickleProtocol2):
             raise RuntimeError(
                 f"IncrementalSolver.{what}: iSAM2 failed with {self.factorization}: {first_paragraph(first).rstrip('.')}"
             ) from first
-        qr = IncrementalSolver(*self._settings._replace(factorization="qr"))
-        start = {k: self._estimate[k] for k in sorted(self._index, key=self._index.__getitem__)}
         try:
-            qr.update(dict(self._factors), start, iterate=False)
+            qr = self._with_qr(self._index, dict(self._factors), {}, iterate=False)
             value = read(qr)
-        except BaseException as again:
-            if not isinstance(again, Exception):
-                raise
-            cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
+        except Exception as again:
             raise RuntimeError(
                 f"IncrementalSolver.{what}: iSAM2 failed with Cholesky, then with QR after a rebuild:"
-                f" {first_paragraph(cause).rstrip('.')} (the solver is unchanged)"
+                f" {first_paragraph(_gtsam_cause(again)).rstrip('.')} (the solver is unchanged)"
             ) from first
-        self._isam, self._index, self._slot, self._isam_updates = qr._isam, qr._index, qr._slot, qr._isam_updates
-        self._factors, self._estimate, self._qr = qr._factors, qr._estimate, True
+        self._adopt(qr)
         return value
 
     def relative(self, a: Hashable, b: Hashable) -> tuple[gtsam.Pose2, np.ndarray]:
@@ -591,16 +585,31 @@ class IncrementalSolver(NeedsPickleProtocol2):
         """
         if type(e) is not RuntimeError or self._qr or self._settings.factorization != "auto":
             self._failed(e, index)
+        try:
+            qr = self._with_qr(index, factors, initial, iterate)
+        except BaseException as again:
+            self._failed(_gtsam_cause(again), index, "with Cholesky, then with QR after a rebuild")
+        self._adopt(qr)
+
+    def _with_qr(
+        self,
+        index: Mapping[Hashable, int],
+        factors: Mapping[int, PoseFactor],
+        initial: Mapping[Any, gtsam.Pose2],
+        iterate: bool,
+    ) -> "IncrementalSolver":
+        """A new QR solver holding ``factors``, linearized at this solver's estimate and ``initial``
+        (this solver is not changed: :meth:`_adopt` takes the new one's state)."""
         qr = IncrementalSolver(*self._settings._replace(factorization="qr"))
         # given in index order, the keys get the same numbers in the rebuilt solver,
         # so a "variable n" in QR's failure names the same key as in ``index``
         start = {**self._estimate, **initial}
         start = {k: start[k] for k in sorted(index, key=index.__getitem__)}
-        try:
-            qr.update(factors, start, iterate=iterate)
-        except BaseException as again:  # qr's own _failed wrapped gtsam's error: report that one
-            cause = again.__cause__ if type(again) is RuntimeError and again.__cause__ is not None else again
-            self._failed(cause, index, "with Cholesky, then with QR after a rebuild")
+        qr.update(factors, start, iterate=iterate)
+        return qr
+
+    def _adopt(self, qr: "IncrementalSolver") -> None:
+        """Take the state of ``qr`` (from :meth:`_with_qr`): this solver factors with QR from now on."""
         self._isam, self._index, self._slot, self._isam_updates = qr._isam, qr._index, qr._slot, qr._isam_updates
         self._factors, self._estimate, self._qr = qr._factors, qr._estimate, True
 
@@ -628,6 +637,11 @@ class IncrementalSolver(NeedsPickleProtocol2):
     def _refresh(self) -> None:
         est = self._isam.calculateEstimate()
         self._estimate = {k: est.atPose2(i) for k, i in self._index.items()}
+
+
+def _gtsam_cause(e: BaseException) -> BaseException:
+    """gtsam's own error behind ``e``: a QR solver's failed update wraps it in its RuntimeError."""
+    return e.__cause__ if type(e) is RuntimeError and e.__cause__ is not None else e
 
 
 def _rebuilt_solver(

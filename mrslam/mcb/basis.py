@@ -1432,6 +1432,7 @@ class CycleBasis:
         if new_cycles and self._C:
             local |= self._cycleset(center) - full
         while full or local:
+            searched_all = bool(full)  # a search from the witness's own edges: every odd cycle
             if full:
                 k = min(full)
                 full.discard(k)
@@ -1463,7 +1464,7 @@ class CycleBasis:
                 # a global search bounds every odd cycle by C_k's weight; a local one only those
                 # through the center: the others keep their bound, which C_k's may exceed by
                 # up to REL_TOL (taking C_k's weight there is how the bound crept up)
-                self._lb[k] = self._cw[k] if sources != [center] else min(self._lower_bound(k), self._cw[k])
+                self._lb[k] = self._cw[k] if searched_all else min(self._lower_bound(k), self._cw[k])
                 continue
             w, es = res
             # lb is about the odd cycles of S_k that avoid the center: the search only
