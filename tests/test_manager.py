@@ -747,7 +747,8 @@ def test_regional_covariances_fall_back_to_qr_as_updates_do():
     assert set(region.covariances) == set(region.poses)
     assert all(np.all(np.isfinite(c)) for c in region.covariances.values())
     (entry,) = mgr._regions.values()
-    assert entry.solver.factorization == "qr"  # auto switched, as a failed update makes it
+    # auto switched, as a failed update makes it (if Cholesky no longer fails here, find another case)
+    assert entry.solver.factorization == "qr", "the region's marginals no longer fail with Cholesky"
     assert mgr.regional_map("r3:4").incremental  # cached once it worked
     fresh = mgr.regional_map("r3:4", cache=False)
     assert max(abs(fresh.poses[k].x() - region.poses[k].x()) for k in region.poses) < 1e-6
