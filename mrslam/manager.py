@@ -1105,15 +1105,10 @@ class MapManager(NeedsPickleProtocol2):
             )
         overlap = self.node_overlap(a, b)
         _, actions = self._fuse_graphs(group, worst, st)
-        action = actions[id(pair)]
+        reason, action = "graph fusion", actions[id(pair)]
         if action == "redundant":  # it completed the group, whose other pairs then fused its two maps
-            return FusionCandidate(
-                a, b, kind, shared, ratio, worst, self.threshold, "accepted",
-                "graph fusion (the group's other pairs fused its two maps: no factor of its own)", "fusion", overlap,
-            )
-        return FusionCandidate(
-            a, b, kind, shared, ratio, worst, self.threshold, "accepted", "graph fusion", action, overlap
-        )
+            reason, action = "graph fusion (the group's other pairs fused its two maps: no factor of its own)", "fusion"
+        return FusionCandidate(a, b, kind, shared, ratio, worst, self.threshold, "accepted", reason, action, overlap)
 
     def _chi2_same_graph(self, a, b, z, cov) -> float | None:
         solver = self._solvers[self._graph_of[a]]
@@ -1309,7 +1304,7 @@ class MapManager(NeedsPickleProtocol2):
                     s.discard(fid)
             new = {}  # factor id -> (factor, its pair), for the pairs that are not redundant
             for p, q, kind in plan:
-                if kind == "fusion" or kind == "loop":
+                if kind != "redundant":
                     new[self._new_fid()] = (PoseFactor(kind, q.a, q.b, q.measured, q.covariance), p, q)
             factors = {fid: f for fid, (f, _, _) in new.items()}
             sk.update({**moved, **factors}, values, iterate=True)
@@ -1487,18 +1482,17 @@ class MapManager(NeedsPickleProtocol2):
                 solver.update({i: self._factors[i] for i in add}, values, remove, iterate=True)
                 entry.factor_ids = set(fids)
         t_solve = time.perf_counter() - t_solve
-        # re-anchor at the centre's current global estimate
-        est = solver.estimates()
         try:  # (under "auto" a Cholesky failure rebuilds the region's solver with QR)
-            covs = {k: solver.marginal_covariance(k) for k in est} if covariances else {}
+            covs = {k: solver.marginal_covariance(k) for k in solver.keys()} if covariances else {}
         except RuntimeError as e:  # the entry is not cached again: a region whose solve raises is dropped
             raise RuntimeError(f"regional_map({ckey}): the region's covariances failed: {e}") from e
         if cache:  # once everything asked for is computed
             self._regions[cache_key] = entry
             while len(self._regions) > REGION_CACHE_SIZE:
                 self._regions.popitem(last=False)
-        if covs:  # a rebuild with QR may have moved the estimate by one step: re-read it
-            est = solver.estimates()
+        # re-anchor at the centre's current global estimate (read after the covariances: a
+        # rebuild with QR moves the estimate by one step)
+        est = solver.estimates()
         out_corr = gsolver.estimate(node).compose(solver.estimate(node).inverse())
         poses = {k: out_corr.compose(p) for k, p in est.items()}
         landmarks, _ = self._landmarks(est, poses, lambda k: root)
