@@ -193,7 +193,7 @@ def test_regression_weight_increases_below_the_tolerance_add_up(across_graphs):
     b.check(minimum=True)
 
 
-def test_a_basis_pickled_before_the_floor_existed_takes_its_cycle_weights():
+def test_a_basis_pickled_before_the_floor_and_gap_cache_existed_loads():
     import pickle
 
     b = CycleBasis()
@@ -204,10 +204,11 @@ def test_a_basis_pickled_before_the_floor_existed_takes_its_cycle_weights():
     back = pickle.loads(pickle.dumps(b))
     assert back._floor == b._floor == b._cw
     state = dict(b.__dict__)
-    del state["_floor"]  # as a pickle from before it
+    del state["_floor"], state["_gaps"]  # as a pickle from before them
     old = CycleBasis.__new__(CycleBasis)
     old.__setstate__(state)
     assert old._floor == old._cw and old._floor is not old._cw
+    assert old._gaps == {}  # the private-gap cache starts empty
     old.add_node("D", parent="C", weight=1.0)
     old.add_edge("D", "A", 1.0)
     assert_minimum_basis(old, oracle="networkx")
@@ -408,6 +409,77 @@ def test_locality_work_does_not_grow_with_the_graph():
         work[length] = sum(w)
     assert work[1000] <= 1.3 * work[100], work
     assert work[1000] < 0.05 * 3000 * 6, work
+
+
+def ring_with_tail(ring: int, tail: int) -> CycleBasis:
+    """A ring of ``ring`` unit edges (one cycle, every edge private) with a path of
+    ``tail`` unit edges hanging off node ("r", 0)."""
+    b = CycleBasis()
+    chain(b, [("r", i) for i in range(ring)], [1.0] * (ring - 1))
+    b.add_edge(("r", ring - 1), ("r", 0), 1.0)
+    chain(b, [("r", 0)] + [("t", i) for i in range(tail)], [1.0] * tail, root=False)
+    return b
+
+
+def test_private_edges_keep_the_filter_from_searching_a_far_heavy_cycle():
+    """A loop closure near a heavy cycle whose edges are all private cannot replace it
+    (whatever replaces it contains all of it), so the CycleSet ball stays small:
+    without the private-edge certificate it had to reach half the ring's length."""
+    b = ring_with_tail(200, 12)
+    b.add_edge(("t", 4), ("t", 9), 1.5)
+    # 203 without it: the ball reached 100 m (half the ring) around the tail
+    assert b.stats["filter_settled"] < 20, b.stats
+    assert_minimum_basis(b)
+    b.fuse(("t", 6), ("t", 9))
+    assert b.stats["filter_settled"] < 20, b.stats
+    assert_minimum_basis(b)
+
+
+@pytest.mark.parametrize("across", [40, 100, 160])
+def test_private_edges_do_not_hide_a_shortcut_across_the_cycle(across):
+    """The certificate must not clear a cycle that the new chord shortcuts: a chord
+    across the ring (its end on the ring, the other side 40-160 edges along it) splits it."""
+    b = ring_with_tail(200, 12)
+    b.add_edge(("r", 0), ("r", across), 2.0)
+    assert sorted(c.weight for c in b.cycles()) == [2.0 + min(across, 200 - across), 2.0 + max(across, 200 - across)]
+    assert_minimum_basis(b)
+    b = ring_with_tail(200, 12)
+    b.add_edge(("t", 3), ("r", across), 2.0)  # from the tail: the center is off the ring
+    assert_minimum_basis(b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(min_value=0, max_value=2**31 - 1))
+def test_property_rings_with_private_edges_stay_minimum(seed):
+    """Graphs made of long rings (cycles with many private edges, the private-edge
+    certificate's case) joined by paths, then loop closures and fusions anywhere, near
+    and far from the rings, with random weights: minimum after every operation."""
+    rng = random.Random(seed)
+    b = CycleBasis()
+    nodes: list = []
+    for r in range(rng.randint(1, 3)):
+        ring = [(r, i) for i in range(rng.randint(5, 30))]
+        if nodes:
+            b.add_node(ring[0], parent=rng.choice(nodes), weight=rng.uniform(0.5, 3.0))
+        else:
+            b.add_node(ring[0])
+        for a, c in zip(ring, ring[1:]):
+            b.add_node(c, parent=a, weight=rng.uniform(0.5, 2.0))
+        b.add_edge(ring[-1], ring[0], rng.uniform(0.5, 2.0))
+        nodes += ring
+    for _ in range(12):
+        if len(b) < 4:
+            break
+        u, v = rng.sample(b.nodes(), 2)
+        G = b.graph()
+        if rng.random() < 0.6:
+            if not G.has_edge(u, v):
+                b.add_edge(u, v, rng.choice([rng.uniform(0.2, 4.0), 1.0]))
+        else:
+            after = (set(G[u]) | set(G[v])) - {u, v}
+            named = {x: rng.uniform(0.2, 4.0) for x in after if rng.random() < 0.3}
+            b.fuse(u, v, weights=named)
+        assert_minimum_basis(b)
 
 
 def test_witnesses_shrink_to_a_private_edge():
