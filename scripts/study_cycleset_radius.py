@@ -24,8 +24,10 @@ span of the lighter cycles), not just for S_k. In particular for sigma = {f}, f 
 edge of C_k on no other basis cycle as light ("semi-private"), where lambda has a
 closed form from two Dijkstras: w(f) + d(x, f_a) + d(x, f_b) in G - f.
 
-Columns: eps (median, m); the filter's radius today and the share of the graph's
-maps inside it (medians); the radius if every witness the lambda test clears were
+Columns: eps (median, m); the filter's radius today (since 2026-12-15 with the
+private-edge certificate of ``CycleBasis._cycleset``, README item 4, which the
+other columns do not use) and the share of the graph's maps inside it (medians);
+the radius if every witness the lambda test clears were
 skipped ("lambda, all"), if only single-edge witnesses could carry it ("lambda,
 1-edge"), and with the semi-private edge's closed form ("semi-private"); "wrong"
 counts add_edge revisits where that last test cleared a cycle the exact update then
