@@ -15,6 +15,7 @@ usage: python scripts/screenshot.py REC.rrd OUT.png [--view NAME] [--step N] [--
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import re
 import signal
@@ -50,6 +51,10 @@ def main() -> None:
 
     def stop(signum, frame):  # SIGTERM / SIGHUP: unwind, so that render() stops its viewer
         raise SystemExit(128 + signum)
+
+    # rerun (and numpy) imported before the handlers: raised inside numpy's import, the
+    # SystemExit came out as an ImportError, exit code 2 instead of 143
+    importlib.import_module("rerun.experimental")
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, stop)
