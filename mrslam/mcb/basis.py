@@ -808,7 +808,7 @@ class CycleBasis:
             if c in cw:  # what this operation certified, never more than C_c's weight
                 floor[c] = min(self._lower_bound(c), cw[c])
         for c in self._dirty:
-            self._gaps.pop(c, None)  # its nodes may have been renamed by a contraction
+            self._gaps.pop(c, None)  # changed edges or weight, or nodes renamed by a contraction
             if c in self._C:
                 self._cobj[c] = cycle_from_edges(self._edges_of(c), self._ends, self._w)
         self._sparsify(self._touched | self._dirty)
@@ -921,8 +921,7 @@ class CycleBasis:
         old = self._C.get(c, 0)
         if c in self._C:
             self._note_weight(c)
-        gaps = self._gaps
-        gaps.pop(c, None)
+        gaps = self._gaps  # c's own entry goes at _end (c is dirty); the others' go now
         for e in bits(old ^ mask):
             s = self._edge_cycles.setdefault(e, set())
             if (mask >> e) & 1:
@@ -1001,7 +1000,6 @@ class CycleBasis:
 
     def _recompute_weights_through(self, e: int) -> None:
         for c in self._edge_cycles.get(e, ()):
-            self._gaps.pop(c, None)
             self._note_weight(c)
             w = self._cycle_weight(c)
             self._total.add(w)
