@@ -22,7 +22,6 @@ True
 from __future__ import annotations
 
 import functools
-import importlib
 import os
 import signal
 import socket
@@ -316,9 +315,6 @@ def render(
     if len(size) != 2 or not all(lo <= int(v) <= hi for v in size):
         raise ValueError(f"render: size must be (width, height), each {lo} to {hi}, got {size!r}")
     deadline = time.monotonic() + float(timeout)
-    # imported before a viewer exists: a signal handler that raises (scripts/screenshot.py's
-    # SIGTERM) inside numpy's import comes out as an ImportError, which would become a RenderError
-    importlib.import_module("rerun.experimental")
 
     def paint(viewer: _Headless) -> bytes:
         try:
