@@ -193,7 +193,7 @@ def test_regression_weight_increases_below_the_tolerance_add_up(across_graphs):
     b.check(minimum=True)
 
 
-def test_a_basis_pickled_before_the_floor_and_gap_cache_existed_loads():
+def test_a_basis_pickled_before_the_floor_gap_cache_and_weight_levels_existed_loads():
     import pickle
 
     b = CycleBasis()
@@ -201,14 +201,18 @@ def test_a_basis_pickled_before_the_floor_and_gap_cache_existed_loads():
     b.add_node("B", parent="A", weight=1.0)
     b.add_node("C", parent="B", weight=1.0)
     b.add_edge("C", "A", 1.5)
+    b.add_node("E", parent="A", weight=3.0)
+    b.add_edge("E", "C", 2.0)
     back = pickle.loads(pickle.dumps(b))
     assert back._floor == b._floor == b._cw
     state = dict(b.__dict__)
-    del state["_floor"], state["_gaps"]  # as a pickle from before them
+    del state["_floor"], state["_gaps"], state["_levels"], state["_level"]  # as a pickle from before them
     old = CycleBasis.__new__(CycleBasis)
     old.__setstate__(state)
     assert old._floor == old._cw and old._floor is not old._cw
     assert old._gaps == {}  # the private-gap cache starts empty
+    assert old._levels == b._levels and old._level == b._level  # rebuilt from the weights
+    old.check()
     old.add_node("D", parent="C", weight=1.0)
     old.add_edge("D", "A", 1.0)
     assert_minimum_basis(old, oracle="networkx")
@@ -303,6 +307,46 @@ def run_world(seed: int, ops: int, oracle_every: int = 5) -> SlamWorld:
 @given(st.integers(min_value=0, max_value=2**31 - 1))
 def test_property_slam_sequences_stay_minimum(seed):
     run_world(seed, ops=60)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(min_value=0, max_value=2**31 - 1))
+def test_property_slam_sequences_stay_minimum_with_light_witnesses_cut_from_the_first_node(seed):
+    """The CycleSet ball masks off the witnesses of cycles too light to be found at its
+    distance once it holds ``_LIVE_FROM`` nodes (128, more than these graphs have): from the
+    first node here, so that the cut and its weight-level index run on every operation. A cut
+    at 4d instead of 2d, or one level too many cut, fails this within a few seeds."""
+    import mrslam.mcb.basis as basis_module
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(basis_module, "_LIVE_FROM", 1)
+        run_world(seed, ops=60)
+
+
+def test_revisits_of_a_large_random_walk_stay_minimum():
+    """Revisits anywhere in a 600-map random walk, each on a copy of the basis: balls of
+    hundreds of nodes, so the light-witness cut runs at its default size."""
+    from mrslam.mcb.random_graphs import build_incrementally
+
+    G = slam_graph(600, seed=5)
+    base = build_incrementally(G)
+    pos = G.nodes(data="pos")
+    rng = random.Random(5)
+    nodes = list(G)
+    done = 0
+    while done < 16:
+        i, j = rng.sample(nodes, 2)
+        d = math.dist(pos[i], pos[j])
+        if d >= 3.0 or G.has_edge(i, j):
+            continue
+        b = base.copy()
+        if done % 2:
+            b.fuse(i, j)
+        else:
+            b.add_edge(i, j, max(d, 0.05))
+        assert b.stats["filter_settled"] > 0
+        assert_minimum_basis(b)
+        done += 1
 
 
 @settings(max_examples=15, deadline=None)

@@ -117,6 +117,12 @@ _NESTED = frozenset({"_adj", "_children", "_S", "_edge_cycles"})
 #: ``CycleBasis._private_gap``: the longest stretch between private edges, their ends, those nodes.
 _Gap = tuple[float, tuple[tuple[Hashable, Hashable], ...], frozenset]
 
+#: ``CycleBasis._cycleset``: the ball size from which the witnesses of light cycles are masked off,
+#: and the share of 2d below which a cycle counts as light at distance d (a walk met there weighs
+#: at least 2d; the margin is far beyond float rounding).
+_LIVE_FROM = 128
+_LIVE_CUT = 1.99
+
 _STAT_KEYS = ("settled", "filter_settled", "reexamined", "witnesses_updated", "cycles_replaced")
 
 
@@ -286,6 +292,10 @@ class CycleBasis:
         self._edge_wmask: dict[int, int] = {}
         self._total = _ExactSum()
         self._maxheap: list[tuple[float, int]] = []
+        # binary exponent (math.frexp) of a cycle's weight -> the mask of those cycles' ids, and
+        # cycle id -> exponent: which cycles are heavier than a bound, for ``_cycleset``
+        self._levels: dict[int, int] = {}
+        self._level: dict[int, int] = {}
         self.stats: dict[str, int] = {k: 0 for k in _STAT_KEYS}
         # True reproduces the paper's III-F scope (only cycles through n_f are searched
         # for unchanged witnesses, even when a cycle got heavier); kept so the
@@ -319,6 +329,11 @@ class CycleBasis:
             self._floor = dict(self._cw)
         if "_gaps" not in state:
             self._gaps = {}
+        if "_levels" not in state:
+            self._level = {c: math.frexp(w)[1] for c, w in self._cw.items()}
+            self._levels = {}
+            for c, level in self._level.items():
+                self._levels[level] = self._levels.get(level, 0) | 1 << c
 
     def __copy__(self) -> "CycleBasis":
         """``copy.copy`` is :meth:`copy` (a shallow copy would share the tables, then corrupt them)."""
@@ -746,6 +761,11 @@ class CycleBasis:
                 _require((self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale")
         _require(self._floor.keys() == self._C.keys(), "a cycle without its floor (or a floor without its cycle)")
         _require(all(self._floor[c] <= self._cw[c] for c in cids), "a cycle's floor above its weight")
+        level = {c: math.frexp(self._cw[c])[1] for c in cids}
+        levels: dict[int, int] = {}
+        for c, x in level.items():
+            levels[x] = levels.get(x, 0) | 1 << c
+        _require(self._level == level and self._levels == levels, "weight-level index stale")
         for c, cached in list(self._gaps.items()):
             _require(c in self._C, "private-gap cache holds a removed cycle")
             _require(self._private_stretches(c) == cached, "private-gap cache stale")
@@ -997,6 +1017,7 @@ class CycleBasis:
         self._total.add(-self._cw[c])
         del self._C[c]
         del self._cw[c]
+        self._drop_level(c, self._level.pop(c))
 
     def _recompute_weights_through(self, e: int) -> None:
         for c in self._edge_cycles.get(e, ()):
@@ -1012,9 +1033,24 @@ class CycleBasis:
         """Record cycle c's weight on the lazy max-heap read by ``_top_weights``;
         entries of changed or removed cycles go stale and are compacted away."""
         heapq.heappush(self._maxheap, (-w, c))
+        level = math.frexp(w)[1]
+        old = self._level.get(c)
+        if old != level:
+            levels = self._levels
+            if old is not None:
+                self._drop_level(c, old)
+            levels[level] = levels.get(level, 0) | 1 << c
+            self._level[c] = level
         if len(self._maxheap) > 4 * len(self._cw) + 64:
             self._maxheap = [(-cw, k) for k, cw in self._cw.items()]
             heapq.heapify(self._maxheap)
+
+    def _drop_level(self, c: int, level: int) -> None:
+        m = self._levels[level] ^ 1 << c
+        if m:
+            self._levels[level] = m
+        else:
+            del self._levels[level]
 
     def _odd_witnesses(self, mask: int) -> set[int]:
         """Witnesses j with ``<mask, S_j> = 1``: the XOR of the edges' witness vectors."""
@@ -1296,6 +1332,12 @@ class CycleBasis:
         far: checking them stays a small part of the ball.
         ``searched``: witnesses that ``_repair`` searches from the center anyway; the
         ball covers them, as it covers the ones it finds.
+
+        A non-tree edge met at distance d closes a walk of at least 2d, so once the
+        ball is large the witnesses of cycles lighter than that are masked off before
+        an edge's odd witnesses are read one by one (by binary order of magnitude of
+        their weights, ``_levels``): on large random walks the edges far out are odd
+        for dozens of witnesses of small cycles, which cannot be found there.
         """
         rel = REL_TOL
         wm = self._edge_wmask
@@ -1331,6 +1373,14 @@ class CycleBasis:
         # checking them stays a small part of the ball's work (a corridor has hundreds, all short)
         pulled = 0
         recheck = inf
+        # a non-tree edge met at distance d closes a walk of at least 2d, so only the witnesses of
+        # cycles heavier than that can still be found there: once the ball has _LIVE_FROM nodes,
+        # the bits of the lighter ones are masked off before the loop over an edge's odd bits, by
+        # binary order of magnitude (``_levels``), again each time 2d passes a power of two (at
+        # 10,000 maps an edge far out is odd for about 20 witnesses, nearly all of light cycles)
+        live = -1  # witnesses that may still be found (all, until the cut starts)
+        levels = self._levels
+        cut_at = inf
         while heap:
             d, _, x, px = heappop(heap)
             if x in settled:
@@ -1372,6 +1422,16 @@ class CycleBasis:
             settled[x] = d
             pot[x] = px
             count += 1
+            if count == _LIVE_FROM or d >= cut_at:
+                # cycles no heavier than `dead` cannot be found any more; those of magnitude
+                # 2**(top - 1) .. 2**top with 2**top > dead are kept
+                top = math.frexp(_LIVE_CUT * d / (1 + rel))[1]
+                mask = 0
+                for level, m in levels.items():
+                    if level >= top:
+                        mask |= m
+                live = mask & ~found_mask
+                cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT  # where `top` goes up by one
             te = tree_edge.get(x)
             for y, ex in adj[x].items():
                 dy = settled.get(y)
@@ -1380,13 +1440,14 @@ class CycleBasis:
                         odd_all = px ^ pot[y] ^ wm.get(ex, 0)
                         if odd_all:
                             nontree.append((x, y, ex, odd_all))
-                            odd = odd_all & ~found_mask
+                            odd = odd_all & live
                             if odd:
                                 walk = d + wgt[ex] + dy  # the fundamental closed walk's weight
                                 for k in bits(odd):
                                     if walk < cw[k] * (1 + rel):
                                         out.add(k)
                                         found_mask |= 1 << k
+                                        live &= ~(1 << k)
                                         if cw[k] > found_w:
                                             found_w = cw[k]
                                         stale = True
@@ -1479,7 +1540,10 @@ class CycleBasis:
         version went on with a Dijkstra over the walks' other parity layer, seeded
         by these edges; it never settled a node (a seed ``dist[x] + w`` is never
         below half of the best walk ``dist[x] + w + dist[y]``, since
-        ``dist[y] <= dist[x] + w``) and was removed.
+        ``dist[y] <= dist[x] + w``) and was removed. The edges are listed in the
+        order their node x was settled and each walk weighs at least ``2 dist[x]``
+        (``dist[x] <= dist[y] + w``), so the scan stops at the first x farther than
+        half the best walk so far.
         """
         ball = self._ball
         assert ball is not None, "_ball_search runs on the ball _cycleset just built"
@@ -1491,10 +1555,14 @@ class CycleBasis:
         best = bound
         lim = best - rel * best
         meet = None
+        cut = _LIVE_CUT
         for x, y, e, odd in nontree:
+            dx = dist[x]
+            if dx * cut >= lim:
+                break  # the edges come in the order their x was settled, and each walk weighs >= 2 dist[x]
             if not (odd & M).bit_count() & 1:
                 continue
-            walk = dist[x] + wgt[e] + dist[y]
+            walk = dx + wgt[e] + dist[y]
             if walk < lim:
                 best = walk
                 lim = best - rel * best
