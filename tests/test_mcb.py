@@ -323,6 +323,21 @@ def test_property_slam_sequences_stay_minimum_with_light_witnesses_cut_from_the_
         run_world(seed, ops=60)
 
 
+def test_the_light_witness_cut_keeps_every_cycle_at_the_center():
+    """Cut from the first node, the center (distance 0) must keep every cycle: its binary
+    exponent is 0 (math.frexp), and taking that for the cut lost the cycles under 0.5."""
+    import mrslam.mcb.basis as basis_module
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(basis_module, "_LIVE_FROM", 1)
+        b = CycleBasis()
+        chain(b, list("abcdef"), [0.01] * 5)
+        b.add_edge("f", "a", 0.01)  # a hexagon of 0.06
+        b.add_edge("a", "d", 0.025)  # a shortcut splits it into two of 0.055
+        assert sorted(round(c.weight, 12) for c in b.cycles()) == [0.055, 0.055]
+        assert_minimum_basis(b, oracle="networkx")
+
+
 def test_revisits_of_a_large_random_walk_stay_minimum():
     """Revisits anywhere in a 600-map random walk, each on a copy of the basis: balls of
     hundreds of nodes, so the light-witness cut runs at its default size."""

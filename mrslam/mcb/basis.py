@@ -1423,15 +1423,18 @@ class CycleBasis:
             pot[x] = px
             count += 1
             if count == _LIVE_FROM or d >= cut_at:
-                # cycles no heavier than `dead` cannot be found any more; those of magnitude
-                # 2**(top - 1) .. 2**top with 2**top > dead are kept
-                top = math.frexp(_LIVE_CUT * d / (1 + rel))[1]
-                mask = 0
-                for level, m in levels.items():
-                    if level >= top:
-                        mask |= m
-                live = mask & ~found_mask
-                cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT  # where `top` goes up by one
+                if d > 0.0:
+                    # cycles no heavier than `dead` cannot be found any more; those of magnitude
+                    # 2**(top - 1) .. 2**top with 2**top > dead are kept
+                    top = math.frexp(_LIVE_CUT * d / (1 + rel))[1]
+                    mask = 0
+                    for level, m in levels.items():
+                        if level >= top:
+                            mask |= m
+                    live = mask & ~found_mask
+                    cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT  # where `top` goes up by one
+                else:  # the center (frexp(0) has exponent 0): every cycle can still be found
+                    cut_at = 0.0
             te = tree_edge.get(x)
             for y, ex in adj[x].items():
                 dy = settled.get(y)
