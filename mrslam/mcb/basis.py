@@ -1030,8 +1030,9 @@ class CycleBasis:
             self._dirty.add(c)
 
     def _push_weight(self, c: int, w: float) -> None:
-        """Record cycle c's weight on the lazy max-heap read by ``_top_weights``;
-        entries of changed or removed cycles go stale and are compacted away."""
+        """Record cycle c's weight on the lazy max-heap read by ``_heaviest_first``
+        (entries of changed or removed cycles go stale and are compacted away) and in
+        the index of weights by binary exponent (``_levels``)."""
         heapq.heappush(self._maxheap, (-w, c))
         level = math.frexp(w)[1]
         old = self._level.get(c)
@@ -1432,7 +1433,8 @@ class CycleBasis:
                         if level >= top:
                             mask |= m
                     live = mask & ~found_mask
-                    cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT  # where `top` goes up by one
+                    # where `top` goes up by one (a hair later, so that rounding cannot make it stay)
+                    cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT * (1.0 + 1e-9)
                 else:  # the center (frexp(0) has exponent 0): every cycle can still be found
                     cut_at = 0.0
             te = tree_edge.get(x)
