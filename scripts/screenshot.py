@@ -15,14 +15,13 @@ usage: python scripts/screenshot.py REC.rrd OUT.png [--view NAME] [--step N] [--
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import re
 import signal
 from pathlib import Path
 
 from mrslam.argtypes import check_output, int_at_least, positive_float, run_script, script_parser
-from mrslam.viz.render import SIZE_LIMITS, render  # no rerun import until render() runs
+from mrslam.viz.render import SIZE_LIMITS, render, viewer_client_class  # no rerun import until render() runs
 
 
 def window_size(text: str) -> tuple[int, int]:
@@ -54,7 +53,7 @@ def main() -> None:
 
     # rerun (and numpy) imported before the handlers: raised inside numpy's import, the
     # SystemExit came out as an ImportError, exit code 2 instead of 143
-    importlib.import_module("rerun.experimental")
+    viewer_client_class()
 
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, stop)

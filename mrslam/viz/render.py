@@ -1,8 +1,9 @@
 """Pictures of a recording without a display: a headless rerun viewer, screenshotted.
 
 rerun's viewer can run without a window (``rerun --headless``) and answer
-screenshot requests from the SDK (``rerun.experimental.ViewerClient``, an
-experimental API). :func:`render` starts one, opens a saved recording, moves the
+screenshot requests from the SDK (``rerun.Viewer``; before rerun-sdk 0.46 the same
+client was the experimental ``rerun.experimental.ViewerClient``, deprecated since).
+:func:`render` starts one, opens a saved recording, moves the
 ``step`` timeline to the step asked for and returns the picture as PNG bytes, of
 the whole viewer or of one view. It needs a graphics adapter: a GPU, or a
 software rasterizer such as Mesa's lavapipe (Debian: ``mesa-vulkan-drivers``);
@@ -37,6 +38,19 @@ from . import layout as L
 from .spawn import rerun_executable
 
 __all__ = ["render", "can_render", "RenderError", "SIZE_LIMITS"]
+
+
+def viewer_client_class() -> Any:
+    """rerun's client of a running viewer: ``rerun.Viewer`` (rerun-sdk 0.46 on), else
+    ``rerun.experimental.ViewerClient`` (0.41-0.45; deprecated in 0.46, where importing
+    it warns). Same methods: ``connect``, ``open``, ``get_state``, ``set_time``,
+    ``take_screenshot``."""
+    import rerun
+
+    cls = getattr(rerun, "Viewer", None)
+    if cls is None:
+        from rerun.experimental import ViewerClient as cls
+    return cls
 
 #: How the graphics stack reports that it has no adapter, and what to do about it.
 _NO_ADAPTER_HINT = (
@@ -164,8 +178,7 @@ class _Headless:
             time.sleep(0.05)
 
     def client(self, deadline: float) -> Any:
-        from rerun.experimental import ViewerClient
-
+        ViewerClient = viewer_client_class()
         self.bound(deadline)
         while True:
             if not self.alive():
