@@ -977,3 +977,19 @@ def test_a_region_around_a_fused_map_names_the_map_asked_for_and_its_node(tmp_pa
     own = manager.regional_map("r2:2", hops=1, covariances=False)
     assert (own.asked, build_region_scene(own).asked, build_region_scene(own).center_label) == (own.center, None, "centre r2:2")
     assert regional_table(own).title.plain == "regional map around r2:2"
+
+
+def test_the_viewer_client_class_is_found_without_a_deprecation_warning():
+    """rerun-sdk 0.46 deprecated ``rerun.experimental.ViewerClient`` (importing it warns, and
+    it "will be removed in a future release") for ``rerun.Viewer``: render() and
+    scripts/screenshot.py take whichever the installed rerun has, without the warning."""
+    import warnings
+
+    from mrslam.viz.render import viewer_client_class
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        cls = viewer_client_class()
+    for method in ("connect", "open", "get_state", "set_time", "take_screenshot"):
+        assert callable(getattr(cls, method)), method
+    assert cls is getattr(rr, "Viewer", cls)
