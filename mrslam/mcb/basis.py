@@ -1425,16 +1425,16 @@ class CycleBasis:
             count += 1
             if count == _LIVE_FROM or d >= cut_at:
                 if d > 0.0:
-                    # cycles no heavier than `dead` cannot be found any more; those of magnitude
-                    # 2**(top - 1) .. 2**top with 2**top > dead are kept
-                    top = math.frexp(_LIVE_CUT * d / (1 + rel))[1]
+                    # cycles no heavier than 1.99 d cannot be found any more; those of magnitude
+                    # 2**(keep - 1) .. 2**keep with 2**keep above it are kept
+                    keep = math.frexp(_LIVE_CUT * d / (1 + rel))[1]
                     mask = 0
                     for level, m in levels.items():
-                        if level >= top:
+                        if level >= keep:
                             mask |= m
                     live = mask & ~found_mask
-                    # where `top` goes up by one (a hair later, so that rounding cannot make it stay)
-                    cut_at = math.ldexp(1.0 + rel, top) / _LIVE_CUT * (1.0 + 1e-9)
+                    # where `keep` goes up by one (a hair later, so that rounding cannot make it stay)
+                    cut_at = math.ldexp(1.0 + rel, keep) / _LIVE_CUT * (1.0 + 1e-9)
                 else:  # the center (frexp(0) has exponent 0): every cycle can still be found
                     cut_at = 0.0
             te = tree_edge.get(x)
