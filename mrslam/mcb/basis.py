@@ -167,6 +167,16 @@ class _ExactSum:
         return new
 
 
+def _weight_levels(cw: Mapping[int, float]) -> tuple[dict[int, int], dict[int, int]]:
+    """``CycleBasis``'s index of cycle weights by binary exponent, built from scratch:
+    (cycle id -> ``math.frexp`` exponent of its weight, exponent -> mask of those ids)."""
+    level = {c: math.frexp(w)[1] for c, w in cw.items()}
+    levels: dict[int, int] = {}
+    for c, x in level.items():
+        levels[x] = levels.get(x, 0) | 1 << c
+    return level, levels
+
+
 def _require(condition: object, message: str) -> None:
     """``check()``'s assertion: raised explicitly so ``python -O`` keeps it."""
     if not condition:
@@ -330,10 +340,7 @@ class CycleBasis:
         if "_gaps" not in state:
             self._gaps = {}
         if "_levels" not in state:
-            self._level = {c: math.frexp(w)[1] for c, w in self._cw.items()}
-            self._levels = {}
-            for c, level in self._level.items():
-                self._levels[level] = self._levels.get(level, 0) | 1 << c
+            self._level, self._levels = _weight_levels(self._cw)
 
     def __copy__(self) -> "CycleBasis":
         """``copy.copy`` is :meth:`copy` (a shallow copy would share the tables, then corrupt them)."""
@@ -761,11 +768,7 @@ class CycleBasis:
                 _require((self._edge_wmask.get(e, 0) >> c) & 1, "edge->witness index stale")
         _require(self._floor.keys() == self._C.keys(), "a cycle without its floor (or a floor without its cycle)")
         _require(all(self._floor[c] <= self._cw[c] for c in cids), "a cycle's floor above its weight")
-        level = {c: math.frexp(self._cw[c])[1] for c in cids}
-        levels: dict[int, int] = {}
-        for c, x in level.items():
-            levels[x] = levels.get(x, 0) | 1 << c
-        _require(self._level == level and self._levels == levels, "weight-level index stale")
+        _require((self._level, self._levels) == _weight_levels({c: self._cw[c] for c in cids}), "weight-level index stale")
         for c, cached in list(self._gaps.items()):
             _require(c in self._C, "private-gap cache holds a removed cycle")
             _require(self._private_stretches(c) == cached, "private-gap cache stale")

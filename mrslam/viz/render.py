@@ -52,6 +52,7 @@ def viewer_client_class() -> Any:
         from rerun.experimental import ViewerClient as cls
     return cls
 
+
 #: How the graphics stack reports that it has no adapter, and what to do about it.
 _NO_ADAPTER_HINT = (
     "no graphics adapter for rerun's headless viewer: it needs a GPU or a software "
