@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import re
 
 import networkx as nx
 import numpy as np
@@ -451,20 +452,27 @@ def strip_basis(length: int, seed: int = 0) -> CycleBasis:
 
 
 def test_locality_work_does_not_grow_with_the_graph():
-    """With short basis cycles, an update's work (stats) is the same at 300 and 3,000 maps."""
+    """With short basis cycles, an update's work (stats) is the same at 300 and 3,000 maps.
+
+    Every result is checked against depina at 300 maps, one of each kind at 3,000 (a
+    depina there takes about 6 s, and the other tests check exactness on many more graphs)."""
     work = {}
     for length in (100, 1000):
         base = strip_basis(length)
         assert len(base) == 3 * length
         w = []
         for i in (length // 3, length // 2, 2 * length // 3):
+            checked = length == 100 or i == length // 2
             b = base.copy()
             b.add_edge((i, 0), (i + 1, 2), 1.3)
             w.append(b.stats["settled"] + b.stats["filter_settled"])
+            if checked:
+                assert_minimum_basis(b)
             b = base.copy()
             b.fuse((i, 0), (i + 1, 1))
             w.append(b.stats["settled"] + b.stats["filter_settled"])
-            assert_minimum_basis(b)
+            if checked:
+                assert_minimum_basis(b)
         work[length] = sum(w)
     assert work[1000] <= 1.3 * work[100], work
     assert work[1000] < 0.05 * 3000 * 6, work
@@ -892,6 +900,22 @@ def test_cycles_within_is_the_basis_cycles_inside_the_nodes_found_locally(seed):
             assert all(x is y for x, y in zip(got, expected))  # the basis's own Cycle objects
     with pytest.raises(KeyError, match="unknown node 'nowhere'"):
         b.cycles_within([b.nodes()[0], "nowhere"])
+
+
+def test_cycles_within_refuses_a_single_key_or_a_non_iterable_by_name():
+    """``cycles_within(5)`` raised Python's own "'int' object is not iterable", and one
+    string key was read as its characters (an UnknownKeyError naming 'r'): both now say
+    what ``nodes`` must be. Generators and sets of string keys still work."""
+    b = CycleBasis()
+    b.add_node("r1:0")
+    b.add_node("r1:1", parent="r1:0", weight=1.0)
+    b.add_node("r1:2", parent="r1:1", weight=1.0)
+    b.add_edge("r1:0", "r1:2", 1.5)
+    for bad, what in ((5, "int 5"), ("r1:0", "one str 'r1:0'"), (b"r1", "one bytes b'r1'"), (None, "NoneType None")):
+        with pytest.raises(TypeError, match=f"cycles_within: nodes must be an iterable of node keys, got {re.escape(what)}"):
+            b.cycles_within(bad)
+    assert len(b.cycles_within(k for k in ("r1:0", "r1:1", "r1:2"))) == 1
+    assert len(b.cycles_within({"r1:0", "r1:1", "r1:2"})) == 1
 
 
 def test_fusing_two_nodes_at_equal_depth_keeps_the_first():

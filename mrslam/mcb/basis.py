@@ -391,6 +391,9 @@ class CycleBasis:
         ------
         UnknownKeyError
             A node is not in the basis (named in the message).
+        TypeError
+            ``nodes`` is not an iterable of keys, or is one ``str`` or ``bytes``
+            (whose characters are not meant as keys: pass ``["r1:5"]`` for one).
 
         Examples
         --------
@@ -401,7 +404,14 @@ class CycleBasis:
         [(0, 1, 2)]
         >>> len(b.cycles_within([0, 1, 2, 3])), len(b.cycles_within([0, 3]))
         (2, 0)
+        >>> b.cycles_within(2)
+        Traceback (most recent call last):
+        ...
+        TypeError: cycles_within: nodes must be an iterable of node keys, got int 2
         """
+        if isinstance(nodes, (str, bytes)) or not isinstance(nodes, Iterable):
+            what = "one " + type(nodes).__name__ if isinstance(nodes, (str, bytes)) else type(nodes).__name__
+            raise TypeError(f"cycles_within: nodes must be an iterable of node keys, got {what} {nodes!r}")
         inside = set()
         for x in nodes:
             inside.add(self._need(x))
