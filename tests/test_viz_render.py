@@ -194,6 +194,29 @@ def test_render_refuses_a_file_that_is_no_recording_before_starting_a_viewer(tmp
         render(_rrd(tmp_path), size=(0, 0))
 
 
+def test_render_refuses_a_corrupt_recording_at_once_by_the_viewers_words(renderer, tmp_path):
+    """Such a file starts with RRF, but the viewer never lists it: render waited for its
+    whole timeout (120 s by default) and then said only "did not open". It now reads the
+    viewer's own reason from its log. A truncated one is the same on rerun 0.41; 0.46
+    paints what it can read of it: either way, no waiting for the timeout."""
+    import time
+
+    data = _axes_recording(tmp_path / "axes.rrd").read_bytes()
+    garbled, truncated = tmp_path / "garbled.rrd", tmp_path / "truncated.rrd"
+    garbled.write_bytes(data[:12] + bytes(range(256)) * 8)
+    truncated.write_bytes(data[: len(data) // 2])
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match=r"render: .*garbled.rrd is not a readable rerun recording \(the viewer: .*Failed"):
+        render(garbled, timeout=120)
+    assert time.monotonic() - t0 < 60
+    t0 = time.monotonic()
+    try:
+        assert render(truncated, timeout=120).startswith(b"\x89PNG")
+    except ValueError as e:
+        assert "truncated.rrd is not a readable rerun recording (the viewer: " in str(e)
+    assert time.monotonic() - t0 < 60
+
+
 @pytest.mark.parametrize("on_steps", [True, False], ids=["step timeline", "log_time only"])
 def test_the_graph_view_draws_y_up_as_the_map_does(renderer, tmp_path, on_steps):
     """Also for a recording with no ``step`` timeline (not a replay's): render then follows

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -305,9 +306,10 @@ def render(
     FileNotFoundError
         ``rrd`` is not a file.
     ValueError
-        ``rrd`` is not a rerun recording; no view is named ``view`` (the message lists
-        the names); ``step`` is outside the recording's ``step`` timeline, or it has none;
-        ``size`` out of range.
+        ``rrd`` is not a rerun recording, or the viewer could not load it (truncated,
+        corrupt: the message has the viewer's words); no view is named ``view`` (the
+        message lists the names); ``step`` is outside the recording's ``step`` timeline,
+        or it has none; ``size`` out of range.
     RenderError
         The headless viewer could not start (no graphics adapter, see :func:`can_render`),
         failed (the message has its own words), or did not paint within ``timeout``.
@@ -347,6 +349,46 @@ def render(
         ) from None
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_LOG_LINE = re.compile(r"^\S+Z\s+(?:ERROR|WARN|INFO|DEBUG|TRACE)\s")
+
+
+def _load_failure(log: str, path: Path) -> str | None:
+    r"""The viewer's reason, on one line, for failing to load ``path``, from its log: an
+    ERROR entry that names the file ("Failed to load file ...", and on the lines after
+    it "File path: <path>: <why>"); None where there is none.
+
+    Examples
+    --------
+    >>> log = ('2026-12-15T07:13:53Z ERROR re_viewer::app::add_data_source: Failed to load file: bad\n'
+    ...        'File path: /r/x.rrd: Failed to decode frame: exceeds file size (9)\n'
+    ...        'File path: /r/x.rrd\n')
+    >>> _load_failure(log, Path("/r/x.rrd"))
+    'Failed to load file: bad: Failed to decode frame: exceeds file size (9)'
+    >>> _load_failure(log, Path("/r/y.rrd")) is None
+    True
+    """
+    name = str(path)
+    lines = _ANSI.sub("", log).splitlines()
+    for i, line in enumerate(lines):
+        if " ERROR " not in line or "Failed to load" not in line:
+            continue
+        entry = [line.split(" ERROR ", 1)[1].split(": ", 1)[-1].strip()]
+        named = name in line
+        for more in lines[i + 1:]:
+            if _LOG_LINE.match(more):
+                break
+            more = more.strip()
+            if more.startswith(f"File path: {name}"):
+                named = True
+                more = more[len(f"File path: {name}"):].lstrip(": ").strip()
+            if more:
+                entry.append(more)
+        if named:
+            return ": ".join(entry)[:400]
+    return None
+
+
 def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, deadline: float, timeout: float) -> bytes:
     client = viewer.client(deadline)
     client.open(str(path.resolve()))
@@ -354,6 +396,10 @@ def _render(viewer: _Headless, path: Path, view: str | None, step: int | None, d
         state = client.get_state()
         if state.recordings and state.views and not state.loading:
             break
+        if not state.recordings:  # a truncated or corrupt file is never listed: the viewer says why
+            why = _load_failure(viewer.output(), path.resolve())
+            if why is not None:
+                raise ValueError(f"render: {path} is not a readable rerun recording (the viewer: {why})")
         if not viewer.alive():
             raise RenderError(viewer.failure())
         if time.monotonic() > deadline:
