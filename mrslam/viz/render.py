@@ -360,6 +360,7 @@ def _load_failure(log: str, path: Path) -> str | None:
 
     Examples
     --------
+    >>> from pathlib import Path
     >>> log = ('2026-12-15T07:13:53Z ERROR re_viewer::app::add_data_source: Failed to load file: bad\n'
     ...        'File path: /r/x.rrd: Failed to decode frame: exceeds file size (9)\n'
     ...        'File path: /r/x.rrd\n')
