@@ -24,7 +24,7 @@ from typing import TypeGuard
 import numpy as np
 
 __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt",
-           "apart", "NeedsPickleProtocol2"]
+           "holds_bool", "apart", "NeedsPickleProtocol2"]
 
 
 def is_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -170,6 +170,26 @@ def symmetric(matrices: object) -> np.ndarray:
     return (np.abs(c - cT) <= 1e-12 * scale + 1e-9 * np.abs(cT)).reshape(k, n * n).all(axis=1)
 
 
+def holds_bool(value: object) -> bool:
+    """Whether ``value`` is a bool or holds one (in nested lists and tuples, or an array).
+
+    numpy reads ``[True, 0, 0]`` as an int array and ``(True, 0.5)`` as floats, so a
+    dtype check alone lets a bool through as 1 or 0; a bool is not a number here.
+
+    Examples
+    --------
+    >>> holds_bool([[1, 0], [0, True]]), holds_bool(np.eye(2)), holds_bool(np.zeros(2, bool))
+    (True, False, True)
+    """
+    if isinstance(value, (bool, np.bool_)):
+        return True
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind == "b" or (value.dtype.kind == "O" and any(map(holds_bool, value.reshape(-1))))
+    if isinstance(value, (list, tuple)):
+        return any(map(holds_bool, value))
+    return False
+
+
 def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
     """``(x, y, theta)`` of a pose: a gtsam ``Pose2`` (read through its methods) or three numbers.
 
@@ -191,7 +211,9 @@ def finite_xyt(value: object, what: str) -> tuple[float, float, float]:
     try:
         raw = np.asarray(value)
         # numbers only: float() took text ("1") and bools (a bool is not a number here)
-        numbers_only = raw.dtype.kind in "iuf" or (raw.dtype.kind == "O" and all(map(is_real, raw.reshape(-1))))
+        numbers_only = not holds_bool(value) and (
+            raw.dtype.kind in "iuf" or (raw.dtype.kind == "O" and all(map(is_real, raw.reshape(-1))))
+        )
         a = raw.astype(float).reshape(-1) if numbers_only else None
     except (TypeError, ValueError):  # ragged nesting, a number too large for a float
         a = None

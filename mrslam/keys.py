@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import Any
 
 from .checks import is_integer
 
@@ -15,6 +16,8 @@ _KEY_RE = re.compile(r"^\s*r?(\d+)\s*[:/.m]\s*(\d+)\s*$", re.ASCII)
 #: Most digits (leading zeros aside) of a robot or index number in a key string:
 #: 10**18 - 1 still fits a signed 64-bit integer; longer numbers are no robot or map of a run.
 _MAX_DIGITS = 18
+#: The largest robot or index number a map key of the manager has (``MapKey.parse`` reads no more digits).
+MAX_NUMBER = 10**_MAX_DIGITS - 1
 
 
 @dataclass(frozen=True, order=True)
@@ -50,6 +53,17 @@ class MapKey:
             h = hash((self.robot, self.index))
             object.__setattr__(self, "_hash", h)
             return h
+
+    def __reduce__(self) -> tuple:
+        # pickled as its two fields: the cached hash is this process's (a str field's hash
+        # differs between processes: a key unpickled elsewhere missed every dict lookup)
+        return (type(self), (self.robot, self.index))
+
+    def __setstate__(self, state: Any) -> None:
+        # pickles made before __reduce__ carry the writer's cached hash: drop it
+        fields = state[0] if isinstance(state, tuple) else state
+        for name in ("robot", "index"):
+            object.__setattr__(self, name, fields[name])
 
     def __str__(self) -> str:
         robot, index = self.robot, self.index

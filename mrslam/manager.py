@@ -58,7 +58,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles_within, region_nodes, select_region
 from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import NeedsPickleProtocol2, apart, is_finite_real, is_integer, robot_numbers, shown
+from .checks import NeedsPickleProtocol2, apart, holds_bool, is_finite_real, is_integer, robot_numbers, shown
 from .config import (
     ROOT_PRIOR_SIGMA_RANGE,
     Config,
@@ -71,7 +71,7 @@ from .config import (
     read_setting,
 )
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
-from .keys import MapKey
+from .keys import MAX_NUMBER, MapKey
 from .localmap import LocalMap
 from .mcb import CycleBasis
 from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
@@ -271,7 +271,8 @@ def _real_array(value: Any) -> np.ndarray | None:
         a = np.array(value)
     except (TypeError, ValueError):  # ragged nesting
         return None
-    return a.astype(float) if a.dtype.kind in "iuf" else None
+    # numpy reads [True, 0, 0] as ints: the dtype alone does not show a bool among numbers
+    return a.astype(float) if a.dtype.kind in "iuf" and not holds_bool(value) else None
 
 
 def _shown(value: Any) -> str:
@@ -348,6 +349,15 @@ class MapManager(NeedsPickleProtocol2):
     #: ``[solver] factorization`` of the solvers this manager creates; the class value is the default a
     #: manager pickled before the setting existed reads (``__init__`` sets its own)
     factorization: str = SolverConfig.factorization
+
+    def __copy__(self) -> "MapManager":
+        """``copy.copy`` is ``copy.deepcopy`` (exact: each iSAM2 by its copy constructor). A
+        shallow copy shared every table, the basis and the solvers: a submission to it
+        changed the original, which then refused its own next map ("factor id ... already in
+        the solver")."""
+        import copy
+
+        return copy.deepcopy(self)
 
     def __init__(
         self, config: Any, *, robots: Iterable[int] | None = None, alignment_inflation: float | str = "trees"
@@ -630,10 +640,12 @@ class MapManager(NeedsPickleProtocol2):
         """
         if not isinstance(m, LocalMap):
             raise SubmitError(f"submit expects a LocalMap, got {type(m).__name__}")
-        where = f"local map r{m.robot}:{m.index}"
+        where = f"local map {MapKey(m.robot, m.index)}"  # 'r1:5'; a repr for a non-integer, a huge one
         if isinstance(m.robot, bool) or isinstance(m.index, bool) or \
                 not isinstance(m.robot, (int, np.integer)) or not isinstance(m.index, (int, np.integer)):
             raise SubmitError(f"{where}: robot and index must be integers")
+        if m.robot > MAX_NUMBER or m.index > MAX_NUMBER:  # (a number's own str() fails beyond 4300 digits)
+            raise SubmitError(f"{where}: robot and index numbers have at most 18 digits (at most {MAX_NUMBER:,})")
         if m.robot < 1:
             raise SubmitError(f"{where}: robots are numbered from 1, got robot {m.robot}")
         if self.robots is not None and m.robot not in self.robots:
@@ -667,10 +679,13 @@ class MapManager(NeedsPickleProtocol2):
             )
         fields: dict[str, Any] = {}
         for name in ("to_next_covariance", "trees", "tree_covariances", "tree_ids", "trajectory"):
+            raw = getattr(m, name)
             try:
-                a = np.array(getattr(m, name))  # a copy: the caller keeps its own arrays
+                a = np.array(raw)  # a copy: the caller keeps its own arrays
             except (TypeError, ValueError) as e:
                 raise SubmitError(f"{where}: {name} is not an array ({e})") from None
+            if a.dtype.kind != "b" and holds_bool(raw):  # numpy read [[True, 0, 0], ...] as numbers
+                raise SubmitError(f"{where}: {name} holds a bool among its numbers (True is not 1 here)")
             a.setflags(write=False)
             fields[name] = a
         for name, shape in (("to_next_covariance", "(3, 3)"), ("tree_covariances", "(k, 2, 2)")):

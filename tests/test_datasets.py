@@ -309,6 +309,9 @@ def test_dataset_refuses_a_non_symmetric_odometry_covariance():
     (dict(odometry=np.zeros(6)), r"odometry must have shape \(2, 3\) .*got \(6,\)"),
     (dict(odometry=[[1.0, 0.0, 0.0], [1.0, 0.0]]), r"odometry is not an array of numbers"),
     (dict(odometry=[[True, False, False]] * 2), r"odometry must be real numbers, got dtype bool"),
+    # one bool among numbers: numpy read the lists as numbers, True as 1
+    (dict(odometry=[[1.0, True, 0.0], [1.0, 0.0, 0.0]]), r"odometry holds a bool among its numbers"),
+    (dict(pose_ids=[0, True, 2]), r"pose_ids holds a bool among its numbers"),
     (dict(odometry_covariances=np.tile(np.eye(3) * 1e-4, (2, 1)).reshape(2, 9)),
      r"odometry_covariances must have shape \(2, 3, 3\) .*got \(2, 9\)"),
     (dict(odometry_covariances=np.eye(3) * 1e-4), r"odometry_covariances must have shape \(2, 3, 3\)"),
@@ -326,6 +329,7 @@ def test_dataset_refuses_what_it_would_have_reshaped_or_rounded(change, field):
     ("tree", [np.nan], r"tree must be integers .*nan"),
     ("tree", [2**70], r"tree must fit a 64-bit integer"),
     ("pose", [True], r"pose must be integers .*dtype bool"),
+    ("bearing", [0.0, True], r"bearing holds a bool among its numbers"),
     ("pose", [[0]], r"pose must be a 1-D array, got shape \(1, 1\)"),
     ("bearing", [[0.0]], r"bearing must have shape \(m,\), got \(1, 1\)"),
     ("range_", ["5"], r"range must be real numbers"),

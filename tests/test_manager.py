@@ -212,6 +212,10 @@ def test_a_bad_step_is_refused_up_front_and_changes_nothing(vp_stream, step):
     (np.zeros(3), "abc", "covariance"),
     (np.zeros(3), np.eye(3) + 1j, "covariance"),
     (np.zeros(3), np.eye(3, dtype=bool), "covariance"),
+    # a bool among numbers: numpy read them as ints, True as 1 (helper-71's report; counted as a rejection)
+    ((True, 0, 0), np.eye(3), "measured"),
+    ((1.0, 0.0, 0.0), [[True, 0, 0], [0, 1, 0], [0, 0, 1]], "covariance"),
+    ((1.0, np.False_, 0.0), np.eye(3), "measured"),
 ])
 def test_a_malformed_proposal_names_the_argument_and_changes_nothing(vp_stream, measured, covariance, name):
     import warnings
@@ -1210,6 +1214,64 @@ def test_a_manager_pickles_and_goes_on_as_the_original(vp_stream):
     assert again.counters == mgr.counters and again.graphs() == mgr.graphs()
     worst = max(np.abs(gtsam.Pose2.Logmap(mgr.estimate(k).between(again.estimate(k)))).max() for k in mgr.maps)
     assert worst < 1e-5, worst  # iSAM2's Bayes tree was built afresh: the last digits may differ
+
+
+def test_copy_copy_of_a_manager_or_a_solver_is_an_independent_copy(syn_stream):
+    """``copy.copy`` shared every table, the basis and the solvers (helper-71's report): a
+    submission to the copy changed the original, which then refused its own next map
+    ("factor id 172 already in the solver"). It is now ``deepcopy``, as ``CycleBasis`` has it."""
+    order = syn_stream.order
+    mgr = MapManager(default_config("synthetic"), robots=syn_stream.maps_by_robot.keys())
+    for _, m in order[:40]:
+        mgr.submit(m)
+    twin = copy.deepcopy(mgr)
+    shallow = copy.copy(mgr)
+    assert shallow.basis is not mgr.basis and shallow._solvers is not mgr._solvers
+    shallow.submit(order[40][1])
+    assert snapshot(mgr) == snapshot(twin)  # the original did not see it
+    for _, m in order[40:44]:
+        a, b = mgr.submit(m), twin.submit(m)
+        assert (a.fusions, a.loop_closures, a.graph_fusions) == (b.fusions, b.loop_closures, b.graph_fusions)
+    assert snapshot(mgr) == snapshot(twin)
+    solver = next(iter(mgr._solvers.values()))
+    other = copy.copy(solver)
+    assert other._isam is not solver._isam and other._factors is not solver._factors
+    assert other.estimates().keys() == solver.estimates().keys()
+
+
+def test_a_map_key_pickled_in_another_process_hashes_as_a_fresh_key(monkeypatch):
+    """A key cached its hash in its __dict__, and pickle carried it: unpickled in a process
+    with another hash seed, a key of text fields was equal to a fresh one but hashed
+    differently, so every dict lookup missed (helper-71's report). A pickle made before the
+    fix, with the writer's hash inside, loads with the hash dropped."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+
+    from mrslam.keys import MapKey
+
+    write = "import pickle, sys; from mrslam.keys import MapKey; k = MapKey('a', 'b'); {k: 1}; " \
+            "sys.stdout.buffer.write(pickle.dumps([k, MapKey(1, 2)]))"
+
+    with monkeypatch.context() as patch:  # the reduction a key had before: its __dict__, cached hash included
+        patch.setattr(MapKey, "__reduce__", object.__reduce__)
+        key = MapKey("a", "b")
+        hash(key)
+        old = pickle.dumps([key])
+        assert b"_hash" in old
+    read = "import pickle, sys; from mrslam.keys import MapKey; ks = pickle.loads(sys.stdin.buffer.read()); " \
+           "f = MapKey('a', 'b'); print(ks[0] == f, hash(ks[0]) == hash(f), f in {ks[0]: 1})"
+    for seed, data in (("1", None), ("2", old)):
+        if data is None:
+            env = dict(os.environ, PYTHONHASHSEED=seed)
+            data = subprocess.run([sys.executable, "-c", write], env=env, capture_output=True, check=True).stdout
+        got = subprocess.run([sys.executable, "-c", read], input=data, capture_output=True, check=True,
+                             env=dict(os.environ, PYTHONHASHSEED="3")).stdout.decode().split()
+        assert got == ["True", "True", "True"], (seed, got)
+    key = MapKey(1, 2)
+    hash(key)
+    assert b"_hash" not in pickle.dumps(key) and pickle.loads(pickle.dumps(key)) == key
 
 
 _OLD_PROTOCOLS = """

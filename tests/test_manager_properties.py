@@ -400,7 +400,8 @@ def _robot_not_allowed(draw, m, mgr, stream):
     robot = draw(st.one_of(st.integers(max_value=0), st.integers(min_value=max(robots) + 1)))
     bad = dataclasses.replace(m, robot=robot, index=0, key=MapKey(robot, 0))
     known = re.escape(str(robots))
-    return bad, rf"(unknown robot {robot} \(known: {known}\)|robots are numbered from 1, got robot {robot})"
+    return bad, (rf"(unknown robot {robot} \(known: {known}\)|robots are numbered from 1, got robot {robot}"
+                 r"|robot and index numbers have at most 18 digits)")
 
 
 def _robot_or_index_type(draw, m, mgr, stream):
@@ -448,6 +449,27 @@ def _negative_index(draw, m, mgr, stream):
     return bad, rf"map indices are numbered from 0, got index {index}"
 
 
+def _bool_among_numbers(draw, m, mgr, stream):
+    """One entry of a numeric field, given as nested lists, is a bool: numpy read the lists
+    as numbers (True as 1), and the map was accepted."""
+    fields = ["to_next_covariance", "trajectory"] + (["trees", "tree_covariances", "tree_ids"] if len(m.tree_ids) else [])
+    name = draw(st.sampled_from(fields))
+    lists = np.asarray(getattr(m, name)).tolist()
+    flat = lists
+    while isinstance(flat[0], list):
+        flat = flat[draw(st.integers(0, len(flat) - 1))]
+    flat[draw(st.integers(0, len(flat) - 1))] = draw(st.sampled_from([True, False, np.True_]))
+    return dataclasses.replace(m, **{name: lists}), rf"{name} holds a bool among its numbers \(True is not 1 here\)"
+
+
+def _robot_or_index_too_large(draw, m, mgr, stream):
+    big = draw(st.one_of(st.integers(10**18, 10**30), st.just(10**5000)))  # 10**5000: str() of it fails
+    field = draw(st.sampled_from(["robot", "index"]))
+    values = {"robot": m.robot, "index": m.index, field: big}
+    bad = dataclasses.replace(m, **values, key=MapKey(values["robot"], values["index"]))
+    return bad, r"robot and index numbers have at most 18 digits \(at most 999,999,999,999,999,999\)"
+
+
 def _not_a_local_map(draw, m, mgr, stream):
     value = draw(st.sampled_from([
         None, str(m.key), m.key, (m.robot, m.index), dict(vars(m)), SimpleNamespace(**vars(m)), [m],
@@ -488,6 +510,8 @@ CORRUPTIONS = {
     "index skips ahead": _skips_ahead,
     "negative index": _negative_index,
     "not a LocalMap": _not_a_local_map,
+    "bool among numbers": _bool_among_numbers,
+    "robot or index beyond 18 digits": _robot_or_index_too_large,
 }
 
 
@@ -495,7 +519,7 @@ def _where(bad):
     """The start of a refused map's message: ``local map rR:I: `` (robot and index as the map gives them)."""
     if not isinstance(bad, LocalMap):
         return ""
-    return re.escape(f"local map r{bad.robot}:{bad.index}: ")
+    return re.escape(f"local map {MapKey(bad.robot, bad.index)}: ")  # r1:5, or a repr where the fields are no ints
 
 
 def _check_refused_and_unchanged(name, n, mgr, call, pattern):

@@ -413,6 +413,11 @@ class IncrementalSolver(NeedsPickleProtocol2):
     def __deepcopy__(self, memo: dict) -> "IncrementalSolver":
         return self.copy()  # exact (iSAM2's copy constructor), unlike a round trip through pickle
 
+    def __copy__(self) -> "IncrementalSolver":
+        """``copy.copy`` is :meth:`copy`: a shallow copy would share the iSAM2 and the tables,
+        and an update of either would corrupt the other."""
+        return self.copy()
+
     def _check_usable(self, method: str) -> None:
         if self._failure is not None:
             raise RuntimeError(

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ..checks import is_integer, shown, symmetric
+from ..checks import holds_bool, is_integer, shown, symmetric
 from ..errors import DataError
 from . import se2
 
@@ -49,9 +49,12 @@ def _frozen(a, dtype=None) -> np.ndarray:
 def _as_array(values: object, where: str, what: str) -> np.ndarray:
     """``values`` as an array; a ragged or otherwise unreadable one is a DataError naming ``what``."""
     try:
-        return np.asarray(values)
+        a = np.asarray(values)
     except (ValueError, TypeError) as exc:  # ragged nested lists, ...
         raise DataError(f"{where}: {what} is not an array of numbers: {exc}") from None
+    if a.dtype.kind != "b" and holds_bool(values):  # numpy reads [True, 2] as ints, (True, 0.5) as floats
+        raise DataError(f"{where}: {what} holds a bool among its numbers (True is not 1 here)")
+    return a
 
 
 def _integer_column(values: object, where: str, what: str) -> np.ndarray:
