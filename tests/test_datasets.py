@@ -156,6 +156,30 @@ def test_landmark_covariances_gtsam_reads_are_read(tmp_path, line):
     assert len(d.observations) == 2
 
 
+def test_lines_end_at_newlines_only_as_gtsam_reads_them(tmp_path):
+    """str.splitlines() also broke lines at \\f, \\v, \\x1c-\\x1e, \\x85 and \\u2028: a form
+    feed in a comment made its tail a line of its own, and the error named the next line,
+    a good one; a \\x85 between two records made two lines of one (helper-72's report)."""
+    odo = "ODOMETRY 0 1 1 0 0 1e-4 0 0 1e-4 0 1e-4"
+    seen = "LANDMARK 1 2 3 4 0.4 0 0.4"
+    cases = [
+        (f"# header\x0cmore\n{odo}\n{seen}\n", None),  # a comment line whatever it holds
+        (f"{odo}\r\n{seen}\r\n", None),  # CRLF
+        (f"{odo}\x85{seen}\n", "1: a non-ASCII character '\\x85' at column 40"),
+        (f"{odo}\u2028{seen}\n", "1: a non-ASCII character '\\u2028'"),
+        (f"{odo}\n{seen}\x1cLANDMARK 1 7 3 4 0.4 0 0.4\n", "2: a control character '\\x1c' at column 27"),
+    ]
+    for i, (text, error) in enumerate(cases):
+        path = tmp_path / f"case{i}.txt"
+        path.write_bytes(text.encode())
+        if error is None:
+            d = read_dataset(path)
+            assert d.num_poses == 2 and len(d.observations) == 1
+        else:
+            with pytest.raises(DataError, match=re.escape(f"{path}:{error}")):
+                read_dataset(path)
+
+
 def test_a_byte_order_mark_is_skipped(tmp_path):
     path = tmp_path / "bom.txt"
     path.write_text("\ufeff" + "\n".join(_GOOD) + "\n", encoding="utf-8")

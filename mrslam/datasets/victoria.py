@@ -39,6 +39,7 @@ from __future__ import annotations
 import codecs
 import math
 import os
+import re
 import stat
 from pathlib import Path
 
@@ -52,6 +53,8 @@ __all__ = ["read_dataset", "victoria_park", "victoria_park_path", "COVARIANCE_RA
 
 _ODOMETRY_FIELDS = 12
 _LANDMARK_FIELDS = 8
+#: What Python's str.split() takes for whitespace and C's isspace (gtsam's reader) does not.
+_SEPARATORS = re.compile("[\x1c-\x1f]")
 #: Accepted eigenvalues of an ODOMETRY covariance, and LANDMARK ``vxx`` when the sigmas come from it (units squared).
 COVARIANCE_RANGE = (1e-12, 1e12)
 #: Largest accepted ratio of a covariance's largest to smallest eigenvalue.
@@ -268,7 +271,10 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
     odometry_lines: list[int] = []
     obs_cols: tuple[list, ...] = ([], [], [], [], [], [])
 
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    # lines end at "\n" only, as gtsam.load2D reads them: str.splitlines() also broke them at \f, \v,
+    # \x1c-\x1e, \x85 and \u2028-9 (an error then named the wrong line, and \x85 between two records
+    # made two lines of one, which gtsam reads otherwise)
+    for lineno, line in enumerate(text.split("\n"), start=1):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
             continue
@@ -276,6 +282,9 @@ def read_dataset(path: str | os.PathLike, name: str | None = None) -> Dataset:
         if not line.isascii():  # str.split() also splits at a no-break space; gtsam.load2D does not
             at = next(i for i, ch in enumerate(line) if not ch.isascii())
             raise DataError(f"{where}: a non-ASCII character {line[at]!r} at column {at + 1} (the format is ASCII)")
+        odd = _SEPARATORS.search(line)  # str.split() splits at these, C's isspace (gtsam) does not
+        if odd:
+            raise DataError(f"{where}: a control character {odd.group()!r} at column {odd.start() + 1}")
         tag = tokens[0]
         if tag == "ODOMETRY":
             if len(tokens) != _ODOMETRY_FIELDS:
