@@ -15,16 +15,17 @@ Examples
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
 import pickle
 import re
-from typing import TypeGuard
+from typing import Any, Callable, TypeGuard
 
 import numpy as np
 
 __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt",
-           "holds_bool", "apart", "NeedsPickleProtocol2"]
+           "holds_bool", "apart", "NeedsPickleProtocol2", "MAX_NUMBER", "check_callback"]
 
 
 def is_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -76,6 +77,46 @@ def is_integer(value: object) -> TypeGuard[int]:  # numpy integers too
     return not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Integral)
 
 
+#: The largest robot or map index number: 18 digits (``MapKey.parse`` reads no more; it fits a 64-bit integer).
+MAX_NUMBER = 10**18 - 1
+
+
+def cannot_take(hook: Callable[..., Any], count: int) -> str | None:
+    """Why ``hook`` cannot be called with ``count`` positional arguments, or None (also when
+    it has no signature to read, as some built-in callables have not: it is called then)."""
+    try:
+        signature = inspect.signature(hook)
+    except (TypeError, ValueError):
+        return None
+    try:
+        signature.bind(*range(count))
+    except TypeError as e:
+        return f"has the signature {signature} ({e})"
+    return None
+
+
+def check_callback(where: str, name: str, hook: object, signature: str) -> None:
+    """Raise TypeError unless ``hook`` is None or a callable that takes the arguments of
+    ``signature`` (``"(done, total)"``: two) positionally; before any work, so that a bad
+    hook does not fail only when first called, after the work it was to report on.
+
+    Examples
+    --------
+    >>> check_callback("load_stream", "progress", print, "(done, total)")
+    >>> check_callback("load_stream", "progress", "x", "(done, total)")
+    Traceback (most recent call last):
+    ...
+    TypeError: load_stream: progress must be None or a callable(done, total), got 'x' (str)
+    """
+    if hook is None:
+        return
+    if not callable(hook):
+        raise TypeError(f"{where}: {name} must be None or a callable{signature}, got {shown(hook)}")
+    count = 0 if signature == "()" else signature.count(",") + 1
+    if (problem := cannot_take(hook, count)) is not None:
+        raise TypeError(f"{where}: {name} is called as {name}{signature}, but {shown(hook)} {problem}")
+
+
 def robot_numbers(robots: object, where: str) -> frozenset[int]:
     """``robots`` as a set of robot numbers (integers >= 1; robots are 1-based).
 
@@ -85,7 +126,7 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
         ``robots`` is not an iterable (a string is not one), or holds a
         non-integer (``1.7``, ``True``, ``"2"``); the message starts with ``where``.
     ValueError
-        A robot number below 1.
+        A robot number below 1 or above :data:`MAX_NUMBER`.
 
     Examples
     --------
@@ -110,6 +151,8 @@ def robot_numbers(robots: object, where: str) -> frozenset[int]:
             raise TypeError(f"{where}: robots must be ints >= 1, got {shown(r)}")
         if r < 1:
             raise ValueError(f"{where}: robots must be ints >= 1 (robot numbers are 1-based), got {r!r}")
+        if r > MAX_NUMBER:  # (and str() of an int beyond 4300 digits fails)
+            raise ValueError(f"{where}: robot numbers have at most 18 digits (at most {MAX_NUMBER:,})")
     return frozenset(int(r) for r in items)
 
 

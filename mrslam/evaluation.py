@@ -20,7 +20,7 @@ from typing import Any, Hashable, Mapping
 
 import numpy as np
 
-from .checks import finite_xyt
+from .checks import finite_xyt, holds_bool, shown
 
 __all__ = ["MapAccuracy", "align_se2", "map_accuracy"]
 
@@ -56,6 +56,18 @@ class MapAccuracy:
     heading_rmse: float
 
 
+def _positions(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float array of real numbers: text ("1") and bools are refused, as
+    :func:`~mrslam.checks.finite_xyt` refuses them (``dtype=float`` converted both)."""
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        a = None
+    if a is None or a.dtype.kind not in "iuf" or holds_bool(value):
+        raise ValueError(f"align_se2: {name} must be an (n, 2) array of real numbers, got {shown(value)}")
+    return a.astype(float)
+
+
 def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
     """The rotation ``theta`` and translation ``t`` minimising ``sum |R(theta) p_i + t - q_i|^2``.
 
@@ -73,7 +85,7 @@ def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
     Raises
     ------
     ValueError
-        The arrays are not both (n, 2) with n >= 1, or hold a non-finite number.
+        The arrays are not both (n, 2) with n >= 1, or hold a non-finite number, text or a bool.
 
     Examples
     --------
@@ -85,8 +97,7 @@ def align_se2(estimated: Any, true: Any) -> tuple[float, np.ndarray]:
     >>> round(theta, 12), t.round(12).tolist()
     (0.3, [5.0, -1.0])
     """
-    p = np.asarray(estimated, dtype=float)
-    q = np.asarray(true, dtype=float)
+    p, q = _positions(estimated, "estimated"), _positions(true, "true")
     if p.ndim != 2 or p.shape[1:] != (2,) or p.shape != q.shape or len(p) == 0:
         raise ValueError(f"align_se2: expected two (n, 2) arrays with n >= 1, got shapes {p.shape} and {q.shape}")
     if not (np.isfinite(p).all() and np.isfinite(q).all()):

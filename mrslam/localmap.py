@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .checks import NeedsPickleProtocol2, is_integer, is_positive_real, shown
+from .checks import MAX_NUMBER, NeedsPickleProtocol2, check_callback, is_integer, is_positive_real, shown
 from .errors import DataError, first_paragraph
 from .keys import MapKey
 
@@ -409,10 +409,14 @@ def build_local_maps(
     ------
     DataError
         If a segment's problem is indeterminate.
+    TypeError
+        If ``data`` is not a :class:`~mrslam.datasets.Dataset` (a synthetic
+        park's runs are, the park is not), or ``progress`` is neither None nor
+        a callable of two arguments; before any map is solved.
     ValueError
         If ``segment_length`` or ``odometry_sigma_scale`` is not a finite
         real number > 0 (a bool is not), ``odometry_sigma_scale`` squared is
-        not finite and positive, ``robot`` is not an integer >= 1,
+        not finite and positive, ``robot`` is not an integer in [1, 10**18),
         ``max_maps`` is neither None nor an integer >= 0, or
         ``keep_remainder`` is not a bool.
 
@@ -437,8 +441,16 @@ def build_local_maps(
     scale = odometry_sigma_scale
     if not is_positive_real(scale):
         raise ValueError(f"odometry_sigma_scale must be a positive number, got {scale!r}")
+    from .datasets.dataset import Dataset
+
+    if not isinstance(data, Dataset):  # a SyntheticPark failed later: "no attribute 'cumulative_distance'"
+        runs = " (one robot's run: take its .runs[i])" if hasattr(data, "runs") else ""
+        raise TypeError(f"build_local_maps: data must be a Dataset{runs}, got {type(data).__name__}")
+    check_callback("build_local_maps", "progress", progress, "(done, total)")
     if not is_integer(robot) or robot < 1:
         raise ValueError(f"robot must be an integer >= 1, got {robot!r}")
+    if robot > MAX_NUMBER:  # what submit takes; it refused the maps only after they were all solved
+        raise ValueError(f"robot numbers have at most 18 digits (at most {MAX_NUMBER:,})")
     if max_maps is not None and (not is_integer(max_maps) or max_maps < 0):
         raise ValueError(f"max_maps must be None or an integer >= 0, got {max_maps!r}")
     if not isinstance(keep_remainder, (bool, np.bool_)):  # "no" is truthy: it must not mean yes

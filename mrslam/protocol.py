@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checks import is_integer, shown
+from .checks import MAX_NUMBER, check_callback, is_integer, shown
 from .errors import ConfigError, DataError
 from .keys import MapKey
 from .localmap import LocalMap
@@ -56,7 +56,8 @@ def rekey(local_map: LocalMap, robot: int, index: int) -> LocalMap:
         ``robot`` or ``index`` is not an integer (``2.7`` is not robot 2,
         ``True`` not robot 1, ``"3"`` not robot 3).
     ValueError
-        ``robot`` below 1 or ``index`` below 0.
+        ``robot`` below 1 or ``index`` below 0, or either above
+        :data:`mrslam.checks.MAX_NUMBER` (18 digits: what ``submit`` takes).
 
     Examples
     --------
@@ -75,6 +76,8 @@ def rekey(local_map: LocalMap, robot: int, index: int) -> LocalMap:
             raise TypeError(f"rekey: {name} must be an int >= {least}, got {shown(value)}")
         if value < least:
             raise ValueError(f"rekey: {name} must be an int >= {least}, got {value!r}")
+        if value > MAX_NUMBER:  # what submit takes (and str() of an int beyond 4300 digits fails)
+            raise ValueError(f"rekey: {name} numbers have at most 18 digits (at most {MAX_NUMBER:,})")
     return dataclasses.replace(local_map, robot=int(robot), index=int(index), key=MapKey(int(robot), int(index)))
 
 
@@ -289,9 +292,14 @@ def load_stream(
     >>> {r: len(ms) for r, ms in s.maps_by_robot.items()}, s.steps
     ({1: 21, 2: 14, 3: 13, 4: 13, 5: 17, 6: 21}, 21)
     """
+    from .config import REMAINDER_POLICIES
     from .datasets import se2, synthetic_park, victoria_park
     from .localmap import build_local_maps, segment_run
+    from .runner import _check_config
 
+    # before any map is built (they failed after the first: 'str' object is not callable)
+    _check_config(config, need_sections=True, where="load_stream")
+    check_callback("load_stream", "progress", progress, "(done, total)")
     seg_len = config.local_maps.segment_length
     keep = config.local_maps.keep_remainder
     odo = getattr(config.local_maps, "odometry_sigma_scale", 1.0)
@@ -300,6 +308,10 @@ def load_stream(
     if any(not is_integer(c) or c < 1 for c in counts):
         raise ConfigError(f"[protocol] maps_per_robot: counts must be positive integers, got {list(counts)}")
     counts = tuple(int(c) for c in counts)
+    if getattr(config.protocol, "remainder", "drop") not in REMAINDER_POLICIES:  # (deal said so after the build)
+        raise ConfigError(
+            f"[protocol] remainder: must be one of {', '.join(REMAINDER_POLICIES)}, got {config.protocol.remainder!r}"
+        )
     if max_steps is not None and (not is_integer(max_steps) or max_steps < 1):
         raise ValueError(f"load_stream: max_steps must be a positive integer, got {max_steps!r}")
     if config.data.source == "victoria_park":

@@ -10,7 +10,6 @@ same graph, as the paper did (section V).
 
 from __future__ import annotations
 
-import inspect
 import math
 import os
 import time
@@ -18,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from .checks import is_integer, shown
+from .checks import cannot_take, is_integer, shown
 from .reports import ReplayResult, StepReport
 
 if TYPE_CHECKING:  # the manager (and gtsam) are imported when first used
@@ -112,7 +111,7 @@ def demo_run() -> tuple[MapManager, list[StepReport]]:
     return manager, steps
 
 
-def _check_config(config: Any, need_sections: bool) -> None:
+def _check_config(config: Any, need_sections: bool, where: str = "replay") -> None:
     """Raise TypeError unless ``config`` is a configuration (a name or a path is not)."""
     from .config import DEFAULT_CONFIG_NAMES
 
@@ -122,29 +121,15 @@ def _check_config(config: Any, need_sections: bool) -> None:
             f"mrslam.default_config({config!r})" if isinstance(config, str) and config in DEFAULT_CONFIG_NAMES
             else f"mrslam.load_config({os.fsdecode(config)!r})"
         )
-        raise TypeError(f"replay: config must be a Config, not the {type(config).__name__} {config!r}; use {hint}")
+        raise TypeError(f"{where}: config must be a Config, not the {type(config).__name__} {config!r}; use {hint}")
     missing = [s for s in ("data", "local_maps", "protocol") if not hasattr(config, s)] if need_sections else []
     if (config is None and need_sections) or missing:  # with a stream, None means the manager's defaults
         lacks = f" (it has no {', '.join(missing)})" if config is not None and missing else ""
-        raise TypeError(f"replay: config must be a Config, got {type(config).__name__}{lacks}; use {how}")
+        raise TypeError(f"{where}: config must be a Config, got {type(config).__name__}{lacks}; use {how}")
 
 
 #: What :func:`replay` reads of a stream it is given.
 _STREAM_FIELDS = ("maps_by_robot", "order", "source")
-
-
-def _cannot_take(hook: Callable[..., Any], count: int) -> str | None:
-    """Why ``hook`` cannot be called with ``count`` positional arguments, or None (also when
-    it has no signature to read, as some built-in callables have not: it is called then)."""
-    try:
-        signature = inspect.signature(hook)
-    except (TypeError, ValueError):
-        return None
-    try:
-        signature.bind(*range(count))
-    except TypeError as e:
-        return f"has the signature {signature} ({e})"
-    return None
 
 
 def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_start: Any = None) -> None:
@@ -163,7 +148,7 @@ def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_s
     for name, hook, signature, count in hooks:
         if hook is not None and not callable(hook):
             raise TypeError(f"replay: {name} must be None or a callable{signature}, got {shown(hook)}")
-        if hook is not None and (problem := _cannot_take(hook, count)) is not None:
+        if hook is not None and (problem := cannot_take(hook, count)) is not None:
             raise TypeError(f"replay: {name} is called as {name}{signature}, but {shown(hook)} {problem}")
     if stream is not None and not isinstance(stream, Stream):
         missing = [f for f in _STREAM_FIELDS if not hasattr(stream, f)]

@@ -111,6 +111,15 @@ def test_align_refuses_mismatched_shapes():
         align_se2([[0.0, math.inf]], [[0.0, 0.0]])
 
 
+@pytest.mark.parametrize("bad", [[["1", "0"], ["1", "0"]], [[True, 0], [1, 0]], [[0.0, np.False_], [1.0, 0.0]]])
+def test_align_refuses_text_and_bools_as_map_accuracy_does(bad):
+    # helper-72's report: dtype=float read "1" and True as 1.0, where finite_xyt refuses both
+    with pytest.raises(ValueError, match=r"^align_se2: estimated must be an \(n, 2\) array of real numbers, got "):
+        align_se2(bad, [[0.0, 0.0], [1.0, 0.0]])
+    with pytest.raises(ValueError, match=r"^align_se2: true must be"):
+        align_se2([[0.0, 0.0], [1.0, 0.0]], bad)
+
+
 def test_a_synthetic_replay_reports_its_error_against_the_truth():
     import mrslam
     from mrslam.backend.se2 import compose

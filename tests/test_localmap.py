@@ -185,6 +185,27 @@ def test_build_local_maps_names_a_bad_argument(kwargs, name):
         build_local_maps(run, 30.0, **kwargs)
 
 
+def test_build_local_maps_checks_its_data_progress_and_robot_before_solving_a_map(monkeypatch):
+    """helper-72's report: a bad progress hook failed after the first map was solved, a
+    synthetic park (not one of its runs) failed with an AttributeError, and robot 10**18
+    built every map that submit then refused."""
+    import mrslam.localmap as localmap
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("a map was solved")
+
+    monkeypatch.setattr(localmap, "_solve_segment", no_solve)
+    park = synthetic_park(robots=1, seed=2, distance=40.0)
+    with pytest.raises(TypeError, match=r"^build_local_maps: data must be a Dataset \(one robot's run: take its "
+                                        r"\.runs\[i\]\), got SyntheticPark$"):
+        build_local_maps(park, 30.0)
+    for hook in ("x", lambda: None):
+        with pytest.raises(TypeError, match=r"^build_local_maps: progress "):
+            build_local_maps(park.runs[0], 30.0, progress=hook)
+    with pytest.raises(ValueError, match=r"^robot numbers have at most 18 digits"):
+        build_local_maps(park.runs[0], 30.0, robot=10**18)
+
+
 @pytest.mark.parametrize("value", ["no", "yes", 0, 1, None, 1.0])
 def test_keep_remainder_must_be_a_bool(value):
     # review: keep_remainder="no" was taken as true (a non-empty string)

@@ -290,6 +290,42 @@ def test_a_config_naming_a_device_as_its_data_is_a_data_error():
     assert built == []
 
 
+def test_load_stream_checks_its_config_and_progress_before_building_a_map(monkeypatch):
+    """helper-72's report: a bad progress hook failed after the first map ('str' object is
+    not callable), a config name or None with an AttributeError, and a remainder of a
+    config built in Python only in deal, after every map was built (never, for a synthetic
+    source)."""
+    import mrslam.localmap as localmap
+
+    def no_solve(*args, **kwargs):
+        raise AssertionError("a map was solved")
+
+    monkeypatch.setattr(localmap, "_solve_segment", no_solve)
+    with pytest.raises(TypeError, match=r"^load_stream: config must be a Config, not the str 'synthetic'; "
+                                        r"use mrslam\.default_config\('synthetic'\)$"):
+        load_stream("synthetic")
+    with pytest.raises(TypeError, match=r"^load_stream: config must be a Config, got NoneType"):
+        load_stream(None)
+    with pytest.raises(TypeError, match=r"^load_stream: progress must be None or a callable\(done, total\), got 'x'"):
+        load_stream(default_config("synthetic"), progress="x")
+    for name in ("victoria_park", "synthetic"):
+        c = default_config(name)
+        c = dataclasses.replace(c, protocol=dataclasses.replace(c.protocol, remainder="bogus"))
+        with pytest.raises(ConfigError, match=r"^\[protocol\] remainder: must be one of drop, last_robot, "
+                                              r"extra_robot, got 'bogus'$"):
+            load_stream(c)
+
+
+def test_rekey_refuses_numbers_submit_would_refuse():
+    from mrslam.protocol import rekey
+
+    m = build_local_maps(synthetic_park(robots=1, distance=45.0).runs[0], keep_remainder=False)[0]
+    assert str(rekey(m, 10**18 - 1, 0).key) == "r999999999999999999:0"
+    for robot, index in ((10**18, 0), (1, 10**18), (10**5000, 0)):
+        with pytest.raises(ValueError, match=r"^rekey: (robot|index) numbers have at most 18 digits"):
+            rekey(m, robot, index)
+
+
 def test_a_synthetic_config_built_in_python_beyond_the_size_limits_is_refused_by_the_park():
     # the loader never saw it: synthetic_park itself names the argument, before allocating anything
     config = default_config("synthetic")

@@ -537,6 +537,31 @@ def test_a_viewer_never_changes_the_regional_maps_the_manager_returns(park_maps)
         assert watched.poses[key].equals(pose, 1e-12), key
 
 
+def test_a_robot_beyond_rerun_class_ids_is_drawn_as_unknown(tmp_path):
+    """Robots are rerun's 16-bit class ids: with robot 70,000 every step's logging failed
+    (OverflowError from the scene's uint16 arrays) and nothing was drawn (helper-72's
+    report). Its maps are now drawn with class id 0, "unknown"."""
+    from mrslam import MapManager, default_config
+    from mrslam.datasets import synthetic_park
+    from mrslam.localmap import build_local_maps
+    from mrslam.protocol import rekey
+
+    maps = build_local_maps(synthetic_park(robots=1, distance=95.0).runs[0], 30.0, keep_remainder=False)
+    path = tmp_path / "far.rrd"
+    rec = rr.RecordingStream("mrslam_test")
+    rec.save(path)
+    notes: list[str] = []
+    viewer = Viewer(rec, robots=[70000], warn=notes.append)
+    m = MapManager(default_config("synthetic"))
+    for i, lm in enumerate(maps):
+        viewer.on_step(m.submit(rekey(lm, 70000, i)), m)
+    viewer.close(disconnect=True)
+    assert viewer.errors == 0 and notes == []
+    ids = [v for _, v in rrd_column(path, f"{L.robot_path(70000)}/references", "Points2D:class_ids")]
+    assert ids and all(np.asarray(v).tolist() == [0] for v in ids)  # one class id per row: "unknown"
+    assert L.class_id(65535) == 65535 and L.class_id(65536) == 0
+
+
 def test_automatic_regions_are_solved_outside_the_managers_cache(tmp_path):
     path = tmp_path / "auto.rrd"
     rec = rr.RecordingStream("mrslam_test")
@@ -559,6 +584,7 @@ def test_automatic_regions_are_solved_outside_the_managers_cache(tmp_path):
         ({"regional_hops": "2"}, TypeError, ["regional_hops", "'2'", "str"]),
         ({"regional_hops": True}, TypeError, ["regional_hops", "True", "bool"]),
         ({"robots": [1, 0]}, ValueError, ["robots", "0"]),
+        ({"robots": [10**18]}, ValueError, ["robot numbers have at most 18 digits"]),  # what submit takes
         ({"robots": [1, "2"]}, TypeError, ["robots", "'2'"]),
         ({"robots": [1.0]}, TypeError, ["robots", "1.0"]),
         ({"robots": 3}, TypeError, ["robots", "3", "int"]),

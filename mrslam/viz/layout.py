@@ -55,8 +55,26 @@ __all__ = [
     "TRUTH_COLOR",
     "ERROR_COLOR",
     "blueprint",
+    "MAX_ROBOT",
+    "class_id",
 ]
 
+#: The largest robot number drawn in its own colour: robots are rerun class ids, which are
+#: 16-bit (0 is "unknown"). A robot above it is drawn as "unknown" (:func:`class_id`): robot
+#: 70,000 made every step's logging fail with an OverflowError, and nothing was drawn.
+MAX_ROBOT = 65535
+
+
+def class_id(robot: int) -> int:
+    """The rerun class id of a robot number: the robot itself, 0 ("unknown", grey) above
+    :data:`MAX_ROBOT`.
+
+    Examples
+    --------
+    >>> class_id(3), class_id(70000)
+    (3, 0)
+    """
+    return int(robot) if int(robot) <= MAX_ROBOT else 0
 #: The protocol step (0-based): six robots each submit one map per step.
 STEP_TIMELINE = "step"
 #: Submissions so far (0-based): one per ``MapManager.submit``.

@@ -101,7 +101,7 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
     /world rows=1 static=True timelines=[] cols=['AnnotationContext:context', 'Transform3D:scale']
     >>> tmp.cleanup()
     """
-    robots = sorted(set(int(r) for r in robots))
+    robots = sorted(set(int(r) for r in robots if 0 < int(r) <= L.MAX_ROBOT))  # others are drawn as "unknown"
     rec.log(
         L.WORLD,
         rr.AnnotationContext(
@@ -168,10 +168,11 @@ def log_robots(rec: rr.RecordingStream, scene: Scene, robots: Iterable[int] | No
         if robots is not None and robot not in robots:
             continue
         path = L.robot_path(robot)
-        rec.log(f"{path}/trajectory", rr.LineStrips2D([pts], class_ids=robot, radii=_BRANCH_RADIUS, draw_order=_ORDER["trajectory"]))
+        rec.log(f"{path}/trajectory", rr.LineStrips2D([pts], class_ids=L.class_id(robot), radii=_BRANCH_RADIUS,
+                                                      draw_order=_ORDER["trajectory"]))
         rec.log(
             f"{path}/references",
-            rr.Points2D(pts, class_ids=robot, labels=[str(k) for k in keys], show_labels=False, radii=1.5,
+            rr.Points2D(pts, class_ids=L.class_id(robot), labels=[str(k) for k in keys], show_labels=False, radii=1.5,
                         draw_order=_ORDER["references"]),
         )
 

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, Callable, Collection, Hashable, Iterable,
 import numpy as np
 
 from ..keys import MapKey
+from . import layout as L
 
 if TYPE_CHECKING:  # for annotations only
     import networkx as nx
@@ -335,7 +336,8 @@ def build_scene(
     ids = list(global_map.landmarks)
     lxy = np.array([global_map.landmarks[i] for i in ids], dtype=float).reshape(-1, 2)
     lgraph = getattr(global_map, "landmark_graph", {}) or {}
-    lrobot = np.array([robot_of(lgraph[i]) if i in lgraph else 0 for i in ids], dtype=np.uint16)
+    # class ids: 16-bit, a robot above L.MAX_ROBOT is "unknown" (0)
+    lrobot = np.array([L.class_id(robot_of(lgraph[i])) if i in lgraph else 0 for i in ids], dtype=np.uint16)
 
     branches, chords = split_edges(graph)
     root_of = getattr(basis, "root", None)
@@ -364,7 +366,7 @@ def build_scene(
         cycle_keys=[cycle_key(c.nodes) for c in cycles],
         node_ids=[str(n) for n in nodes],
         node_xy=np.array([gpos[n] for n in nodes], dtype=float).reshape(-1, 2),
-        node_robot=np.array([robot_of(n) for n in nodes], dtype=np.uint16),
+        node_robot=np.array([L.class_id(robot_of(n)) for n in nodes], dtype=np.uint16),
         node_fused=np.array([n in fused_set for n in nodes], dtype=bool),
         node_labels=[
             f"{n} +{len(members[n]) - 1}" if n in fused_set else str(n) for n in nodes
