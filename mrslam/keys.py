@@ -6,7 +6,7 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
-from .checks import is_integer
+from .checks import MAX_NUMBER, is_integer
 
 __all__ = ["MapKey"]
 
@@ -15,9 +15,7 @@ _KEY_RE = re.compile(r"^\s*r?(\d+)\s*[:/.m]\s*(\d+)\s*$", re.ASCII)
 
 #: Most digits (leading zeros aside) of a robot or index number in a key string:
 #: 10**18 - 1 still fits a signed 64-bit integer; longer numbers are no robot or map of a run.
-_MAX_DIGITS = 18
-#: The largest robot or index number a map key of the manager has (``MapKey.parse`` reads no more digits).
-MAX_NUMBER = 10**_MAX_DIGITS - 1
+_MAX_DIGITS = len(str(MAX_NUMBER))  # 18
 
 
 @dataclass(frozen=True, order=True)

@@ -58,7 +58,7 @@ from .backend.factors import PoseFactor, check_conditioning, well_conditioned
 from .backend.regions import check_region_arguments, fundamental_cycles_within, region_nodes, select_region
 from .backend.se2 import wrap_angle
 from .backend.solver import IncrementalSolver, as_xyt, pose2
-from .checks import NeedsPickleProtocol2, apart, holds_bool, is_finite_real, is_integer, robot_numbers, shown
+from .checks import MAX_NUMBER, NeedsPickleProtocol2, apart, holds_bool, is_finite_real, is_integer, robot_numbers, shown
 from .config import (
     ROOT_PRIOR_SIGMA_RANGE,
     Config,
@@ -71,7 +71,7 @@ from .config import (
     read_setting,
 )
 from .errors import ConfigError, GraphError, SubmitError, UnknownKeyError, first_paragraph
-from .keys import MAX_NUMBER, MapKey
+from .keys import MapKey
 from .localmap import LocalMap
 from .mcb import CycleBasis
 from .reports import FusionCandidate, GlobalMap, GraphFusion, RegionalMap, StepReport
