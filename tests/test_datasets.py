@@ -339,6 +339,9 @@ def test_dataset_refuses_a_non_symmetric_odometry_covariance():
     (dict(odometry_covariances=np.tile(np.eye(3) * 1e-4, (2, 1)).reshape(2, 9)),
      r"odometry_covariances must have shape \(2, 3, 3\) .*got \(2, 9\)"),
     (dict(odometry_covariances=np.eye(3) * 1e-4), r"odometry_covariances must have shape \(2, 3, 3\)"),
+    # finite steps whose sums overflow (helper-72's report: distance inf, a segment's nan, then "Indeterminate")
+    (dict(odometry=[[1e308, 0.0, 0.0]] * 2), r"the odometry's sums overflow \(distance travelled inf m, turned 0 rad\)"),
+    (dict(odometry=[[1.0, 0.0, 1e308]] * 2), r"the odometry's sums overflow \(distance travelled 2 m, turned inf rad\)"),
 ])
 def test_dataset_refuses_what_it_would_have_reshaped_or_rounded(change, field):
     # review: a (3, 2) odometry array was re-read as other numbers, float ids were truncated,

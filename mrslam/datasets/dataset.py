@@ -234,6 +234,14 @@ class Dataset:
             raise DataError(f"{where}: tree ids must be in [0, 2**56) (gtsam Symbol indices), got {int(bad)}")
         if not np.all(np.isfinite(odometry)) or not np.all(np.isfinite(covs)):
             raise DataError(f"{where}: odometry and its covariances must be finite")
+        with np.errstate(over="ignore", invalid="ignore"):  # finite steps whose sums are not: the distance
+            # travelled was inf, a segment's nan, the dead reckoning nan (a solver then said "Indeterminate")
+            travelled = float(np.sum(np.hypot(odometry[:, 0], odometry[:, 1])))
+            turned = float(np.sum(np.abs(odometry[:, 2])))
+        if not (np.isfinite(travelled) and np.isfinite(turned)):
+            raise DataError(
+                f"{where}: the odometry's sums overflow (distance travelled {travelled:g} m, turned {turned:g} rad)"
+            )
         covs_t = covs.transpose(0, 2, 1)
         # gtsam reads the raw matrix (not its symmetric part): refuse one that is not symmetric,
         # by the rule of mrslam.backend.factors.check_covariance
