@@ -262,6 +262,25 @@ def test_the_log_functions_name_a_wrong_recording_or_scene():
     assert V.log_scene.__name__ == "log_scene" and "rec" in str(inspect.signature(V.log_scene))
 
 
+@pytest.mark.parametrize("call, error, message", [
+    # helper-72's report: 1.7 and True were robot 1, 0 a second "unknown", -3 a broken context
+    (lambda rec: V.log_static(rec, [1.7]), TypeError, r"^log_static: robots must be ints >= 1, got 1\.7 \(float\)$"),
+    (lambda rec: V.log_static(rec, [True]), TypeError, r"^log_static: robots must be ints >= 1, got True"),
+    (lambda rec: V.log_static(rec, [0]), ValueError, r"^log_static: robots must be ints >= 1 .*got 0$"),
+    (lambda rec: V.log_static(rec, [-3]), ValueError, r"^log_static: robots must be ints >= 1 .*got -3$"),
+    # 2.7 was step 2, NaN Python's own "cannot convert float NaN to integer"
+    (lambda rec: V.set_step(rec, 2.7, 0), TypeError, r"^set_step: step must be an int >= -1, got 2\.7 \(float\)$"),
+    (lambda rec: V.set_step(rec, math.nan, 0), TypeError, r"^set_step: step must be an int >= -1, got nan"),
+    (lambda rec: V.set_step(rec, 0, -1), ValueError, r"^set_step: submission must be an int >= 0, got -1$"),
+])
+def test_log_static_and_set_step_refuse_what_is_no_robot_or_step(call, error, message):
+    rec = rr.RecordingStream("mrslam_test")
+    with pytest.raises(error, match=message):
+        call(rec)
+    V.set_step(rec, np.int64(-1), np.int64(0))  # numpy integers, and the step of a submission outside the protocol
+    V.log_static(rec, [np.int64(2), 70000])  # 70000: beyond rerun's class ids, drawn as "unknown"
+
+
 # --- the logging half ---------------------------------------------------------
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 
 from . import layout as L
-from ..checks import shown
+from ..checks import is_integer, robot_numbers, shown
 from ..reports import RegionalMap
 from .scene import RegionScene, Scene, build_region_scene
 
@@ -101,7 +101,9 @@ def log_static(rec: rr.RecordingStream, robots: Iterable[int]) -> None:
     /world rows=1 static=True timelines=[] cols=['AnnotationContext:context', 'Transform3D:scale']
     >>> tmp.cleanup()
     """
-    robots = sorted(set(int(r) for r in robots if 0 < int(r) <= L.MAX_ROBOT))  # others are drawn as "unknown"
+    # robot numbers (1.7 and True were robot 1, 0 a second "unknown", -3 a broken context); those
+    # beyond rerun's 16-bit class ids are drawn as "unknown"
+    robots = sorted(r for r in robot_numbers(robots, "log_static") if r <= L.MAX_ROBOT)
     rec.log(
         L.WORLD,
         rr.AnnotationContext(
@@ -138,6 +140,11 @@ def set_step(rec: rr.RecordingStream, step: int, submission: int) -> None:
     /series/basis/weight rows=1 static=False timelines=['log_time', 'step', 'submission'] ...
     >>> tmp.cleanup()
     """
+    for name, value, least in (("step", step, -1), ("submission", submission, 0)):  # 2.7 was step 2
+        if not is_integer(value):
+            raise TypeError(f"set_step: {name} must be an int >= {least}, got {shown(value)}")
+        if value < least:
+            raise ValueError(f"set_step: {name} must be an int >= {least}, got {value!r}")
     rec.set_time(L.STEP_TIMELINE, sequence=int(step))
     rec.set_time(L.SUBMISSION_TIMELINE, sequence=int(submission))
 
