@@ -665,6 +665,21 @@ def test_a_pose_factor_stays_read_only_through_pickle_and_copies():
     assert not dataclasses.replace(f, measured=[0, 0, 0]).measured.flags.writeable
 
 
+
+def test_batch_solve_retries_with_qr_where_cholesky_does_not_converge():
+    """helper-73's report: with these (accepted) covariances Cholesky's steps fail, LM ran its
+    100 iterations and returned a chain 6 cm and 0.05 rad off, with no error; iSAM2 under
+    "auto" solves it. The factors agree exactly: the optimum is the composed chain."""
+    prior = PoseFactor("prior", 0, None, np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
+    cov = np.diag([1e-10, 1e-10, 1e-2])
+    factors = [prior] + [PoseFactor("branch", i - 1, i, np.array([1.0, 0.0, 0.3]), cov) for i in (1, 2, 3)]
+    initial = {0: gtsam.Pose2(), **{i: gtsam.Pose2(0.9 * i, 0.3 * i, 0.3 * i + 0.1) for i in (1, 2, 3)}}
+    poses, _ = batch_solve(factors, initial)
+    chain = gtsam.Pose2()
+    for i in (1, 2, 3):
+        chain = chain.compose(gtsam.Pose2(1.0, 0.0, 0.3))
+        assert np.abs(gtsam.Pose2.Logmap(chain.between(poses[i]))).max() < 1e-6, (i, poses[i])
+
 @pytest.mark.parametrize(
     "fs,initial,error,match",
     [(lambda: [_step("a", "b")], {"a": gtsam.Pose2()}, KeyError, "batch_solve: factors\\[1\\] \\(branch\\) uses keys without an initial value: \\['b'\\]"),

@@ -699,7 +699,8 @@ def batch_solve(
         chain of factors to a prior (its pose would be arbitrary: LM returns
         the initial guess).
     RuntimeError
-        gtsam failed (e.g. an indeterminate system).
+        gtsam failed (e.g. an indeterminate system), or Levenberg-Marquardt did
+        not converge within its iterations with Cholesky, then again with QR.
 
     Examples
     --------
@@ -741,6 +742,20 @@ def batch_solve(
     values = gtsam.Values()
     for k, i in index.items():
         values.insert(i, initial[k])
-    result = gtsam.LevenbergMarquardtOptimizer(graph, values, gtsam.LevenbergMarquardtParams()).optimize()
+    # Levenberg-Marquardt with Cholesky, then with QR if it did not converge: where Cholesky's
+    # steps fail (their cost is inf), LM ran all its iterations and returned a point far from the
+    # optimum with no error (helper-73's report; iSAM2 under "auto" solved the same problem)
+    for solver in ("MULTIFRONTAL_CHOLESKY", "MULTIFRONTAL_QR"):
+        params = gtsam.LevenbergMarquardtParams()
+        params.setLinearSolverType(solver)
+        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        result = optimizer.optimize()
+        if optimizer.iterations() < params.getMaxIterations():
+            break
+    else:
+        raise RuntimeError(
+            f"{where}: Levenberg-Marquardt did not converge in {params.getMaxIterations()} iterations, with "
+            f"Cholesky nor with QR (graph error {graph.error(result):.6g})"
+        )
     out = {k: result.atPose2(i) for k, i in index.items()}
     return out, time.perf_counter() - t0
