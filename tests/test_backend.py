@@ -904,6 +904,28 @@ def test_joint_covariance_refuses_a_repeated_key():
         s.joint_covariance(["b", "c", "b"])
 
 
+def test_solver_reads_name_the_method_and_the_unknown_key():
+    """helper-73's report: a bare KeyError 'zz' named no method, relative('a', 'a') blamed
+    joint_covariance, and update(remove=5) said "'int' object is not iterable"."""
+    from mrslam.errors import UnknownKeyError
+
+    s, _, _ = _chain()
+    before = (dict(s._factors), dict(s._estimate))
+    for method, call in (("estimate", lambda: s.estimate("zz")), ("marginal_covariance", lambda: s.marginal_covariance("zz")),
+                         ("joint_covariance", lambda: s.joint_covariance(["b", "zz"])),
+                         ("relative", lambda: s.relative("b", "zz"))):
+        with pytest.raises(UnknownKeyError, match=rf"^IncrementalSolver\.{method}: unknown key 'zz'$"):
+            call()
+    with pytest.raises(ValueError, match=r"^IncrementalSolver\.relative: a and b are the same key 'b'$"):
+        s.relative("b", "b")
+    with pytest.raises(ValueError, match=r"^IncrementalSolver\.joint_covariance: repeated key in \['b', 'c', 'b'\]$"):
+        s.joint_covariance(["b", "c", "b"])
+    for remove in (5, "12"):
+        with pytest.raises(TypeError, match=r"^IncrementalSolver\.update: remove must be an iterable of factor ids"):
+            s.update(remove=remove)
+    assert (dict(s._factors), dict(s._estimate)) == before
+
+
 def _biased_loop(n=8):
     cov = np.diag([0.01, 0.01, 0.001])
     step = np.array([5.0, 0.0, 2 * np.pi / n])

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..checks import NeedsPickleProtocol2, is_integer, shown
 from ..config import _SETTING_RULES, FACTORIZATIONS, factorization_problem
-from ..errors import first_paragraph
+from ..errors import UnknownKeyError, first_paragraph
 from .factors import PoseFactor, _symmetric_part
 
 __all__ = [
@@ -298,9 +298,18 @@ class IncrementalSolver(NeedsPickleProtocol2):
     def factors(self) -> Mapping[int, PoseFactor]:
         return dict(self._factors)
 
+    def _known(self, method: str, keys: Iterable[Hashable]) -> None:
+        """UnknownKeyError naming the method and the first key the solver does not have."""
+        for k in keys:
+            if k not in self._index:
+                raise UnknownKeyError(f"IncrementalSolver.{method}: unknown key {k!r}")
+
     def estimate(self, key: Hashable) -> gtsam.Pose2:
         """The current estimate of ``key`` (KeyError if the solver has no such key)."""
-        return self._estimate[key]
+        try:
+            return self._estimate[key]
+        except KeyError:
+            raise UnknownKeyError(f"IncrementalSolver.estimate: unknown key {key!r}") from None
 
     def estimates(self) -> dict[Any, gtsam.Pose2]:
         """Every key's current estimate (a new dict)."""
@@ -316,7 +325,7 @@ class IncrementalSolver(NeedsPickleProtocol2):
         was (a read never makes it unusable).
         """
         self._check_usable("marginal_covariance")
-        self._index[key]  # KeyError for an unknown key, before any work
+        self._known("marginal_covariance", [key])  # before any work
         return self._read(
             f"marginal_covariance({key!r})", lambda s: np.asarray(s._isam.marginalCovariance(s._index[key]))
         )
@@ -326,9 +335,10 @@ class IncrementalSolver(NeedsPickleProtocol2):
         (a failure is handled as in :meth:`marginal_covariance`)."""
         self._check_usable("joint_covariance")
         keys = list(keys)
+        self._known("joint_covariance", keys)
         ids = [self._index[k] for k in keys]
         if len(set(ids)) != len(ids):
-            raise ValueError("joint_covariance: repeated key")
+            raise ValueError(f"IncrementalSolver.joint_covariance: repeated key in {keys!r}")
         n = len(ids)
 
         def read(s: "IncrementalSolver") -> np.ndarray:
@@ -368,6 +378,9 @@ class IncrementalSolver(NeedsPickleProtocol2):
 
     def relative(self, a: Hashable, b: Hashable) -> tuple[gtsam.Pose2, np.ndarray]:
         """Estimated ``aTb`` and its covariance (from the joint marginal of a and b)."""
+        self._known("relative", [a, b])
+        if a == b:  # (joint_covariance said "repeated key", naming itself)
+            raise ValueError(f"IncrementalSolver.relative: a and b are the same key {a!r}")
         wTa, wTb = self._estimate[a], self._estimate[b]
         return wTa.between(wTb), relative_covariance(wTa, wTb, self.joint_covariance([a, b]))
 
@@ -477,6 +490,8 @@ class IncrementalSolver(NeedsPickleProtocol2):
             raise TypeError(f"{where}: factors must be a mapping of factor ids to PoseFactor, got {shown(factors)}")
         if iterate is not None and not isinstance(iterate, bool):
             raise TypeError(f"{where}: iterate must be None, True or False, got {shown(iterate)}")
+        if isinstance(remove, (str, bytes)) or not isinstance(remove, Iterable):  # remove=5 was "'int' ... not iterable"
+            raise TypeError(f"{where}: remove must be an iterable of factor ids, got {shown(remove)}")
         remove = list(remove)
         for fid, f in factors.items():
             if not is_integer(fid):
