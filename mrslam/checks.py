@@ -25,7 +25,7 @@ from typing import Any, Callable, TypeGuard
 import numpy as np
 
 __all__ = ["is_finite_real", "is_positive_real", "is_integer", "robot_numbers", "shown", "symmetric", "finite_xyt",
-           "holds_bool", "apart", "NeedsPickleProtocol2", "MAX_NUMBER", "check_callback"]
+           "holds_bool", "real_array", "apart", "NeedsPickleProtocol2", "MAX_NUMBER", "check_callback"]
 
 
 def is_real(value: object) -> TypeGuard[float]:  # numpy and Fraction values too: they act as floats
@@ -231,6 +231,38 @@ def holds_bool(value: object) -> bool:
     if isinstance(value, (list, tuple)):
         return any(map(holds_bool, value))
     return False
+
+
+def real_array(value: object, what: str) -> np.ndarray:
+    """``value`` as a new float array of real numbers (Python or numpy ints and floats).
+
+    Raises ``ValueError`` (``"WHAT must be an array of real numbers, got ..."``) for
+    text, bools (also one among numbers), complex numbers, other objects, ragged
+    nesting and ints too large for a float: ``np.asarray(value, dtype=float)`` read
+    "1" and True as 1.0, dropped an imaginary part with a warning, or raised its own
+    OverflowError.
+
+    Examples
+    --------
+    >>> real_array([[1, 2.5]], "points").tolist()
+    [[1.0, 2.5]]
+    >>> real_array([["1", "0"]], "points")
+    Traceback (most recent call last):
+    ...
+    ValueError: points must be an array of real numbers, got [['1', '0']] (list)
+    """
+    out = None
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind in "iuf":
+            out = None if holds_bool(value) else a.astype(float)
+        elif a.dtype.kind == "O" and all(map(is_real, a.reshape(-1))):  # ints beyond int64, Fractions
+            out = a.astype(float)
+    except (TypeError, ValueError, OverflowError):  # ragged nesting; an int beyond the float range
+        out = None
+    if out is None:
+        raise ValueError(f"{what} must be an array of real numbers, got {shown(value)}")
+    return out
 
 
 def finite_xyt(value: object, what: str) -> tuple[float, float, float]:

@@ -101,6 +101,54 @@ def test_align_trees_refuses_a_covariance_that_is_not_positive_definite(which, b
         np.testing.assert_array_equal(covs[k], before[k])
 
 
+@pytest.mark.parametrize("which", ["points_a", "cov_a", "points_b", "cov_b"])
+@pytest.mark.parametrize("kind", ["text", "bool", "one bool", "complex", "int beyond float"])
+def test_align_trees_refuses_text_bools_and_complex_numbers_by_name(which, kind):
+    """helper-73's report: dtype=float read "1" and True as numbers and dropped an imaginary
+    part with a warning; 10**400 raised Python's own OverflowError."""
+    import warnings
+
+    pa, pb, cov = _three_trees()
+    args = {"points_a": pa, "cov_a": cov, "points_b": pb, "cov_b": cov}
+    good = args[which]
+    args[which] = {
+        "text": lambda: good.astype(str).tolist(),
+        "bool": lambda: good > 0,
+        "one bool": lambda: [[True if (i, j) == (0, 0) else x for j, x in enumerate(row)] for i, row in
+                             enumerate(good.reshape(len(good), -1).tolist())],
+        "complex": lambda: good + 0j,
+        "int beyond float": lambda: [[10**400] + row[1:] for row in good.reshape(len(good), -1).tolist()],
+    }[kind]()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=rf"^align_trees: {which} must be an array of real numbers, got "):
+            align_trees(args["points_a"], args["cov_a"], args["points_b"], args["cov_b"])
+
+
+@pytest.mark.parametrize("kwargs", [{"max_iterations": -1}, {"max_iterations": 2.5}, {"max_iterations": "3"},
+                                    {"max_iterations": True}, {"tolerance": "x"}, {"tolerance": math.nan},
+                                    {"tolerance": -1.0}])
+def test_align_trees_checks_max_iterations_and_tolerance(kwargs):
+    # helper-73's report: -1 ran no iteration, 2.5 and "3" failed inside with Python's own errors
+    pa, pb, cov = _three_trees()
+    (name, _), = kwargs.items()
+    with pytest.raises(ValueError, match=rf"^align_trees: {name} must be "):
+        align_trees(pa, cov, pb, cov, **kwargs)
+    assert align_trees(pa, cov, pb, cov, max_iterations=np.int64(0), tolerance=0).count == 3
+
+
+def test_the_covariance_checks_refuse_text_and_bools():
+    from mrslam.backend.factors import check_conditioning, check_covariance, well_conditioned
+
+    for bad in ([[True, False, False], [False, True, False], [False, False, True]], np.eye(3).astype(str).tolist(),
+                np.eye(3) * (1 + 0j)):
+        for check in (check_covariance, check_conditioning):
+            with pytest.raises(ValueError, match=r"^covariance must be an array of real numbers"):
+                check(bad)
+        with pytest.raises(ValueError, match=r"^well_conditioned: covs must be an array of real numbers"):
+            well_conditioned(bad)
+
+
 @pytest.mark.parametrize("frame", ["A", "B"])
 def test_align_trees_says_when_the_trees_do_not_fix_the_pose(frame):
     # review: all trees at one point failed deep in numpy with "LinAlgError: Singular matrix"

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import is_finite_real, is_integer, real_array, shown
 from .factors import check_conditioning, well_conditioned
 from .se2 import expmap, rot, wrap_angle
 
@@ -154,10 +155,13 @@ def align_trees(
     gradient with the weights frozen vanishes, close to (not exactly at)
     the minimum of the weighted squared residuals (see the module docstring).
     """
-    pa = np.asarray(points_a, float)
-    pb = np.asarray(points_b, float)
-    ca = np.asarray(cov_a, float)
-    cb = np.asarray(cov_b, float)
+    # text, bools and complex numbers were read as numbers (dtype=float), 10**400 an OverflowError
+    pa, ca, pb, cb = (real_array(v, f"align_trees: {name}") for v, name in (
+        (points_a, "points_a"), (cov_a, "cov_a"), (points_b, "points_b"), (cov_b, "cov_b")))
+    if not is_integer(max_iterations) or max_iterations < 0:  # -1 ran no iteration, 2.5 failed inside
+        raise ValueError(f"align_trees: max_iterations must be an integer >= 0, got {shown(max_iterations)}")
+    if not is_finite_real(tolerance) or tolerance < 0:
+        raise ValueError(f"align_trees: tolerance must be a finite number >= 0, got {shown(tolerance)}")
     k = len(pa)
     if pa.shape != (k, 2) or pb.shape != (k, 2) or ca.shape != (k, 2, 2) or cb.shape != (k, 2, 2):
         raise ValueError(

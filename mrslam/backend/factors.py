@@ -15,7 +15,7 @@ from typing import Any, Hashable, Literal
 
 import numpy as np
 
-from ..checks import apart, shown, symmetric
+from ..checks import apart, real_array, shown, symmetric
 
 __all__ = [
     "PoseFactor",
@@ -60,7 +60,7 @@ def _symmetric_part(c: np.ndarray) -> np.ndarray:
 
 def _checked_matrix(cov: object, shape: tuple[int, int], what: str) -> np.ndarray:
     """``cov`` as a float array of ``shape``, finite and symmetric (to a relative 1e-9)."""
-    c = np.asarray(cov, dtype=float)
+    c = real_array(cov, what)  # text and bools were read as numbers, a complex part dropped
     if c.shape != shape:
         raise ValueError(f"{what} has shape {c.shape}, expected {shape}")
     if not np.isfinite(c).all():
@@ -168,7 +168,7 @@ def well_conditioned(covs: object) -> np.ndarray:
     >>> well_conditioned(np.eye(2)).tolist(), well_conditioned(np.zeros((0, 3, 3))).shape
     (True, (0,))
     """
-    c = np.asarray(covs, dtype=float)
+    c = real_array(covs, "well_conditioned: covs")
     if c.ndim not in (2, 3) or c.shape[-1] != c.shape[-2] or c.shape[-1] == 0:
         raise ValueError(f"well_conditioned: expected a stack (k, n, n) of square matrices or one (n, n), got shape {c.shape}")
     if c.ndim == 2:
