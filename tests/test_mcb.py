@@ -918,6 +918,32 @@ def test_cycles_within_refuses_a_single_key_or_a_non_iterable_by_name():
     assert len(b.cycles_within({"r1:0", "r1:1", "r1:2"})) == 1
 
 
+def test_the_random_graph_helpers_check_their_sizes_first():
+    """helper-73's report: slam_graph(0) and slam_graph(True) gave one node, -1 a math domain
+    error, density=0 and rung_every=0 ZeroDivisionErrors, SlamWorld(robots=0) failed at its
+    first op, and build_incrementally(G, upto=25) on 20 nodes raised KeyError(20) with the
+    caller's basis half built."""
+    from mrslam.mcb.random_graphs import build_incrementally, corridor_graph, slam_graph
+
+    for call, message in (
+        (lambda: slam_graph(0), r"slam_graph: n must be an integer >= 1, got 0"),
+        (lambda: slam_graph(True), r"slam_graph: n must be an integer >= 1, got True"),
+        (lambda: slam_graph(10, density=0), r"slam_graph: density must be a finite number > 0"),
+        (lambda: corridor_graph(-2), r"corridor_graph: n must be an integer >= 2"),
+        (lambda: corridor_graph(10, rung_every=0), r"corridor_graph: rung_every must be a finite number > 0"),
+        (lambda: SlamWorld(robots=0), r"SlamWorld: robots must be an integer >= 1"),
+        (lambda: build_incrementally(nx.Graph()), r"build_incrementally: G must have nodes 0\.\.n-1"),
+        (lambda: build_incrementally(slam_graph(20), upto=0), r"build_incrementally: upto must be an integer >= 1"),
+    ):
+        with pytest.raises(ValueError, match="^" + message):
+            call()
+    b = CycleBasis()
+    with pytest.raises(ValueError, match=r"^build_incrementally: upto 25 is more than the graph's 20 nodes$"):
+        build_incrementally(slam_graph(20), upto=25, basis=b)
+    assert len(b) == 0  # the caller's basis untouched
+    assert slam_graph(np.int64(1)).number_of_nodes() == 1 and corridor_graph(2).number_of_nodes() == 2
+
+
 def test_fusing_two_nodes_at_equal_depth_keeps_the_first():
     """The docstring said only "the node nearer the root"; at equal depth ``u`` survives,
     joined by a branch-free pair (siblings, cousins) or by a chord."""

@@ -9,6 +9,7 @@ Euclidean distances between node positions, so they are generic (no ties).
 from __future__ import annotations
 
 import math
+import numbers
 import random
 from dataclasses import dataclass, field
 from typing import Hashable
@@ -18,6 +19,20 @@ import networkx as nx
 from .basis import CycleBasis
 
 __all__ = ["SlamWorld", "slam_graph", "corridor_graph", "build_incrementally"]
+
+
+def _count(value: object, name: str, least: int) -> int:
+    """``value`` as an int >= ``least``; ValueError naming ``name`` otherwise (a bool is no count)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
+        raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
+    return int(value)
+
+
+def _positive(value: object, name: str) -> float:
+    """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 < float(value) < math.inf:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
 
 
 @dataclass
@@ -57,6 +72,7 @@ class SlamWorld:
     basis: CycleBasis = field(default_factory=CycleBasis)
 
     def __post_init__(self) -> None:
+        _count(self.robots, "SlamWorld: robots", 1)  # 0 failed at the first random_op (empty randrange)
         self.rng = random.Random(self.seed)
         self.pos: dict[Hashable, tuple[float, float]] = {}
         self.head: dict[int, Hashable] = {}
@@ -152,8 +168,10 @@ def slam_graph(n: int, cycles: int | None = None, seed: int = 0, density: float 
     >>> G.number_of_nodes(), G.number_of_edges() - G.number_of_nodes() + 1
     (100, 20)
     """
+    n = _count(n, "slam_graph: n", 1)  # 0 and True made a graph of one node, -1 a math domain error
+    density = _positive(density, "slam_graph: density")
+    cycles = n // 5 if cycles is None else _count(cycles, "slam_graph: cycles", 0)
     rng = random.Random(seed)
-    cycles = n // 5 if cycles is None else cycles
     side = math.sqrt(n / density)
     G = nx.Graph()
     pos = [(side / 2, side / 2)]
@@ -207,8 +225,13 @@ def build_incrementally(G: nx.Graph, upto: int | None = None, basis: CycleBasis 
     >>> len(b.cycles()) == G.number_of_edges() - G.number_of_nodes() + 1
     True
     """
+    total = G.number_of_nodes()
+    if total == 0 or set(G.nodes) != set(range(total)):  # an empty graph gave a basis of node 0
+        raise ValueError(f"build_incrementally: G must have nodes 0..n-1 (a slam_graph), got {total} nodes")
+    n = total if upto is None else _count(upto, "build_incrementally: upto", 1)
+    if n > total:  # was a KeyError part-way, the caller's basis half built
+        raise ValueError(f"build_incrementally: upto {n} is more than the graph's {total} nodes")
     b = CycleBasis() if basis is None else basis
-    n = G.number_of_nodes() if upto is None else upto
     b.add_node(0)
     for i in range(1, n):
         b.add_node(i, parent=i - 1, weight=G[i - 1][i]["weight"])
@@ -233,6 +256,8 @@ def corridor_graph(n: int, seed: int = 0, rung_every: float = 2.5) -> nx.Graph:
     >>> G.number_of_nodes(), 15 <= G.number_of_edges() - 99 <= 25
     (100, True)
     """
+    n = _count(n, "corridor_graph: n", 2)  # -2 was an empty graph
+    rung_every = _positive(rung_every, "corridor_graph: rung_every")  # 0 divided by zero, -1 gave no rungs
     rng = random.Random(seed)
     half = n // 2
     G = nx.Graph()
