@@ -666,6 +666,23 @@ def test_a_pose_factor_stays_read_only_through_pickle_and_copies():
 
 
 
+def test_a_prior_tighter_than_qr_solves_is_refused():
+    """helper-73's report: a prior of covariance 1e-100 times the identity passed check_covariance, and with
+    QR ("auto" turns to it after any Cholesky failure) the estimates came out metres off
+    with no error; QR is exact down to about 1e-48."""
+    from mrslam.backend.factors import MIN_PRIOR_VARIANCE
+
+    for tight in (1e-100, 1e-41):
+        with pytest.raises(ValueError, match=r"covariance of a prior has smallest eigenvalue .* < 1e-40"):
+            PoseFactor("prior", "a", None, np.array([1.0, 2.0, 0.5]), np.eye(3) * tight)
+    prior = PoseFactor("prior", "a", None, np.array([1.0, 2.0, 0.5]), np.eye(3) * MIN_PRIOR_VARIANCE)
+    step = PoseFactor("branch", "a", "b", np.array([1.0, 0.0, 0.0]), np.eye(3) * 0.01)
+    s = IncrementalSolver(factorization="qr")
+    s.update({0: prior, 1: step}, {"a": gtsam.Pose2(), "b": gtsam.Pose2(0.9, 0.0, 0.0)}, iterate=True)
+    exact = gtsam.Pose2(1.0, 2.0, 0.5).compose(gtsam.Pose2(1.0, 0.0, 0.0))
+    assert np.abs(gtsam.Pose2.Logmap(exact.between(s.estimate("b")))).max() < 1e-9
+
+
 def test_batch_solve_retries_with_qr_where_cholesky_does_not_converge():
     """helper-73's report: with these (accepted) covariances Cholesky's steps fail, LM ran its
     100 iterations and returned a chain 6 cm and 0.05 rad off, with no error; iSAM2 under

@@ -23,6 +23,7 @@ __all__ = [
     "check_conditioning",
     "well_conditioned",
     "MIN_VARIANCE",
+    "MIN_PRIOR_VARIANCE",
     "MAX_VARIANCE",
     "MAX_CONDITION",
 ]
@@ -45,6 +46,11 @@ MAX_VARIANCE = 1e12
 #: (1e16) breaks the next iSAM2 update with Cholesky (QR copes), and so can smaller ones
 #: (above); real local maps stay below 1e4.
 MAX_CONDITION = 1e10
+#: Smallest eigenvalue of a prior's covariance (σ ≥ 1e-20): a prior need not pass the bounds
+#: above (a root prior σ may be 1e-9), but gtsam's QR loses it below about 1e-50 (1e-56: 5e-5
+#: off; 1e-100: estimates metres off, with no error; helper-73's report), and ``"auto"`` turns to
+#: QR after any Cholesky failure.
+MIN_PRIOR_VARIANCE = 1e-40
 
 
 def _symmetric_part(c: np.ndarray) -> np.ndarray:
@@ -226,6 +232,7 @@ class PoseFactor:
     covariance : numpy.ndarray, shape (3, 3)
         In gtsam's right-tangent convention. It must pass
         :func:`check_conditioning`; a prior's only :func:`check_covariance`
+        and a smallest eigenvalue of at least :data:`MIN_PRIOR_VARIANCE`, 1e-40
         (iSAM2 takes a tight prior: a root prior σ may be 1e-9).
 
     Raises
@@ -290,6 +297,13 @@ class PoseFactor:
             raise ValueError(f"{where()}: measured is not finite: {z}")
         cov = _frozen(self.covariance, (3, 3), "covariance", where)
         (check_covariance if kind == "prior" else check_conditioning)(cov, (3, 3), f"{where()}: covariance")
+        if kind == "prior":
+            lo = float(np.linalg.eigvalsh(_symmetric_part(np.asarray(cov, dtype=float)))[0])
+            if lo < MIN_PRIOR_VARIANCE:
+                raise ValueError(
+                    f"{where()}: covariance of a prior has smallest eigenvalue {lo:.3g} < {MIN_PRIOR_VARIANCE:g} "
+                    "(sigma 1e-20): gtsam's QR solves a tighter prior wrongly"
+                )
         object.__setattr__(self, "measured", measured)
         object.__setattr__(self, "covariance", cov)
 
