@@ -641,11 +641,14 @@ _EDGE3 = [np.diag([factors.MIN_VARIANCE, 1e-3, factors.MIN_VARIANCE * factors.MA
 @settings(max_examples=400, deadline=None)
 @given(cov3())
 def test_a_pose_factor_accepts_exactly_what_check_conditioning_accepts(c):
-    # PoseFactor judges its covariance as check_conditioning does (check_covariance, for a
-    # prior): it must accept exactly what they accept
-    for m in [c, *_EDGE3]:
+    # PoseFactor judges its covariance as check_conditioning does (check_covariance and
+    # MIN_PRIOR_VARIANCE, for a prior): it must accept exactly what they accept
+    def prior_ok(m):
+        return _accepts(check_covariance, m) and np.linalg.eigvalsh(0.5 * m + 0.5 * m.T)[0] >= factors.MIN_PRIOR_VARIANCE
+
+    for m in [c, *_EDGE3, np.eye(3) * factors.MIN_PRIOR_VARIANCE, np.eye(3) * factors.MIN_PRIOR_VARIANCE * 0.999]:
         assert _accepts(lambda m: PoseFactor("loop", 1, 2, np.zeros(3), m), m) == _accepts(factors.check_conditioning, m)
-        assert _accepts(lambda m: PoseFactor("prior", 1, None, np.zeros(3), m), m) == _accepts(check_covariance, m)
+        assert _accepts(lambda m: PoseFactor("prior", 1, None, np.zeros(3), m), m) == prior_ok(m)
 
 
 def test_a_pose_factor_stays_read_only_through_pickle_and_copies():
