@@ -278,9 +278,15 @@ def load_stream(
 
     Raises
     ------
+    TypeError
+        ``config`` is not a configuration (a name, a path, None), or
+        ``progress`` is neither None nor a callable of two arguments; before
+        any map is built.
     ConfigError
         If the protocol asks for more maps than the data give, or the data
-        give no local map at all (``segment_length`` longer than every run).
+        give no local map at all (``segment_length`` longer than every run),
+        or (a config built in Python) ``maps_per_robot`` or ``remainder`` is
+        not one the loader takes; the last two before any map is built.
     DataError
         If the data file cannot be read or is malformed (the message names
         the file, and ``[data] path`` when the config gave it).
