@@ -769,7 +769,7 @@ def batch_solve(
             break
     else:
         raise RuntimeError(
-            f"{where}: Levenberg-Marquardt did not converge in {params.getMaxIterations()} iterations, with "
+            f"{where}: Levenberg-Marquardt did not converge in {params.getMaxIterations()} iterations, neither with "
             f"Cholesky nor with QR (graph error {graph.error(result):.6g})"
         )
     out = {k: result.atPose2(i) for k, i in index.items()}
