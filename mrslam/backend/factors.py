@@ -317,4 +317,5 @@ class PoseFactor:
 
     @property
     def keys(self) -> tuple[Hashable, ...]:
+        """The keys the factor constrains: ``(a,)`` for a prior, else ``(a, b)``."""
         return (self.a,) if self.b is None else (self.a, self.b)

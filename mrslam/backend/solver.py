@@ -296,6 +296,7 @@ class IncrementalSolver(NeedsPickleProtocol2):
 
     @property
     def factors(self) -> Mapping[int, PoseFactor]:
+        """The solver's factors by id (a new dict: changing it changes nothing here)."""
         return dict(self._factors)
 
     def _known(self, method: str, keys: Iterable[Hashable]) -> None:
@@ -377,7 +378,17 @@ class IncrementalSolver(NeedsPickleProtocol2):
         return value
 
     def relative(self, a: Hashable, b: Hashable) -> tuple[gtsam.Pose2, np.ndarray]:
-        """Estimated ``aTb`` and its covariance (from the joint marginal of a and b)."""
+        """Estimated ``aTb`` and its covariance (from the joint marginal of a and b).
+
+        Raises
+        ------
+        UnknownKeyError
+            ``a`` or ``b`` is not in the solver (a KeyError; the message names it).
+        ValueError
+            ``a`` and ``b`` are the same key.
+        RuntimeError
+            As :meth:`joint_covariance`.
+        """
         self._known("relative", [a, b])
         if a == b:  # (joint_covariance said "repeated key", naming itself)
             raise ValueError(f"IncrementalSolver.relative: a and b are the same key {a!r}")
