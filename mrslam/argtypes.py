@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from .staging import names_a_directory
+
 __all__ = [
     "int_at_least", "positive_float", "non_negative_float", "output_problem", "check_output", "script_parser", "run_script",
     "machine", "write_json",
@@ -94,6 +96,8 @@ def output_problem(path: str | os.PathLike, opt: str) -> str | None:
     >>> output_problem("no/such/folder/out.json", "--json")
     'cannot write --json no/such/folder/out.json: no such directory ...'
     """
+    if names_a_directory(path):  # resolve() drops the slash: "--g2o keep.txt/" replaced keep.txt
+        return f"cannot write {opt} {path}: a file name cannot end with {os.sep} (that names a directory)"
     target = Path(path)
     try:
         real = target.resolve()  # through symlinks: a dangling one names the file it would create

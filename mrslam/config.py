@@ -850,6 +850,9 @@ def _apply_overrides(table: dict[str, Any], overrides: Mapping[str, Any], source
             prefix = ".".join(parts[:i + 1])
             kind = _setting_type(prefix)
             child = node.setdefault(part, {})
+            if not isinstance(child, dict) and kind is not None and dataclasses.is_dataclass(kind):
+                # the file's own mistake ("regional = 3"): said as without the override
+                raise ConfigError(f"{source} [{prefix}]: expected a table, got {_type_name(child)} {child!r}")
             # a setting of the file's or of the schema's: the same answer whatever the file holds
             if not isinstance(child, dict) or (kind is not None and not dataclasses.is_dataclass(kind)):
                 raise ConfigError(f"{source} {one} {dotted}: {prefix} is a setting, not a section")
@@ -918,6 +921,8 @@ def _load(path: Path, overrides: Mapping[str, Any] | None, shown: str) -> Config
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except ValueError as exc:  # a NUL in the path: "embedded null byte", naming no file
+        raise ConfigError(f"{str(path)!r}: not a file path ({exc})") from None
     source, hint = shown, None
     if overrides is not None and not isinstance(overrides, Mapping):
         raise TypeError(

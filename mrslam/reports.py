@@ -445,7 +445,7 @@ def to_jsonable(obj: Any) -> Any:
         # again, and to_jsonable would recurse without end
         if isinstance(obj, np.bool_):
             return bool(obj)
-        if isinstance(obj, np.integer):
+        if isinstance(obj, np.integer) and not isinstance(obj, np.timedelta64):  # (numpy makes it an integer)
             return int(obj)
         if isinstance(obj, np.floating):
             return to_jsonable(float(obj))  # beyond float's range: inf (then "inf")

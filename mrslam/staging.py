@@ -7,13 +7,27 @@ What the CLI's ``--save``, ``--json`` and ``--g2o`` and :meth:`MapManager.export
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["StagedFile", "write_replacing"]
+__all__ = ["StagedFile", "write_replacing", "names_a_directory"]
+
+
+def names_a_directory(path: str | os.PathLike | bytes) -> bool:
+    """Whether ``path`` ends with a path separator: it names a directory, never a file
+    to write (``open("keep.txt/", "w")`` refuses it; ``Path.resolve()`` drops the slash).
+
+    Examples
+    --------
+    >>> names_a_directory("out/"), names_a_directory("out.json")
+    (True, False)
+    """
+    text = os.fsdecode(os.fspath(path))
+    return text.endswith(os.sep) or bool(os.altsep and text.endswith(os.altsep))
 
 
 class StagedFile:
@@ -54,6 +68,8 @@ class StagedFile:
     def __enter__(self) -> Any:
         if not self.final:
             return self
+        if names_a_directory(self.final):  # resolve() drops the slash: "keep.txt/" replaced keep.txt
+            raise IsADirectoryError(errno.EISDIR, "a file name cannot end with a path separator", self.final)
         target = Path(self.final).resolve()
         if target.exists() and not target.is_file():
             return self  # not a regular file: nothing to keep, nothing to replace

@@ -266,6 +266,17 @@ def test_rekey_takes_numpy_integers(a_map):
 # --- reports ---------------------------------------------------------------------------------
 
 
+def test_to_jsonable_takes_numpy_time_deltas():
+    # helper-74's report: np.timedelta64 is an np.integer to numpy, and int() of it raised TypeError
+    import json
+
+    from mrslam.reports import to_jsonable
+
+    assert to_jsonable(np.timedelta64(5, "s")) == "0:00:05" and to_jsonable(np.datetime64("2020-01-01")) == "2020-01-01"
+    assert json.loads(json.dumps(to_jsonable({"dt": np.timedelta64(3, "D")}))) == {"dt": "3 days, 0:00:00"}
+    assert to_jsonable(np.int64(3)) == 3
+
+
 def test_to_jsonable_converts_long_doubles_without_recursing():
     # review: np.longdouble(1.5).item() is a longdouble again: RecursionError
     import json

@@ -333,6 +333,38 @@ def test_outputs_that_are_directories_are_refused_before_the_replay(tmp_path, mo
     assert err.count("\n") == 0 and opt in err and "is a directory" in err, err
 
 
+@pytest.mark.parametrize("cmd, opt", [(["replay"], "--json"), (["replay"], "--save"), (["replay"], "--g2o"),
+                                      (["region", "--center", "r1:0"], "--json"), (["region", "--center", "r1:0"], "--save")])
+def test_an_output_name_ending_with_a_slash_is_refused_and_replaces_no_file(tmp_path, monkeypatch, capsys, cmd, opt):
+    """helper-74's report: resolve() drops the slash, so '--g2o keep.txt/' replaced keep.txt
+    (and 'rec/' became a file), where open('keep.txt/', 'w') refuses it."""
+    import mrslam.cli as cli
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the replay ran")
+
+    monkeypatch.setattr(cli, "_run_replay", must_not_run)
+    monkeypatch.setattr(cli, "_replay_with_progress", must_not_run, raising=False)
+    keep = tmp_path / "keep.txt"
+    keep.write_text("orig")
+    for name in (f"{keep}/", f"{tmp_path}/new/"):
+        assert main([*cmd, "--viewer", "none", opt, name] if cmd == ["replay"] else [*cmd, opt, name]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and f"cannot write {opt} {name}: a file name cannot end with /" in err, err
+    assert keep.read_text() == "orig" and sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_staged_files_and_write_replacing_refuse_a_name_ending_with_a_slash(tmp_path):
+    from mrslam.staging import StagedFile, write_replacing
+
+    keep = tmp_path / "keep.txt"
+    keep.write_text("orig")
+    for call in (lambda: write_replacing(f"{keep}/", "new"), lambda: StagedFile(f"{tmp_path}/x/").__enter__()):
+        with pytest.raises(IsADirectoryError, match="a file name cannot end with a path separator"):
+            call()
+    assert keep.read_text() == "orig" and sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
 def test_an_output_check_leaves_nothing_behind_and_nothing_changed(tmp_path, monkeypatch):
     import mrslam.cli as cli
 

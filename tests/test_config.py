@@ -106,6 +106,31 @@ def _write(tmp_path, text: str) -> Path:
     return p
 
 
+
+def test_a_section_that_is_no_table_is_named_so_with_an_override_too(tmp_path):
+    # helper-74's report: with --set regional.hops=1 the file's "regional = 3" was blamed on the
+    # override, "regional is a setting, not a section"
+    from mrslam.config import ConfigError, load_config
+
+    path = tmp_path / "bad.toml"
+    path.write_text("regional = 3\n")
+    for overrides in (None, {"regional.hops": 1}):
+        with pytest.raises(ConfigError, match=r"bad\.toml \[regional\]: expected a table, got integer 3$"):
+            load_config(path, overrides)
+    ok = tmp_path / "ok.toml"
+    ok.write_text("")
+    with pytest.raises(ConfigError, match=r"override regional\.hops\.x: regional\.hops is a setting, not a section"):
+        load_config(ok, {"regional.hops.x": 1})  # a real setting still gets its own words
+
+
+def test_a_config_path_with_a_nul_byte_is_a_config_error():
+    # helper-74's report: Python's own "ValueError: embedded null byte", naming no file
+    from mrslam.config import ConfigError, load_config, named_config
+
+    for call in (load_config, named_config):
+        with pytest.raises(ConfigError, match=r"^'a\\x00b\.toml': not a file path \(embedded null byte\)$"):
+            call("a\0b.toml")
+
 @pytest.mark.parametrize(
     "text, words",
     [
