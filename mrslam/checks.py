@@ -81,7 +81,7 @@ def is_integer(value: object) -> TypeGuard[int]:  # numpy integers too
 MAX_NUMBER = 10**18 - 1
 
 
-def cannot_take(hook: Callable[..., Any], count: int) -> str | None:
+def _cannot_take(hook: Callable[..., Any], count: int) -> str | None:
     """Why ``hook`` cannot be called with ``count`` positional arguments, or None (also when
     it has no signature to read, as some built-in callables have not: it is called then)."""
     try:
@@ -113,7 +113,7 @@ def check_callback(where: str, name: str, hook: object, signature: str) -> None:
     if not callable(hook):
         raise TypeError(f"{where}: {name} must be None or a callable{signature}, got {shown(hook)}")
     count = 0 if signature == "()" else signature.count(",") + 1
-    if (problem := cannot_take(hook, count)) is not None:
+    if (problem := _cannot_take(hook, count)) is not None:
         raise TypeError(f"{where}: {name} is called as {name}{signature}, but {shown(hook)} {problem}")
 
 

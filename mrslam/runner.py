@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from .checks import cannot_take, is_integer, shown
+from .checks import check_callback, is_integer, shown
 from .reports import ReplayResult, StepReport
 
 if TYPE_CHECKING:  # the manager (and gtsam) are imported when first used
@@ -143,13 +143,9 @@ def _check_arguments(verify: Any, on_step: Any, progress: Any, stream: Any, on_s
 
     if not isinstance(verify, (bool, np.bool_)):
         raise TypeError(f"replay: verify must be True or False, got {shown(verify)}")
-    hooks = (("on_step", on_step, "(StepReport, MapManager)", 2), ("progress", progress, "(done, total)", 2),
-             ("on_start", on_start, "(Stream)", 1))
-    for name, hook, signature, count in hooks:
-        if hook is not None and not callable(hook):
-            raise TypeError(f"replay: {name} must be None or a callable{signature}, got {shown(hook)}")
-        if hook is not None and (problem := cannot_take(hook, count)) is not None:
-            raise TypeError(f"replay: {name} is called as {name}{signature}, but {shown(hook)} {problem}")
+    for name, hook, signature in (("on_step", on_step, "(StepReport, MapManager)"), ("progress", progress, "(done, total)"),
+                                  ("on_start", on_start, "(Stream)")):
+        check_callback("replay", name, hook, signature)
     if stream is not None and not isinstance(stream, Stream):
         missing = [f for f in _STREAM_FIELDS if not hasattr(stream, f)]
         if missing:
