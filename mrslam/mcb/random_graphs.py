@@ -9,13 +9,13 @@ Euclidean distances between node positions, so they are generic (no ties).
 from __future__ import annotations
 
 import math
-import numbers
 import random
 from dataclasses import dataclass, field
 from typing import Hashable
 
 import networkx as nx
 
+from ..checks import is_integer, is_positive_real
 from .basis import CycleBasis
 
 __all__ = ["SlamWorld", "slam_graph", "corridor_graph", "build_incrementally"]
@@ -23,14 +23,14 @@ __all__ = ["SlamWorld", "slam_graph", "corridor_graph", "build_incrementally"]
 
 def _count(value: object, name: str, least: int) -> int:
     """``value`` as an int >= ``least``; ValueError naming ``name`` otherwise (a bool is no count)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
+    if not is_integer(value) or value < least:
         raise ValueError(f"{name} must be an integer >= {least}, got {value!r}")
     return int(value)
 
 
 def _positive(value: object, name: str) -> float:
     """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 < float(value) < math.inf:
+    if not is_positive_real(value):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return float(value)
 
