@@ -570,6 +570,9 @@ def test_when_qr_fails_too_the_solver_says_both_and_refuses_to_go_on(monkeypatch
      (("loop", "a", "b", np.zeros(2), _COV), ValueError, "measured has shape \\(2,\\), expected \\(3,\\)"),
      (("loop", "a", "b", ["1", "2", "3"], _COV), TypeError, "measured must be an array \\(3,\\) of real numbers"),
      (("loop", "a", "b", np.array([1j, 0, 0]), _COV), TypeError, "measured must be an array"),
+     # a bool among numbers (numpy reads [True, 0, 0] as ints): the twin of the manager's and Dataset's check
+     (("loop", "a", "b", [True, 0.0, 0.0], _COV), TypeError, "measured must be an array \\(3,\\) of real numbers"),
+     (("loop", "a", "b", np.zeros(3), [[True, 0, 0], [0, 1, 0], [0, 0, 1]]), TypeError, "covariance must be an array"),
      (("loop", "a", "b", gtsam.Pose2(), _COV), TypeError, "measured must be an array"),
      (("loop", "a", "b", np.zeros(3), np.eye(2)), ValueError, "covariance has shape \\(2, 2\\)"),
      (("loop", "a", "b", np.zeros(3), np.full((3, 3), True)), TypeError, "covariance must be an array"),

@@ -15,7 +15,7 @@ from typing import Any, Hashable, Literal
 
 import numpy as np
 
-from ..checks import apart, real_array, shown, symmetric
+from ..checks import apart, holds_bool, real_array, shown, symmetric
 
 __all__ = [
     "PoseFactor",
@@ -196,7 +196,8 @@ def _frozen(value: object, shape: tuple[int, ...], name: str, where: Any) -> np.
         arr = np.array(value)  # a copy: the caller keeps its own buffer
     except (TypeError, ValueError):  # ragged nesting
         arr = None
-    if arr is None or arr.dtype.kind not in "iuf":  # not bools, text, complex or objects
+    # not bools (also one among numbers: numpy reads [True, 0, 0] as ints), text, complex or objects
+    if arr is None or arr.dtype.kind not in "iuf" or holds_bool(value):
         raise TypeError(f"{where()}: {name} must be an array {shape} of real numbers, got {shown(value)}")
     if arr.shape != shape:
         raise ValueError(f"{where()}: {name} has shape {arr.shape}, expected {shape}")
@@ -298,7 +299,7 @@ class PoseFactor:
         cov = _frozen(self.covariance, (3, 3), "covariance", where)
         (check_covariance if kind == "prior" else check_conditioning)(cov, (3, 3), f"{where()}: covariance")
         if kind == "prior":
-            lo = float(np.linalg.eigvalsh(_symmetric_part(np.asarray(cov, dtype=float)))[0])
+            lo = float(np.linalg.eigvalsh(_symmetric_part(cov))[0])  # cov: _frozen's float array
             if lo < MIN_PRIOR_VARIANCE:
                 raise ValueError(
                     f"{where()}: covariance of a prior has smallest eigenvalue {lo:.3g} < {MIN_PRIOR_VARIANCE:g} "
