@@ -75,6 +75,8 @@ def class_id(robot: int) -> int:
     (3, 0)
     """
     return int(robot) if int(robot) <= MAX_ROBOT else 0
+
+
 #: The protocol step (0-based): six robots each submit one map per step.
 STEP_TIMELINE = "step"
 #: Submissions so far (0-based): one per ``MapManager.submit``.
